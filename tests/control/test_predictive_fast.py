@@ -119,6 +119,7 @@ def _pair(config: ControllerConfig, **kw: Any) -> tuple[PredictiveController, Pr
         du_min=config.du_min,
         inputs=inputs,
         p0=config.p0,
+        step_tol=config.step_tol,
         **kw,
     )
     fast = PredictiveController(build_psi_network(config), **opts)
@@ -198,6 +199,7 @@ def test_real_example1_loop_u_p_sequence_agrees_with_the_general_path() -> None:
     [
         {},
         {"network": "type1"},
+        {"network": "type1", "step_tol": 0.0},
         {"Nc": 3, "Q": 2.0},
         {"step_response_every": 3},
         {"psi_use_up": False},
@@ -221,7 +223,11 @@ def test_fast_and_general_give_the_same_u_p(changes: dict[str, Any]) -> None:
     assert np.max(np.abs(a - b)) <= 1e-12
     assert np.array_equal(fast.last.E_free, general.last.E_free)
     assert np.array_equal(fast.last.g, general.last.g)
-    if cfg.psi_use_up:
+    if cfg.network == "type1" and cfg.step_tol > 0.0:
+        # symmetric u_p MFs and theta(0) = 0: the step response is round-off, filtered to 0
+        # (tests/control/test_startup.py)
+        assert np.all(a == 0.0)
+    elif cfg.psi_use_up:
         assert np.ptp(a) > 1.0  # not a trivially constant sequence
     else:
         assert np.all(a == 0.0)  # without u_p in psi the step response is zero

@@ -85,6 +85,7 @@ def nmpc_fast_step(
     u_c: float,
     du: float,
     new_g: bool,
+    step_tol: float,
     theta: Array,
     m: Array,
     neg_a: Array,
@@ -105,7 +106,8 @@ def nmpc_fast_step(
 
     ``buf`` is the controller's buffer ``[e(t-L+1) .. e(t) | predictions | u_c | u_p]``;
     the rollouts read its last ``Lh`` errors and the held inputs at ``tail``. With ``new_g``
-    the step response is written to ``g`` and ``W``, ``chol`` are refactored; otherwise the
+    the step response (coefficients at the ``step_tol`` round-off floor set to 0) is written
+    to ``g`` and ``W``, ``chol`` are refactored; otherwise the
     previous ones are used. Returns 0, 1 (a NaN firing total) or ``2 + info`` (not SPD).
     """
     for i in range(L - 1):  # 2. shift in e(t) and u_c(t)
@@ -125,8 +127,13 @@ def nmpc_fast_step(
     Nc, Np = W.shape
     if new_g:
         inv = 1.0 / du
+        floor = 0.0
+        for k in range(Np):  # the round-off floor of the differences (PredictiveController)
+            floor = max(floor, abs(out[0, k]), abs(out[1, k]))
+        floor *= step_tol
         for k in range(Np):
-            g[k] = (out[1, k] - out[0, k]) * inv
+            diff = out[1, k] - out[0, k]
+            g[k] = 0.0 if step_tol > 0.0 and abs(diff) <= floor else diff * inv
         info = _factor(g, q, Qm, Rm, W, chol)
         if info:
             return 2 + info

@@ -288,6 +288,15 @@ class PredictiveController:
         Recompute the step response (and the Cholesky factor of ``G^T Q G + R``) every this
         many samples and reuse it in between (an extension: the paper recomputes it every
         sample, ``1``). Halves the model evaluations per sample on the reuse samples.
+    step_tol
+        Resolution of the step response (Remark 1): a coefficient whose difference
+        ``e_step - e_free`` is at most ``step_tol`` times the largest ``|e_free|, |e_step|`` over
+        the horizon is round-off, not information about ``u_p``, and is set to 0. Without it
+        the start-up is decided by round-off: with ``theta(0) = 0`` and MFs of ``psi``
+        symmetric about ``u_p = 0``, a type-1 ``psi`` learns equal consequents for the rules
+        of ``u_p``'s two MFs while ``u_p = 0``, so its step response is exactly zero and the
+        sign of the first ``u_p`` would come from the last bit of the arithmetic (which then
+        grows by about 20x per sample). ``0`` keeps every coefficient (the printed method).
     p0, forgetting
         For the default RLS learner.
     use_jit
@@ -318,6 +327,7 @@ class PredictiveController:
         inputs: PsiInputs | None = None,
         learn: bool = True,
         step_response_every: int = 1,
+        step_tol: float = 1e-12,
         p0: float = 100.0,
         forgetting: float = 1.0,
         use_jit: bool | None = None,
@@ -334,6 +344,12 @@ class PredictiveController:
         self.du_max = self.max_up if du_max is None else _positive("du_max", du_max)
         if self.du_max < self.du_min:
             raise ValueError(f"du_max ({self.du_max}) must be >= du_min ({self.du_min})")
+        try:
+            self.step_tol = float(step_tol)
+        except (TypeError, ValueError):
+            raise ValueError(f"step_tol must be a number in [0, 1), got {step_tol!r}") from None
+        if not 0.0 <= self.step_tol < 1.0:
+            raise ValueError(f"step_tol must be a number in [0, 1), got {step_tol!r}")
         self.inputs = PsiInputs() if inputs is None else inputs
         if not isinstance(self.inputs, PsiInputs):
             raise ValueError(f"inputs must be a PsiInputs, got {inputs!r}")
@@ -519,6 +535,7 @@ class PredictiveController:
                 u_c,
                 du,
                 new_g,
+                self.step_tol,
                 theta,
                 roll._k_m,
                 roll._k_neg_a,
@@ -606,6 +623,9 @@ class PredictiveController:
         Np = self.Np
         g = self._gpad
         np.subtract(E_step, E_free, out=g[:Np])
+        if self.step_tol > 0.0:  # differences at round-off level carry no information
+            floor = self.step_tol * max(float(np.abs(E_step).max()), float(np.abs(E_free).max()))
+            g[:Np][np.abs(g[:Np]) <= floor] = 0.0
         g[:Np] *= 1.0 / du
         self._g_last = g[:Np].copy()
         # 4. G (27) and the Cholesky factor of G^T Q G + R

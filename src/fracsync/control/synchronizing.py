@@ -122,7 +122,8 @@ class ControllerConfig:
         (boundary layer of the smooth forms, in units of ``e^T P b``).
     u_p (Section 4)
         ``use_up``, ``max_up`` (``Max_up``, also used in the gain of ``u_c``), ``Np``, ``Nc``,
-        ``Q``, ``R`` (``delta``), ``du_min``, ``step_response_every``, the inputs of ``psi``
+        ``Q``, ``R`` (``delta``), ``du_min``, ``step_response_every``, ``step_tol`` (the
+        round-off floor of the step response, :class:`PredictiveController`), the inputs of ``psi``
         (``psi_e_lags``, ``psi_use_uc``, ``psi_use_up``), its MFs (2 per input, centred at
         ``+-`` the input's scale: ``psi_e_scale`` for errors, the ``u_c`` gain and ``max_up``
         for the inputs; widths ``psi_sigma`` times the scale, input widths
@@ -166,6 +167,7 @@ class ControllerConfig:
     R: float | tuple[tuple[float, ...], ...] = 1e-3
     du_min: float = 1e-3
     step_response_every: int = 1
+    step_tol: float = 1e-12
     psi_e_lags: tuple[int, ...] = (1, 2)
     psi_use_uc: bool = True
     psi_use_up: bool = True
@@ -458,6 +460,7 @@ class SynchronizingController:
                 du_min=cfg.du_min,
                 inputs=PsiInputs(cfg.psi_e_lags, cfg.psi_use_uc, cfg.psi_use_up),
                 step_response_every=cfg.step_response_every,
+                step_tol=cfg.step_tol,
                 p0=cfg.p0,
                 forgetting=cfg.forgetting,
             )
