@@ -1,11 +1,13 @@
 """Diagnostic: how Example 1's NMPC start-up depends on round-off (numpy vs compiled path).
 
-Run: ``python benchmarks/startup_sensitivity.py [type1|type2] [--t-final T]``.
+Run: ``python benchmarks/startup_sensitivity.py [type1|type2] [--t-final T] [--step-tol TOL]``.
 
-With theta(0) = 0 the error model's step response starts at zero, so the first u_p is of the
-order of round-off and its sign is decided by it. The script runs Example 1 twice, on the numpy
-path (``FRACSYNC_JIT=0``) and on the compiled one (needs numba), and prints the first sample
-where u_p differs by more than 1e-6, the u_p values around it, and both runs' MSEs.
+With theta(0) = 0 and the symmetric u_p MFs of Example 1, a type-1 error model's step response
+is zero in exact arithmetic; without the round-off floor (``--step-tol 0``, the printed method)
+the first u_p is of the order of round-off and its sign is decided by it. The script runs
+Example 1 twice, on the numpy path (``FRACSYNC_JIT=0``) and on the compiled one (needs numba),
+and prints the first sample where u_p differs by more than 1e-6, the u_p values around it,
+and both runs' MSEs. With the default ``step_tol`` (1e-12) the two agree (docs/method.md).
 """
 
 from __future__ import annotations
@@ -23,8 +25,12 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("network", nargs="?", default="type1", choices=["type1", "type2"])
     parser.add_argument("--t-final", type=float, default=10.0)
+    parser.add_argument("--step-tol", type=float, default=None, help="default: the config's")
     args = parser.parse_args()
-    over = {"run": {"t_final": args.t_final}, "controller": {"network": args.network}}
+    ctrl: dict[str, object] = {"network": args.network}
+    if args.step_tol is not None:
+        ctrl["step_tol"] = args.step_tol
+    over = {"run": {"t_final": args.t_final}, "controller": ctrl}
     runs = {}
     for jit in ("0", "1"):
         os.environ["FRACSYNC_JIT"] = jit  # read when the controller is built

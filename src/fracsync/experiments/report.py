@@ -70,6 +70,31 @@ def _choices(config: Mapping[str, Any], keys: Sequence[str]) -> str:
     return "\n".join(lines)
 
 
+_T2_T1_KEYS = ("mse_e1", "mse_e2", "max_e1", "steady_rms_e1", "steady_rms_e2")
+
+
+def _type2_vs_type1(m: Mapping[str, Mapping[str, float]]) -> str:
+    """Which network wins on which metric (lower is better), from the measured numbers."""
+    t2, t1 = m.get("rnt2fnn"), m.get("rnt1fnn")
+    if t2 is None or t1 is None:
+        return ""
+    keys = [k for k in _T2_T1_KEYS if k in t2 and k in t1]
+    won = [f"`{k}` ({t2[k]:.4g} vs {t1[k]:.4g})" for k in keys if t2[k] <= t1[k]]
+    lost = [f"`{k}` ({t2[k]:.4g} vs {t1[k]:.4g})" for k in keys if t2[k] > t1[k]]
+    text = "RNT2FNN against RNT1FNN (lower is better): the type-2 networks are no worse on " + (
+        ", ".join(won) or "none of them"
+    )
+    if lost:
+        text += "; the type-1 networks are better on " + ", ".join(lost)
+    return (
+        text + ". The 10 s MSEs are dominated by the first 0.1 s, the transient of the linear "
+        "error dynamics (DESIGN.md, calibration facts); `max_e1` and `steady_rms` measure "
+        "the estimator after it. With theta(0) = 0 and MFs symmetric about u_p = 0, the "
+        "type-1 psi cannot learn u_p's effect (its step response is exactly zero, "
+        "docs/method.md, start-up), so its u_p stays 0."
+    )
+
+
 def _example1(s: Mapping[str, Any]) -> list[str]:
     out = ["## Example 1 (Duffing-Holmes, eqs. 46-51)", ""]
     t_end = s["config"]["run"]["t_final"]
@@ -96,6 +121,8 @@ def _example1(s: Mapping[str, Any]) -> list[str]:
         "",
         f"max |e1| after the settling time: {m['rnt2fnn']['max_e1']:.4g} with the "
         f"estimator, {m['fhat_zero']['max_e1']:.4g} with f_hat = 0 ({ratio:.1f}x).",
+        "",
+        _type2_vs_type1(m),
         "",
         "Fig. 7, square-pulse tracking (set-point sequence, `example1/tracking.csv`):",
         "",
