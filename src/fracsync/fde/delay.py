@@ -151,6 +151,26 @@ class DelayBuffer:
             raise ValueError(f"history: {what} must be finite, got {arr!r}")
         return arr
 
+    def grid_lags(self) -> tuple[list[int], Array] | None:
+        """``(lags, history)`` if every delay is a fixed whole number of samples, else ``None``.
+
+        Then ``y(t_n - tau_k)`` is sample ``n - lags[k]``, or the constant ``history`` before
+        ``t = 0``: what the stepper's compiled path reads without calling :meth:`lookup`.
+        """
+        if self._varying or self._hist_const is None or self._grows:
+            return None
+        lags = [0] * self.n_delays
+        for slot, whole, frac in self._fixed:
+            if frac != 0.0:
+                return None
+            lags[slot] = whole
+        return lags, self._hist_const
+
+    @property
+    def capacity(self) -> int:
+        """Length of the ring of past samples."""
+        return self._cap
+
     def _history(self, s: float) -> Array:
         if self._hist_const is not None:
             return self._hist_const

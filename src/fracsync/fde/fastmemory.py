@@ -544,6 +544,19 @@ class FastMemory:
             np.take(self._cat, self._inv, axis=1, out=self._res[flip])
         return self._views[flip]
 
+    def single_group(self) -> tuple[tuple[Array, ...], Array] | None:
+        """``(tables, state)`` of the one group if all orders agree, else ``None``.
+
+        ``tables[n mod 2W] @ state.reshape(2 J, d)`` is what :meth:`history` returns, and ring
+        slot ``s`` of interval ``n`` (``s = n mod 2W``) is ``state[0, s]`` (``fp``) and
+        ``state[1, s]`` (``fm``). The stepper's compiled path writes the slot itself and then
+        calls :meth:`appended`.
+        """
+        if not self._single:
+            return None
+        g = self._groups[0]
+        return g.tables, g.state
+
     def append(self, fp: Array, fm_next: Array) -> None:
         """Record interval ``n``: its left value ``fp[n]`` and right value ``fm[n+1]``."""
         s = self._n % self._R
@@ -555,16 +568,25 @@ class FastMemory:
             for g in self._groups:
                 np.take(fp, g.cols, out=g.slot_fp[s])
                 np.take(fm_next, g.cols, out=g.slot_fm[s])
-        self._n += 1
+        self.appended()
+
+    def appended(self, n: int | None = None) -> None:
+        """Count the intervals whose ring slots were written: one, or all up to ``n``.
+
+        Folds and the horizon check happen here, so a caller that writes the slots itself
+        (the stepper's compiled path) calls it with ``n`` at every multiple of ``W``.
+        """
+        old = self._n
+        self._n = old + 1 if n is None else int(n)
         if self._n % self._W == 0:
             # Intervals c-2W .. c-W-1 (c = n) leave the window: slots c mod 2W .. + W - 1.
             half = (self._n // self._W) % 2
             for g in self._groups:
                 g.fold_in(half)
-        if self._n == self._horizon:
+        if old < self._horizon <= self._n:
             warnings.warn(
                 f"FastMemory passed its horizon of {self._horizon:g} steps: the oldest memory "
                 "is no longer within tol (build it with a larger horizon)",
                 RuntimeWarning,
-                stacklevel=2,
+                stacklevel=3,
             )

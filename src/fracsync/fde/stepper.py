@@ -5,13 +5,15 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NoReturn
 
 import numpy as np
 from numpy.typing import NDArray
 
 from .._errors import SimulationDiverged
+from .._jit import resolve_use_jit
 from .._validation import as_finite_vector, check_order, check_positive_finite
+from . import _step_kernels as _sk
 from .delay import DelayBuffer, DelaySpec
 from .memory import ExactMemory, Memory
 
@@ -23,6 +25,7 @@ ClosedLoopRhs = Callable[[float, Array, Array, Any], Any]
 #: A state whose magnitude exceeds this is reported as diverged (before it overflows).
 BLOWUP = 1e150
 _BLOWUP2 = BLOWUP * BLOWUP
+_F64 = np.dtype(np.float64)
 
 
 @dataclass(frozen=True)
@@ -125,6 +128,11 @@ class FractionalStepper:
         Keep every k-th sample in :attr:`trajectory`; 0 keeps none (bounded memory).
     capacity
         Expected number of steps (storage grows beyond it).
+    use_jit
+        Run the bookkeeping of a step as compiled kernels (``None``: whenever numba is
+        installed, unless ``FRACSYNC_JIT=0``; see :mod:`fracsync._jit`). The trajectory is
+        the numpy path's bit for bit: the kernels only fuse element-wise work, the lag sums
+        stay with the memory.
 
     Examples
     --------
@@ -151,6 +159,7 @@ class FractionalStepper:
         corrector_iterations: int = 0,
         keep_every: int = 1,
         capacity: int = 1024,
+        use_jit: bool | None = None,
     ) -> None:
         if not callable(rhs):
             raise ValueError(f"rhs must be callable, got {rhs!r}")
@@ -198,6 +207,58 @@ class FractionalStepper:
         self._fm: Array | None = None  # integrand at t_n from the left (input u_{n-1})
         self._u_prev: Any = _NO_INPUT
         self._rec.add(0, 0.0, y0a)
+        self.use_jit = resolve_use_jit(use_jit)
+        if self.use_jit:
+            self._setup_compiled()
+
+    def _setup_compiled(self) -> None:
+        """Buffers of the compiled step (see :mod:`fracsync.fde._step_kernels`)."""
+        d, nd = self._d, self._delay.n_delays
+        grid = self._delay.grid_lags() if nd else None
+        cap = self._delay.capacity if grid is not None else 0
+        V = np.zeros((_sk.N_ROWS + 2 * nd + cap, d))
+        V[_sk.Y0], V[_sk.B1], V[_sk.L1], V[_sk.R1] = self._y0, self._B1, self._L1, self._R1
+        V[_sk.Y] = self._y0
+        I = np.zeros(_sk.I_LAGS + nd, dtype=np.int64)
+        I[_sk.I_ND] = nd
+        I[_sk.I_YD] = _sk.N_ROWS
+        if grid is not None:
+            lags, hist = grid
+            V[_sk.HIST] = hist
+            I[_sk.I_RING] = _sk.N_ROWS + 2 * nd
+            I[_sk.I_CAP] = cap
+            I[_sk.I_FUSED] = 1
+            I[_sk.I_LAGS :] = lags
+            V[_sk.N_ROWS : _sk.N_ROWS + nd] = self._yd
+            V[_sk.N_ROWS + 2 * nd] = self._y0  # sample 0 in ring slot 0
+            blk = _sk.N_ROWS
+            self._yd_blocks = (V[blk : blk + nd], V[blk + nd : blk + 2 * nd])
+            self._yd = self._yd_blocks[0]
+        self._fused_delay = grid is not None
+        self._push = self._has_delays and not self._fused_delay
+        single = None
+        if self.memory_kind == "fast":
+            single = self._memory.single_group()  # type: ignore[attr-defined]
+        if single is not None:
+            self._tables, self._slots = single
+            self._flat = self._slots.reshape(-1, d)
+            self._ring_len = len(self._tables)
+            I[_sk.I_SLOTS] = self._ring_len
+            self._H = V[_sk.HP : _sk.HC + 1]  # C-contiguous (2, d): np.dot's out
+            self._fold_every = self._memory.window  # type: ignore[attr-defined]
+            self._horizon_n = math.ceil(self._memory.horizon)  # type: ignore[attr-defined]
+            self._sync_at = self._fold_every
+        else:
+            self._tables = ()
+            self._slots = np.zeros((2, 1, d))  # not touched: I[I_SLOTS] = 0
+        self._single_fast = single is not None
+        self._V, self._I = V, I
+        rows = {k: V[getattr(_sk, k)] for k in ("Y", "FP", "PRED", "YNEW", "FM")}
+        self._v_y, self._v_fp, self._v_pred = rows["Y"], rows["FP"], rows["PRED"]
+        self._v_ynew, self._v_fm = rows["YNEW"], rows["FM"]
+        self._y = self._v_y
+        self._shape = (d,)
+        self._keep = self._rec.every
 
     # -- state -------------------------------------------------------------------------------
     @property
@@ -255,7 +316,10 @@ class FractionalStepper:
 
     # -- stepping ----------------------------------------------------------------------------
     def _eval(self, t: float, y: Array, yd: Array, u: Any) -> Array:
-        res = self._rhs(t, y, yd, u)
+        return self._checked(self._rhs(t, y, yd, u), t)
+
+    def _checked(self, res: Any, t: float) -> Array:
+        """The rhs value ``res`` as a float64 array of shape ``(d,)`` that the stepper owns."""
         try:
             f = np.asarray(res, dtype=np.float64)
         except (TypeError, ValueError):
@@ -300,6 +364,8 @@ class FractionalStepper:
             If the new state is not finite (or its Euclidean norm exceeds 1e150). The stepper
             stays at the last finite sample and ``exc.partial`` holds the trajectory.
         """
+        if self.use_jit:
+            return self._step_compiled(u)
         n, dt = self._n, self._dt
         t_next = (n + 1) * dt
         # Left end of the new interval: the integrand with the *new* input. If the input did not
@@ -318,19 +384,7 @@ class FractionalStepper:
         # One dot product each instead of isfinite/abs/max reductions: NaN fails the comparison,
         # +-inf and |y| > BLOWUP exceed it. (This check was a third of the per-step overhead.)
         if not (y_new @ y_new <= _BLOWUP2 and math.isfinite(fm.sum())):
-            finite = np.isfinite(y_new)
-            if not finite.all():
-                bad = np.flatnonzero(~finite).tolist()
-            elif y_new @ y_new > _BLOWUP2:
-                bad = [int(np.argmax(np.abs(y_new)))]
-            else:
-                bad = []  # the state is fine but rhs(t_{n+1}, y_{n+1}) is not
-            raise SimulationDiverged(
-                f"state became non-finite or exceeded {BLOWUP:g} in component(s) {bad or '(rhs)'}",
-                step=n + 1,
-                time=t_next,
-                partial=self.trajectory,
-            )
+            self._diverged(y_new, n + 1, t_next)
         self._memory.append(fp, fm)
         if self._has_delays:
             self._delay.push(y_new)
@@ -342,6 +396,102 @@ class FractionalStepper:
         if self._rec.every:
             self._rec.add(n + 1, t_next, y_new)
         return y_new.copy()
+
+    def _diverged(self, y_new: Array, step: int, t_next: float) -> NoReturn:
+        """Raise :class:`SimulationDiverged` for the rejected ``y_new`` (nothing was committed)."""
+        finite = np.isfinite(y_new)
+        if not finite.all():
+            bad = np.flatnonzero(~finite).tolist()
+        elif y_new @ y_new > _BLOWUP2:
+            bad = [int(np.argmax(np.abs(y_new)))]
+        else:
+            bad = []  # the state is fine but rhs(t_{n+1}, y_{n+1}) is not
+        raise SimulationDiverged(
+            f"state became non-finite or exceeded {BLOWUP:g} in component(s) {bad or '(rhs)'}",
+            step=step,
+            time=t_next,
+            partial=self.trajectory,
+        )
+
+    def _eval_lean(self, t: float, y: Array, yd: Array, u: Any) -> Array:
+        """:meth:`_eval` without the copy, for values a kernel reads at once and never keeps.
+
+        A float64 array of shape ``(d,)`` (what an rhs ending in ``np.array([...])`` returns)
+        is passed on as it is; anything else goes through
+        :meth:`_eval` (and is copied).
+        """
+        res = self._rhs(t, y, yd, u)
+        # (A strided or read-only array passes too: numba then compiles for it once.)
+        if type(res) is np.ndarray and res.dtype is _F64 and res.shape == self._shape:
+            return res
+        return self._checked(res, t)
+
+    def _step_compiled(self, u: Any) -> Array:
+        """:meth:`step` with the element-wise work in three kernel calls (same result).
+
+        Written for few attribute look-ups: at 4 states the Python around the kernels, not
+        the arithmetic, is what a step costs.
+        """
+        n = self._n
+        n1 = n + 1
+        t_next = n1 * self._dt
+        V, I, rhs, shape = self._V, self._I, self._rhs, self._shape
+        prev = self._u_prev
+        if self._fm is not None and (
+            (u is None and prev is None) if u is None or prev is None else self._same_input(u)
+        ):
+            fp = self._v_fm
+        else:
+            fp = self._eval_lean(n * self._dt, self._y, self._yd, u)
+        if self._fused_delay:
+            yd_next = self._yd_blocks[n1 & 1]  # filled by predict
+        elif self._has_delays:
+            yd_next = self._delay.lookup(n1)
+        else:
+            yd_next = self._yd
+        if self._single_fast:
+            # FastMemory.history's own product, into rows HP, HC of V.
+            np.dot(self._tables[n % self._ring_len], self._flat, out=self._H)
+            _sk.predict_rows(V, fp, I)
+        else:
+            pred, corr = self._memory.history(n)
+            _sk.predict(V, fp, pred, corr, I)
+        # The rhs values are read at once by the kernels and never kept: no copies (the
+        # checks are _eval_lean's, inlined).
+        f = rhs(t_next, self._v_pred, yd_next, u)
+        if not (type(f) is np.ndarray and f.dtype is _F64 and f.shape == shape):
+            f = self._checked(f, t_next)
+        _sk.correct(V, f)
+        y_new = self._v_ynew
+        for _ in range(self._iters):
+            _sk.correct(V, self._eval_lean(t_next, y_new, yd_next, u))
+        f = rhs(t_next, y_new, yd_next, u)
+        if not (type(f) is np.ndarray and f.dtype is _F64 and f.shape == shape):
+            f = self._checked(f, t_next)
+        if not _sk.finish(V, f, self._slots, I):
+            self._diverged(y_new.copy(), n1, t_next)
+        if self._single_fast:
+            # finish wrote the ring slot; the memory counts and folds at multiples of W.
+            if n1 == self._sync_at:
+                self._sync_memory(n1)
+        else:
+            self._memory.append(self._v_fp, self._v_fm)
+        if self._push:
+            self._delay.push(self._v_y)  # delays the kernels do not read
+        self._n = n1
+        self._yd = yd_next
+        self._fm = self._v_fm
+        self._u_prev = None if u is None else _snapshot(u)
+        if self._keep:
+            self._rec.add(n1, t_next, self._v_y)
+        return self._v_y.copy()
+
+    def _sync_memory(self, n1: int) -> None:
+        """Bring the fast memory's count to ``n1`` (it folds) and set the next sync point."""
+        self._memory.appended(n1)  # type: ignore[attr-defined]
+        self._sync_at = n1 + self._fold_every
+        if self._sync_at > self._horizon_n > n1:
+            self._sync_at = self._horizon_n  # its warning at the step it is due
 
 
 def _count(name: str, value: Any) -> int:
