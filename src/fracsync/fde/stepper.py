@@ -489,7 +489,8 @@ class FractionalStepper:
     def _sync_memory(self, n1: int) -> None:
         """Bring the fast memory's count to ``n1`` (it folds) and set the next sync point."""
         self._memory.appended(n1)  # type: ignore[attr-defined]
-        self._sync_at = n1 + self._fold_every
+        w = self._fold_every
+        self._sync_at = (n1 // w + 1) * w
         if self._sync_at > self._horizon_n > n1:
             self._sync_at = self._horizon_n  # its warning at the step it is due
 
