@@ -1,6 +1,6 @@
 """Cost per step of the exact and the fast (sum-of-exponentials) memory, against run length.
 
-Run: ``python benchmarks/bench_memory.py [--quick] [--exact-max N] [--no-pycaputo]``.
+Run: ``python benchmarks/bench_memory.py [--quick] [--exact-max N] [--no-pycaputo] [--numpy]``.
 
 The system is the paper's Example 1 pair (eqs. 46-47: master and slave Duffing-Holmes, 4 states,
 q = 0.98, tau = dt = 1e-3 on the delayed terms), closed by a state feedback inside ``rhs``
@@ -12,6 +12,10 @@ q = 0.98, tau = dt = 1e-3 on the delayed terms), closed by a state feedback insi
 2. at N = 2 * 10^4 the deviation of fast from exact (max over samples and states, relative to
    max |y|) and, on the 2-state master alone without delay (pycaputo's ``PECE`` has no
    delays), the time of pycaputo 0.10.3 against both memories.
+
+The stepper runs its compiled step when numba is installed (``fracsync._jit``; the same
+trajectory bit for bit). ``--numpy`` adds the numpy path (``FRACSYNC_JIT=0``, the step as it
+was before the kernels) to the table, measured in the same rotation.
 
 Times are CPU seconds of this process (``time.process_time``) with BLAS limited to one thread,
 which the other jobs on a shared machine disturb less than wall-clock time; the median of
@@ -62,13 +66,23 @@ def master_rhs(t: float, y: np.ndarray) -> np.ndarray:
 WALL: dict[tuple[str, int], list[float]] = {}  # wall-clock seconds of each run, for reference
 
 
-def run_pair(memory: str, n_steps: int, keep: int = 0) -> tuple[float, np.ndarray]:
+def use_numpy(on: bool) -> None:
+    """Select the numpy path (``FRACSYNC_JIT=0``) or the default (compiled with numba)."""
+    os.environ["FRACSYNC_JIT"] = "0" if on else "1"
+
+
+def run_pair(
+    memory: str, n_steps: int, keep: int = 0, numpy_path: bool = False
+) -> tuple[float, np.ndarray]:
+    use_numpy(numpy_path)
     w0, t0 = time.perf_counter(), time.process_time()
     sol = solve(
         pair_rhs, Q, Y0, t_final=n_steps * DT, dt=DT, delays=[DT], memory=memory, keep_every=keep
     )
     cpu = time.process_time() - t0
-    WALL.setdefault((memory, n_steps), []).append(time.perf_counter() - w0)
+    use_numpy(False)
+    if not numpy_path:
+        WALL.setdefault((memory, n_steps), []).append(time.perf_counter() - w0)
     return cpu, sol.y
 
 
@@ -76,36 +90,57 @@ def timed(fn: Callable[[], float], repeat: int) -> float:
     return statistics.median(fn() for _ in range(repeat))
 
 
-def table(ns: list[int], exact_max: int, repeat: int) -> None:
-    print(
+def table(ns: list[int], exact_max: int, repeat: int, numpy_too: bool = False) -> None:
+    head = (
         f"{'N':>9} {'exact us/step':>14} {'fast us/step':>13} {'exact/fast':>11} "
         f"{'fast run, s':>12} {'(wall, s)':>10}"
     )
+    if numpy_too:
+        head += f" | {'numpy: exact':>12} {'fast':>6} {'exact/fast':>10}"
+    print(head)
     fast_per_step = []
     for n in ns:
         reps = repeat if n <= 20000 else 1
-        t_exact = math.nan
-        # Alternate the two memories so that both see the same machine load.
-        samples_f, samples_e = [], []
+        # Alternate the memories (and paths) so that all see the same machine load.
+        samples: dict[tuple[str, bool], list[float]] = {}
+        paths = (False, True) if numpy_too else (False,)
         for _ in range(reps):
-            samples_f.append(run_pair("fast", n)[0])
-            if n <= exact_max:
-                samples_e.append(run_pair("exact", n)[0])
-        t_fast = statistics.median(samples_f) / n * 1e6
-        if samples_e:
-            t_exact = statistics.median(samples_e) / n * 1e6
+            for numpy_path in paths:
+                for memory in ("fast", "exact"):
+                    if memory == "exact" and n > exact_max:
+                        continue
+                    cpu = run_pair(memory, n, numpy_path=numpy_path)[0]
+                    samples.setdefault((memory, numpy_path), []).append(cpu)
+
+        def per_step(memory: str, numpy_path: bool, samples: dict = samples, n: int = n) -> float:
+            got = samples.get((memory, numpy_path))
+            return statistics.median(got) / n * 1e6 if got else math.nan
+
+        t_fast, t_exact = per_step("fast", False), per_step("exact", False)
         fast_per_step.append(t_fast)
-        ratio = t_exact / t_fast
         wall = statistics.median(WALL[("fast", n)])
-        print(
-            f"{n:>9} {t_exact:>14.1f} {t_fast:>13.1f} {ratio:>11.2f} "
-            f"{t_fast * n * 1e-6:>12.2f} {wall:>10.2f}",
-            flush=True,
+        line = (
+            f"{n:>9} {t_exact:>14.1f} {t_fast:>13.1f} {t_exact / t_fast:>11.2f} "
+            f"{t_fast * n * 1e-6:>12.2f} {wall:>10.2f}"
         )
+        if numpy_too:
+            np_fast, np_exact = per_step("fast", True), per_step("exact", True)
+            line += f" | {np_exact:>12.1f} {np_fast:>6.1f} {np_exact / np_fast:>10.2f}"
+        print(line, flush=True)
     print(
         f"fast per step, max/min over N = {ns[0]}..{ns[-1]}: "
         f"{max(fast_per_step) / min(fast_per_step):.2f}"
     )
+
+
+def agreement(n: int) -> None:
+    """The compiled step against the numpy path on the pair (both memories)."""
+    for memory in ("fast", "exact"):
+        y_c = run_pair(memory, n, keep=1)[1]
+        y_n = run_pair(memory, n, keep=1, numpy_path=True)[1]
+        same = "bit for bit" if np.array_equal(y_c, y_n) else "NOT bitwise"
+        dev = np.max(np.abs(y_c - y_n)) / np.max(np.abs(y_n))
+        print(f"N = {n}, {memory}: compiled vs numpy path {same} (max deviation {dev:.1e})")
 
 
 def deviation(n: int) -> None:
@@ -187,6 +222,9 @@ def main() -> None:
     parser.add_argument("--repeat", type=int, default=3, help="runs per N (median) up to 2e4")
     parser.add_argument("--no-pycaputo", action="store_true")
     parser.add_argument("--nodes-only", action="store_true", help="only the SOE node table")
+    parser.add_argument(
+        "--numpy", action="store_true", help="also time the numpy path (FRACSYNC_JIT=0)"
+    )
     args = parser.parse_args()
     ns = [1000, 2000, 5000, 10000, 20000, 50000, 100000]
     if not args.quick:
@@ -196,9 +234,13 @@ def main() -> None:
     nodes_table()
     if args.nodes_only:
         return
-    print(f"Example 1 pair, 4 states, delay 1 sample, q = {Q}, dt = {DT}; CPU time")
-    table(ns, args.exact_max, args.repeat)
+    from fracsync._jit import jit_available
+
+    path = "compiled step (numba)" if jit_available() else "numpy step (numba not installed)"
+    print(f"Example 1 pair, 4 states, delay 1 sample, q = {Q}, dt = {DT}; CPU time; {path}")
+    table(ns, args.exact_max, args.repeat, args.numpy)
     deviation(20000)
+    agreement(20000)
     if not args.no_pycaputo:
         versus_pycaputo(20000, args.repeat)
 

@@ -32,7 +32,7 @@ from numpy.typing import NDArray
 
 from .._jit import njit
 
-__all__ = ["correct", "finish", "predict", "predict_rows"]
+__all__ = ["correct", "finish", "predict", "predict_held", "predict_rows"]
 
 Array = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -70,6 +70,18 @@ def predict_rows(V: Array, fp: Array, I: IntArray) -> None:
     d = V.shape[1]
     for i in range(d):
         f = fp[i]
+        V[FP, i] = f
+        V[PRED, i] = (V[Y0, i] + V[HP, i]) + V[B1, i] * f
+        V[BASE, i] = (V[Y0, i] + V[HC, i]) + V[L1, i] * f
+    _delayed(V, I)
+
+
+@njit
+def predict_held(V: Array, I: IntArray) -> None:
+    """:func:`predict_rows` with ``fp`` the last step's ``fm`` (row ``FM``): the input is held."""
+    d = V.shape[1]
+    for i in range(d):
+        f = V[FM, i]
         V[FP, i] = f
         V[PRED, i] = (V[Y0, i] + V[HP, i]) + V[B1, i] * f
         V[BASE, i] = (V[Y0, i] + V[HC, i]) + V[L1, i] * f

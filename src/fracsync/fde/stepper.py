@@ -26,6 +26,9 @@ ClosedLoopRhs = Callable[[float, Array, Array, Any], Any]
 BLOWUP = 1e150
 _BLOWUP2 = BLOWUP * BLOWUP
 _F64 = np.dtype(np.float64)
+# The kernels as globals: one look-up fewer per call than _sk.<name>.
+_predict, _predict_rows, _predict_held = _sk.predict, _sk.predict_rows, _sk.predict_held
+_correct, _finish = _sk.correct, _sk.finish
 
 
 @dataclass(frozen=True)
@@ -259,6 +262,8 @@ class FractionalStepper:
         self._y = self._v_y
         self._shape = (d,)
         self._keep = self._rec.every
+        # What every compiled step reads, in one attribute.
+        self._consts = (V, I, self._rhs, self._shape, self._v_pred, self._v_ynew, self._v_fm)
 
     # -- state -------------------------------------------------------------------------------
     @property
@@ -435,14 +440,12 @@ class FractionalStepper:
         n = self._n
         n1 = n + 1
         t_next = n1 * self._dt
-        V, I, rhs, shape = self._V, self._I, self._rhs, self._shape
+        V, I, rhs, shape, v_pred, y_new, v_fm = self._consts
         prev = self._u_prev
-        if self._fm is not None and (
+        held = self._fm is not None and (
             (u is None and prev is None) if u is None or prev is None else self._same_input(u)
-        ):
-            fp = self._v_fm
-        else:
-            fp = self._eval_lean(n * self._dt, self._y, self._yd, u)
+        )
+        fp = v_fm if held else self._eval_lean(n * self._dt, self._y, self._yd, u)
         if self._fused_delay:
             yd_next = self._yd_blocks[n1 & 1]  # filled by predict
         elif self._has_delays:
@@ -450,25 +453,29 @@ class FractionalStepper:
         else:
             yd_next = self._yd
         if self._single_fast:
-            # FastMemory.history's own product, into rows HP, HC of V.
-            np.dot(self._tables[n % self._ring_len], self._flat, out=self._H)
-            _sk.predict_rows(V, fp, I)
+            # FastMemory.history's own product (ndarray.dot is np.dot without its dispatch),
+            # into rows HP, HC of V.
+            self._tables[n % self._ring_len].dot(self._flat, out=self._H)
+            if held:
+                _predict_held(V, I)
+            else:
+                _predict_rows(V, fp, I)
         else:
             pred, corr = self._memory.history(n)
-            _sk.predict(V, fp, pred, corr, I)
+            _predict(V, fp, pred, corr, I)
         # The rhs values are read at once by the kernels and never kept: no copies (the
         # checks are _eval_lean's, inlined).
-        f = rhs(t_next, self._v_pred, yd_next, u)
+        f = rhs(t_next, v_pred, yd_next, u)
         if not (type(f) is np.ndarray and f.dtype is _F64 and f.shape == shape):
             f = self._checked(f, t_next)
-        _sk.correct(V, f)
-        y_new = self._v_ynew
-        for _ in range(self._iters):
-            _sk.correct(V, self._eval_lean(t_next, y_new, yd_next, u))
+        _correct(V, f)
+        if self._iters:
+            for _ in range(self._iters):
+                _correct(V, self._eval_lean(t_next, y_new, yd_next, u))
         f = rhs(t_next, y_new, yd_next, u)
         if not (type(f) is np.ndarray and f.dtype is _F64 and f.shape == shape):
             f = self._checked(f, t_next)
-        if not _sk.finish(V, f, self._slots, I):
+        if not _finish(V, f, self._slots, I):
             self._diverged(y_new.copy(), n1, t_next)
         if self._single_fast:
             # finish wrote the ring slot; the memory counts and folds at multiples of W.
@@ -480,11 +487,11 @@ class FractionalStepper:
             self._delay.push(self._v_y)  # delays the kernels do not read
         self._n = n1
         self._yd = yd_next
-        self._fm = self._v_fm
+        self._fm = v_fm
         self._u_prev = None if u is None else _snapshot(u)
         if self._keep:
-            self._rec.add(n1, t_next, self._v_y)
-        return self._v_y.copy()
+            self._rec.add(n1, t_next, self._y)
+        return self._y.copy()
 
     def _sync_memory(self, n1: int) -> None:
         """Bring the fast memory's count to ``n1`` (it folds) and set the next sync point."""
