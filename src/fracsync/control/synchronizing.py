@@ -658,3 +658,75 @@ def channel_bank(master: Any, slave: Any, config: ControllerConfig) -> ChannelBa
         check_compatible(master, slave, cfg)
         ctrls.append(SynchronizingController(cfg))
     return ChannelBank(ctrls)
+
+
+class IdealEstimator:
+    r"""The law (6) with the slave's exact unknown ``f`` in place of ``f_hat``: a reference.
+
+    Not a controller one can build (it reads the plant's model), but the floor the
+    estimator is measured against: ``u = -f(t, x, x(t - tau)) - K^T e + D^q y_n + u_c + u_p``
+    with ``f`` from ``plant.unknown`` evaluated on the measured states (and their delayed
+    values, kept in a :class:`~fracsync.fde.delay.DelayBuffer` with the plant's delays and
+    constant history ``plant.x0``). Every other part is the :class:`SynchronizingController`
+    of ``config`` (``use_fhat`` is switched off). For Example 1 it shows that the 10 s MSEs
+    sit at the transient of the linear error dynamics: the ideal estimator's MSE(e2) is
+    *higher* than the learned ones (DESIGN.md, calibration facts; docs/method.md).
+
+    Parameters
+    ----------
+    config
+        The law's configuration (chain form: ``channel`` unset).
+    plant
+        A chain-form slave with one input providing ``unknown(t, x, x_delayed)``,
+        ``delays`` and ``x0`` (e.g. :class:`fracsync.systems.DuffingSlave`).
+
+    Notes
+    -----
+    Calls must come once per sample, in order, as :func:`fracsync.sim.simulate` makes them
+    (the delayed states are the measured samples ``round(tau / dt)`` back, interpolated for
+    off-grid delays).
+    """
+
+    def __init__(self, config: ControllerConfig, plant: Any) -> None:
+        from ..fde.delay import DelayBuffer
+
+        if config.channel is not None:
+            raise ValueError("IdealEstimator supports chain-form plants only (channel unset)")
+        for attr in ("unknown", "delays", "x0"):
+            if not hasattr(plant, attr):
+                raise ValueError(f"plant must provide {attr!r} for the ideal estimator")
+        if int(getattr(plant, "n_inputs", 1)) != 1:
+            raise ValueError("IdealEstimator needs a plant with one input (chain form)")
+        self.config = config.replace(use_fhat=False)
+        self.inner = SynchronizingController(self.config)
+        self._plant = plant
+        self._x0 = np.asarray(plant.x0, dtype=np.float64).reshape(-1)
+        self._delays = list(plant.delays)
+        self._buffer_type = DelayBuffer
+        self.reset()
+
+    def reset(self) -> None:
+        """Back to the initial state (the law and the buffer of delayed states)."""
+        self.inner.reset()
+        self._buf = self._buffer_type(self._delays, self.config.dt, self._x0.copy())
+        self._n = 0
+
+    @property
+    def timings(self) -> dict[str, float]:
+        return self.inner.timings
+
+    def step(self, t: float, x: Any, y: Any, dqy: Any) -> ControlOutput:
+        """The input ``u(t)`` with ``f`` cancelled exactly; ``u_fhat`` is ``-f``."""
+        xa = np.asarray(x, dtype=np.float64).reshape(-1)
+        # sample n's delayed states come from samples <= n - 1 (sample 0 is x0)
+        xd = self._buf.lookup(self._n)
+        if self._n:
+            self._buf.push(xa)
+        f = float(np.asarray(self._plant.unknown(t, xa, xd), dtype=np.float64).reshape(-1)[0])
+        self._n += 1
+        out = self.inner.step(t, xa, y, dqy, f_known=f)
+        return out._replace(u_fhat=-f)
+
+    def __call__(self, t: float, x: Any, y: Any, dqy: Any) -> tuple[float, dict[str, float]]:
+        out = self.step(t, x, y, dqy)
+        return out.u, {"u_fhat": out.u_fhat, "u_fb": out.u_fb, "u_c": out.u_c, "u_p": out.u_p}

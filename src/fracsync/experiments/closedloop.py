@@ -298,10 +298,11 @@ def build_controller(
     ``section["kind"]`` is ``"synchronizing"`` (eq. 6 on a chain-of-integrators plant),
     ``"channels"`` (one eq.-6 controller per state, Example 2), ``"channel"`` (one eq.-6
     controller on state ``channel`` of a plant whose other states are measured inputs of
-    ``f_hat``, Example 3), or a baseline (``"sliding_mode"``, ``"hps"``, ``"pid"``) whose
-    parameters are ``baseline["params"]``.
+    ``f_hat``, Example 3), ``"ideal_estimator"`` (eq. 6 with the plant's exact ``f``, a
+    reference: :class:`~fracsync.control.IdealEstimator`), or a baseline (``"sliding_mode"``,
+    ``"hps"``, ``"pid"``) whose parameters are ``baseline["params"]``.
     """
-    from ..control import ControllerConfig, SynchronizingController, channel_bank
+    from ..control import ControllerConfig, IdealEstimator, SynchronizingController, channel_bank
     from ..control.synchronizing import check_compatible
 
     fields = dict(section)
@@ -328,6 +329,10 @@ def build_controller(
             if master is not None:
                 check_compatible(master, plant, cfg)
             return SynchronizingController(cfg)
+        if kind == "ideal_estimator":
+            if master is not None:
+                check_compatible(master, plant, cfg)
+            return IdealEstimator(cfg, plant)
         if kind == "channels":
             ref = master if master is not None else plant
             return channel_bank(ref, plant, cfg)
@@ -336,7 +341,8 @@ def build_controller(
     except (ValueError, TypeError) as exc:
         raise ConfigError(str(exc), source=source, key="controller") from None
     raise ConfigError(
-        f"expected 'synchronizing', 'channels', 'channel' or one of {sorted(_BASELINES)}, "
+        "expected 'synchronizing', 'ideal_estimator', 'channels', 'channel' or one of "
+        f"{sorted(_BASELINES)}, "
         f"got {kind!r}",
         source=source,
         key="controller.kind",

@@ -77,6 +77,11 @@ EXAMPLE1_VARIANTS: tuple[Variant, ...] = (
     Variant("no_uc", "without the compensator u_c", {"controller": {"use_uc": False}}),
     Variant("fhat_zero", "without the estimator (f_hat = 0)", {"controller": {"use_fhat": False}}),
     Variant(
+        "ideal_f",
+        "the plant's exact f in place of f_hat (ideal estimator, a reference)",
+        {"controller": {"kind": "ideal_estimator"}},
+    ),
+    Variant(
         "smooth_uc",
         "smooth compensator -11 tanh(s / 0.01) instead of the sign",
         {"controller": {"compensator": "tanh", "uc_width": 0.01}},

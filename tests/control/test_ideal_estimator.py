@@ -1,0 +1,65 @@
+"""The ideal-estimator reference: eq. (6) with the slave's exact f (issue 5's yardstick)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from fracsync.control import ControllerConfig, IdealEstimator
+from fracsync.experiments.closedloop import (
+    ConfigError,
+    build_controller,
+    build_system,
+    example_config,
+    run_closed_loop,
+)
+from fracsync.experiments.registry import merge_config
+from fracsync.sim import simulate
+from fracsync.systems import DuffingMaster, DuffingSlave
+
+
+def _pair() -> tuple[DuffingMaster, DuffingSlave]:
+    return (
+        DuffingMaster(tau=1e-3, order=0.98, x0=(0.0, 0.0)),
+        DuffingSlave(tau=1e-3, order=0.98, x0=(1.0, -1.0)),
+    )
+
+
+def test_it_cancels_the_exact_f_of_the_measured_states() -> None:
+    master, slave = _pair()
+    cfg = ControllerConfig(H=((1000.0, 0.0), (0.0, 1.0)), use_up=False)
+    res = simulate(slave, IdealEstimator(cfg, slave), master=master, t_final=0.2, dt=1e-3)
+    x = res.x
+    # f(t_n, x_n, x_{n-1}) with the constant history x0 before t = 0, recomputed here
+    prev = np.vstack([x[:1], x[:-1]])
+    f = np.array([slave.f(t, xn, xd[None, :]) for t, xn, xd in zip(res.t, x, prev, strict=True)])
+    np.testing.assert_allclose(res.parts["u_fhat"][: len(f)], -f, rtol=1e-14, atol=1e-12)
+    assert np.max(np.abs(f)) > 1.0  # it does cancel something
+
+
+def test_with_f_cancelled_the_error_after_the_transient_is_far_below_the_learned_loops() -> None:
+    over = {"run": {"t_final": 1.0, "settle_time": 0.5}}
+    base = merge_config(example_config("example1"), over)
+    ideal = run_closed_loop(merge_config(base, {"controller": {"kind": "ideal_estimator"}}))
+    learned = run_closed_loop(base)
+    m_ideal, m_learned = ideal.metrics(settle_time=0.5), learned.metrics(settle_time=0.5)
+    assert m_ideal["max_e1"] * 5.0 < m_learned["max_e1"]
+
+
+def test_config_kind_builds_it_and_unknown_kinds_name_it() -> None:
+    cfg = example_config("example1")
+    master = build_system(cfg["master"], key="master")
+    plant = build_system(cfg["plant"], key="plant")
+    section = dict(cfg["controller"], kind="ideal_estimator")
+    ctrl = build_controller(section, master, plant)
+    assert isinstance(ctrl, IdealEstimator) and ctrl.config.use_fhat is False
+    with pytest.raises(ConfigError, match="ideal_estimator"):
+        build_controller(dict(cfg["controller"], kind="oracle"), master, plant)
+
+
+def test_bad_plants_and_configs_are_refused() -> None:
+    _, slave = _pair()
+    with pytest.raises(ValueError, match="chain-form"):
+        IdealEstimator(ControllerConfig(K=(300.0,), channel=0, state_dim=3), slave)
+    with pytest.raises(ValueError, match="unknown"):
+        IdealEstimator(ControllerConfig(), object())
