@@ -86,8 +86,15 @@ def _type2_vs_type1(m: Mapping[str, Mapping[str, float]]) -> str:
     )
     if lost:
         text += "; the type-1 networks are better on " + ", ".join(lost)
+    ideal = m.get("ideal_f")
+    if ideal is not None and "mse_e2" in ideal:
+        text += (
+            f". With the exact f (`ideal_f`) MSE(e2) is {ideal['mse_e2']:.4g} and max |e1| "
+            f"after the settling time {ideal.get('max_e1', float('nan')):.3g}: a lower "
+            "whole-run MSE(e2) does not mean a better estimate"
+        )
     return (
-        text + ". The 10 s MSEs are dominated by the first 0.1 s, the transient of the linear "
+        text + ". The whole-run MSEs are dominated by the first 0.1 s, the transient of the linear "
         "error dynamics (DESIGN.md, calibration facts); `max_e1` and `steady_rms` measure "
         "the estimator after it. With theta(0) = 0 and MFs symmetric about u_p = 0, the "
         "type-1 psi cannot learn u_p's effect (its step response is exactly zero, "
