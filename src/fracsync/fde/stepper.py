@@ -26,6 +26,7 @@ ClosedLoopRhs = Callable[[float, Array, Array, Any], Any]
 BLOWUP = 1e150
 _BLOWUP2 = BLOWUP * BLOWUP
 _F64 = np.dtype(np.float64)
+_NDARRAY = np.ndarray
 # The kernels as globals: one look-up fewer per call than _sk.<name>.
 _predict, _predict_rows, _predict_held = _sk.predict, _sk.predict_rows, _sk.predict_held
 _correct, _finish = _sk.correct, _sk.finish
@@ -427,7 +428,7 @@ class FractionalStepper:
         """
         res = self._rhs(t, y, yd, u)
         # (A strided or read-only array passes too: numba then compiles for it once.)
-        if type(res) is np.ndarray and res.dtype is _F64 and res.shape == self._shape:
+        if type(res) is _NDARRAY and res.dtype is _F64 and res.shape == self._shape:
             return res
         return self._checked(res, t)
 
@@ -455,7 +456,7 @@ class FractionalStepper:
         if self._single_fast:
             # FastMemory.history's own product (ndarray.dot is np.dot without its dispatch),
             # into rows HP, HC of V.
-            self._tables[n % self._ring_len].dot(self._flat, out=self._H)
+            self._tables[n % self._ring_len].dot(self._flat, self._H)  # out: positional is faster
             if held:
                 _predict_held(V, I)
             else:
@@ -466,14 +467,14 @@ class FractionalStepper:
         # The rhs values are read at once by the kernels and never kept: no copies (the
         # checks are _eval_lean's, inlined).
         f = rhs(t_next, v_pred, yd_next, u)
-        if not (type(f) is np.ndarray and f.dtype is _F64 and f.shape == shape):
+        if not (type(f) is _NDARRAY and f.dtype is _F64 and f.shape == shape):
             f = self._checked(f, t_next)
         _correct(V, f)
         if self._iters:
             for _ in range(self._iters):
                 _correct(V, self._eval_lean(t_next, y_new, yd_next, u))
         f = rhs(t_next, y_new, yd_next, u)
-        if not (type(f) is np.ndarray and f.dtype is _F64 and f.shape == shape):
+        if not (type(f) is _NDARRAY and f.dtype is _F64 and f.shape == shape):
             f = self._checked(f, t_next)
         if not _finish(V, f, self._slots, I):
             self._diverged(y_new.copy(), n1, t_next)
