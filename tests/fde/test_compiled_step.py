@@ -263,3 +263,28 @@ def test_fast_memory_appended_up_to_n_equals_append() -> None:
             caught.append(len(rec))
     assert caught[48] == 0 and caught[49] == 2  # both warn when interval 50 is counted
     assert FastMemory(np.array([q, 0.5]), dt).single_group() is None
+
+
+def test_fast_memory_move_state_keeps_working_in_the_new_buffer() -> None:
+    rng = np.random.default_rng(9)
+    a = FastMemory(np.array([0.7, 0.7, 0.7]), 1e-2, window=4)
+    b = FastMemory(np.array([0.7, 0.7, 0.7]), 1e-2, window=4)
+    for _ in range(10):
+        f = rng.normal(size=3)
+        a.append(f, -f)
+        b.append(f, -f)
+    _, state = b.single_group()
+    work = np.full((5 + state.shape[0] * state.shape[1], 3), np.nan)
+    dst = work[5:].reshape(state.shape)
+    b.move_state(dst)
+    assert b.single_group()[1] is dst
+    for n in range(10, 40):  # folds happen in the new buffer
+        assert np.array_equal(a.history(n)[1], b.history(n)[1])
+        f = rng.normal(size=3)
+        a.append(f, 2 * f)
+        b.append(f, 2 * f)
+    assert np.all(np.isnan(work[:5]))  # nothing outside dst was written
+    with pytest.raises(ValueError, match="move_state"):
+        FastMemory(np.array([0.7, 0.5]), 1e-2).move_state(np.zeros((2, 3, 2)))
+    with pytest.raises(ValueError, match="move_state"):
+        b.move_state(np.zeros((2, 3, 3)))

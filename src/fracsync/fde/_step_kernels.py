@@ -5,9 +5,10 @@ paper's examples) around two calls of the user's rhs. With numpy each of them is
 call of about a microsecond, which made the bookkeeping cost several times the memory's own
 work. Here the work between two rhs calls is one kernel call:
 
-* :func:`predict` -- ``fp`` stored, the predictor ``(y0 + pred) + B1 fp`` and the corrector's
-  base ``(y0 + corr) + L1 fp``, and (on-grid delays with a constant history) the delayed
-  states of the new sample read from the ring;
+* :func:`predict` (and :func:`predict_rows`, :func:`predict_held`) -- ``fp`` stored, the
+  predictor ``(y0 + pred) + B1 fp`` and the corrector's base ``(y0 + corr) + L1 fp``, and
+  (on-grid delays with a constant history) the delayed states of the new sample read from
+  the ring;
 * :func:`correct` -- ``y_{n+1} = base + R1 f``;
 * :func:`finish` -- the divergence check and, if it passes, the commit: ``fm`` and
   ``y_{n+1}`` stored, the fast memory's ring slot written, the sample pushed into the delay
@@ -18,9 +19,11 @@ The kernels do the numpy path's element-wise operations in its order (no FMA con
 the compiled path gives the numpy path's trajectory **bit for bit**. The divergence check
 sums left to right where numpy's dot product is BLAS's; it only decides whether to raise.
 
-Everything a step touches with ``d`` columns lives in one C-contiguous array ``V`` (rows
-named below) and every integer in ``I``, because numba's dispatch costs about 0.15 us per
-argument.
+**Layout.** numba's dispatch costs about 0.15 us per argument, as much as a kernel's work,
+so everything a step touches lives in one C-contiguous ``(rows, d)`` array ``V``: the named
+rows below, then a few rows of integers stored as floats (exact below 2^53; read with
+:func:`_meta`), the two alternating blocks of delayed states, the delay ring and the fast
+memory's state ``(2, J, d)`` (:meth:`~fracsync.fde.fastmemory.FastMemory.move_state`).
 """
 
 from __future__ import annotations
@@ -32,28 +35,61 @@ from numpy.typing import NDArray
 
 from .._jit import njit
 
-__all__ = ["correct", "finish", "predict", "predict_held", "predict_rows"]
+__all__ = [
+    "correct",
+    "finish",
+    "get_meta",
+    "layout",
+    "predict",
+    "predict_held",
+    "predict_rows",
+    "set_meta",
+]
 
 Array = NDArray[np.float64]
-IntArray = NDArray[np.int64]
 
-# Rows of V (HP, HC: the fast memory's lag sums, adjacent so that one product fills both).
+# Named rows of V (HP, HC: the fast memory's lag sums, adjacent so that one product fills both).
 Y0, B1, L1, R1, Y, FP, PRED, BASE, YNEW, FM, HIST, HP, HC = range(13)
-N_ROWS = 13  # then two blocks of n_delays rows (delayed states, alternating), then the ring
-# Entries of I.
-I_N, I_ND, I_YD, I_RING, I_CAP, I_FUSED, I_SLOTS = range(7)
-I_LAGS = 7  # then one lag (in samples) per delay
+META = 13  # first row of the integers
+# The integers, in row-major order from row META.
+M_N, M_ND, M_YD, M_RING, M_CAP, M_FUSED, M_SLOTS, M_MEM, M_J = range(9)
+M_LAGS = 9  # then one lag (in samples) per delay
 
 #: The square of the stepper's BLOWUP (1e150).
 _BLOWUP2 = 1e300
 
 
+def layout(d: int, n_delays: int, ring: int, mem_rows: int) -> tuple[int, int, int, int]:
+    """Row offsets ``(yd, ring, mem, total)`` of ``V`` for ``d`` states.
+
+    ``ring`` rows of delay ring (0 if the kernels do not read the delays) and ``mem_rows``
+    rows of fast-memory state (``2 J``, or 0).
+    """
+    meta_rows = -(-(M_LAGS + n_delays) // d)
+    yd = META + meta_rows
+    ring_at = yd + 2 * n_delays
+    mem = ring_at + ring
+    return yd, ring_at, mem, mem + mem_rows
+
+
 @njit
-def predict(V: Array, fp: Array, pred: Array, corr: Array, I: IntArray) -> None:
+def _meta(V: Array, k: int) -> int:
+    d = V.shape[1]
+    return int(V[META + k // d, k % d])
+
+
+@njit
+def _set_meta(V: Array, k: int, value: int) -> None:
+    d = V.shape[1]
+    V[META + k // d, k % d] = value
+
+
+@njit
+def predict(V: Array, fp: Array, pred: Array, corr: Array) -> None:
     """Store ``fp``, compute the predictor and the corrector's base; read the delayed states.
 
-    The delayed states of sample ``n + 1`` go to block ``(n + 1) mod 2`` (only if
-    ``I[I_FUSED]``: every delay a whole number of samples, constant history).
+    The delayed states of sample ``n + 1`` go to block ``(n + 1) mod 2`` (only if every
+    delay is a whole number of samples and the history is constant).
     """
     d = V.shape[1]
     for i in range(d):
@@ -61,23 +97,23 @@ def predict(V: Array, fp: Array, pred: Array, corr: Array, I: IntArray) -> None:
         V[FP, i] = f
         V[PRED, i] = (V[Y0, i] + pred[i]) + V[B1, i] * f
         V[BASE, i] = (V[Y0, i] + corr[i]) + V[L1, i] * f
-    _delayed(V, I)
+    _delayed(V)
 
 
 @njit
-def predict_rows(V: Array, fp: Array, I: IntArray) -> None:
-    """:func:`predict` with the lag sums in rows ``HP`` and ``HC`` of ``V`` (fewer arguments)."""
+def predict_rows(V: Array, fp: Array) -> None:
+    """:func:`predict` with the lag sums in rows ``HP`` and ``HC`` of ``V``."""
     d = V.shape[1]
     for i in range(d):
         f = fp[i]
         V[FP, i] = f
         V[PRED, i] = (V[Y0, i] + V[HP, i]) + V[B1, i] * f
         V[BASE, i] = (V[Y0, i] + V[HC, i]) + V[L1, i] * f
-    _delayed(V, I)
+    _delayed(V)
 
 
 @njit
-def predict_held(V: Array, I: IntArray) -> None:
+def predict_held(V: Array) -> None:
     """:func:`predict_rows` with ``fp`` the last step's ``fm`` (row ``FM``): the input is held."""
     d = V.shape[1]
     for i in range(d):
@@ -85,19 +121,19 @@ def predict_held(V: Array, I: IntArray) -> None:
         V[FP, i] = f
         V[PRED, i] = (V[Y0, i] + V[HP, i]) + V[B1, i] * f
         V[BASE, i] = (V[Y0, i] + V[HC, i]) + V[L1, i] * f
-    _delayed(V, I)
+    _delayed(V)
 
 
 @njit
-def _delayed(V: Array, I: IntArray) -> None:
+def _delayed(V: Array) -> None:
     d = V.shape[1]
-    if I[I_FUSED]:
-        n1 = I[I_N] + 1
-        nd = I[I_ND]
-        out = I[I_YD] + (n1 & 1) * nd
-        ring, cap = I[I_RING], I[I_CAP]
+    if _meta(V, M_FUSED):
+        n1 = _meta(V, M_N) + 1
+        nd = _meta(V, M_ND)
+        out = _meta(V, M_YD) + (n1 & 1) * nd
+        ring, cap = _meta(V, M_RING), _meta(V, M_CAP)
         for k in range(nd):
-            idx = n1 - I[I_LAGS + k]
+            idx = n1 - _meta(V, M_LAGS + k)
             src = ring + idx % cap if idx >= 0 else HIST
             for i in range(d):
                 V[out + k, i] = V[src, i]
@@ -112,12 +148,12 @@ def correct(V: Array, f: Array) -> None:
 
 
 @njit
-def finish(V: Array, fm: Array, slots: Array, I: IntArray) -> bool:
+def finish(V: Array, fm: Array) -> bool:
     """Check ``y_{n+1}`` and ``fm``; if both are fine, commit the step and return ``True``.
 
     ``False`` (nothing changed) if ``|y_{n+1}|^2 > 1e300``, ``y_{n+1}`` has a NaN, or ``fm``
-    is not finite. ``slots`` is the fast memory's state ``(2, J, d)`` when ``I[I_SLOTS]``
-    (its ring length ``2W``) is positive, and is not touched otherwise.
+    is not finite. The fast memory's ring slot is written if its ring length (``M_SLOTS``)
+    is positive.
     """
     d = V.shape[1]
     ss = 0.0
@@ -131,16 +167,29 @@ def finish(V: Array, fm: Array, slots: Array, I: IntArray) -> bool:
     for i in range(d):
         V[FM, i] = fm[i]
         V[Y, i] = V[YNEW, i]
-    n = I[I_N]
-    m = I[I_SLOTS]
+    n = _meta(V, M_N)
+    m = _meta(V, M_SLOTS)
     if m > 0:
-        s = n % m
+        row = _meta(V, M_MEM) + n % m  # state[0, s] = fp, state[1, s] = fm
+        row_fm = row + _meta(V, M_J)
         for i in range(d):
-            slots[0, s, i] = V[FP, i]
-            slots[1, s, i] = V[FM, i]
-    if I[I_FUSED]:
-        dst = I[I_RING] + (n + 1) % I[I_CAP]
+            V[row, i] = V[FP, i]
+            V[row_fm, i] = V[FM, i]
+    if _meta(V, M_FUSED):
+        dst = _meta(V, M_RING) + (n + 1) % _meta(V, M_CAP)
         for i in range(d):
             V[dst, i] = V[Y, i]
-    I[I_N] = n + 1
+    _set_meta(V, M_N, n + 1)
     return True
+
+
+def set_meta(V: Array, k: int, value: int) -> None:
+    """Write integer ``k`` of ``V`` (from Python, at set-up)."""
+    d = V.shape[1]
+    V[META + k // d, k % d] = value
+
+
+def get_meta(V: Array, k: int) -> int:
+    """Read integer ``k`` of ``V`` (from Python)."""
+    d = V.shape[1]
+    return int(V[META + k // d, k % d])

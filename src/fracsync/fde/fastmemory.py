@@ -387,14 +387,19 @@ class _Group:
         self.cols = cols
         self.size = int(cols.shape[0])
         self.decay = np.ascontiguousarray(np.broadcast_to(decay[:, None], (k, self.size)))
-        self.state = np.zeros((2, j_len, self.size))
-        self.flat = self.state.reshape(2 * j_len, self.size)
         self.out = [np.zeros((2, self.size)) for _ in range(2)]
-        self.slot_fp = [self.state[0, s] for s in range(ring)]
-        self.slot_fm = [self.state[1, s] for s in range(ring)]
-        self.modes = [self.state[c, ring:] for c in range(2)]
         self.tmp = np.zeros((k, self.size))
-        self.entries = [[self.state[c, a : a + w_len] for c in range(2)] for a in (0, w_len)]
+        self.bind(np.zeros((2, j_len, self.size)))
+
+    def bind(self, state: Array) -> None:
+        """Keep the state in ``state`` (C-contiguous ``(2, J, size)``) and make the views."""
+        ring, w_len = len(self.tables), len(self.tables) // 2
+        self.state = state
+        self.flat = state.reshape(state.shape[0] * state.shape[1], self.size)
+        self.slot_fp = [state[0, s] for s in range(ring)]
+        self.slot_fm = [state[1, s] for s in range(ring)]
+        self.modes = [state[c, ring:] for c in range(2)]
+        self.entries = [[state[c, a : a + w_len] for c in range(2)] for a in (0, w_len)]
 
     def fold_in(self, half: int) -> None:
         """Decay the modes by ``W`` steps and add the ``W`` ring entries of ``half``."""
@@ -556,6 +561,18 @@ class FastMemory:
             return None
         g = self._groups[0]
         return g.tables, g.state
+
+    def move_state(self, dst: Array) -> None:
+        """Keep the one group's state in ``dst`` from now on (its current values copied).
+
+        ``dst`` must be a C-contiguous array of the state's shape ``(2, J, d)``, e.g. rows of
+        the stepper's work array. Only for a single group (all orders equal).
+        """
+        g = self._groups[0]
+        if not (self._single and dst.shape == g.state.shape and dst.flags.c_contiguous):
+            raise ValueError(f"move_state needs one group and a C array of {g.state.shape}")
+        dst[...] = g.state
+        g.bind(dst)
 
     def append(self, fp: Array, fm_next: Array) -> None:
         """Record interval ``n``: its left value ``fp[n]`` and right value ``fm[n+1]``."""

@@ -216,55 +216,57 @@ class FractionalStepper:
             self._setup_compiled()
 
     def _setup_compiled(self) -> None:
-        """Buffers of the compiled step (see :mod:`fracsync.fde._step_kernels`)."""
+        """The work array of the compiled step (see :mod:`fracsync.fde._step_kernels`)."""
         d, nd = self._d, self._delay.n_delays
         grid = self._delay.grid_lags() if nd else None
         cap = self._delay.capacity if grid is not None else 0
-        V = np.zeros((_sk.N_ROWS + 2 * nd + cap, d))
-        V[_sk.Y0], V[_sk.B1], V[_sk.L1], V[_sk.R1] = self._y0, self._B1, self._L1, self._R1
-        V[_sk.Y] = self._y0
-        I = np.zeros(_sk.I_LAGS + nd, dtype=np.int64)
-        I[_sk.I_ND] = nd
-        I[_sk.I_YD] = _sk.N_ROWS
-        if grid is not None:
-            lags, hist = grid
-            V[_sk.HIST] = hist
-            I[_sk.I_RING] = _sk.N_ROWS + 2 * nd
-            I[_sk.I_CAP] = cap
-            I[_sk.I_FUSED] = 1
-            I[_sk.I_LAGS :] = lags
-            V[_sk.N_ROWS : _sk.N_ROWS + nd] = self._yd
-            V[_sk.N_ROWS + 2 * nd] = self._y0  # sample 0 in ring slot 0
-            blk = _sk.N_ROWS
-            self._yd_blocks = (V[blk : blk + nd], V[blk + nd : blk + 2 * nd])
-            self._yd = self._yd_blocks[0]
-        self._fused_delay = grid is not None
-        self._push = self._has_delays and not self._fused_delay
         single = None
         if self.memory_kind == "fast":
             single = self._memory.single_group()  # type: ignore[attr-defined]
+        mem_shape = single[1].shape if single is not None else (2, 0, d)
+        yd_at, ring_at, mem_at, rows = _sk.layout(d, nd, cap, mem_shape[0] * mem_shape[1])
+        V = np.zeros((rows, d))
+        V[_sk.Y0], V[_sk.B1], V[_sk.L1], V[_sk.R1] = self._y0, self._B1, self._L1, self._R1
+        V[_sk.Y] = self._y0
+        for k, value in ((_sk.M_ND, nd), (_sk.M_YD, yd_at), (_sk.M_RING, ring_at)):
+            _sk.set_meta(V, k, value)
+        if grid is not None:
+            lags, hist = grid
+            V[_sk.HIST] = hist
+            _sk.set_meta(V, _sk.M_CAP, cap)
+            _sk.set_meta(V, _sk.M_FUSED, 1)
+            for k, lag in enumerate(lags):
+                _sk.set_meta(V, _sk.M_LAGS + k, lag)
+            V[yd_at : yd_at + nd] = self._yd
+            V[ring_at] = self._y0  # sample 0 in ring slot 0
+            self._yd_blocks = (V[yd_at : yd_at + nd], V[yd_at + nd : yd_at + 2 * nd])
+            self._yd = self._yd_blocks[0]
+        self._fused_delay = grid is not None
+        self._push = self._has_delays and not self._fused_delay
         if single is not None:
-            self._tables, self._slots = single
-            self._flat = self._slots.reshape(-1, d)
+            self._tables = single[0]
             self._ring_len = len(self._tables)
-            I[_sk.I_SLOTS] = self._ring_len
-            self._H = V[_sk.HP : _sk.HC + 1]  # C-contiguous (2, d): np.dot's out
+            self._flat = V[mem_at:]  # C-contiguous (2 J, d): the product's right operand
+            self._memory.move_state(self._flat.reshape(mem_shape))  # type: ignore[attr-defined]
+            _sk.set_meta(V, _sk.M_SLOTS, self._ring_len)
+            _sk.set_meta(V, _sk.M_MEM, mem_at)
+            _sk.set_meta(V, _sk.M_J, mem_shape[1])
+            self._H = V[_sk.HP : _sk.HC + 1]  # C-contiguous (2, d): the product's out
             self._fold_every = self._memory.window  # type: ignore[attr-defined]
             self._horizon_n = math.ceil(self._memory.horizon)  # type: ignore[attr-defined]
             self._sync_at = self._fold_every
         else:
             self._tables = ()
-            self._slots = np.zeros((2, 1, d))  # not touched: I[I_SLOTS] = 0
         self._single_fast = single is not None
-        self._V, self._I = V, I
-        rows = {k: V[getattr(_sk, k)] for k in ("Y", "FP", "PRED", "YNEW", "FM")}
-        self._v_y, self._v_fp, self._v_pred = rows["Y"], rows["FP"], rows["PRED"]
-        self._v_ynew, self._v_fm = rows["YNEW"], rows["FM"]
+        self._V = V
+        named = {k: V[getattr(_sk, k)] for k in ("Y", "FP", "PRED", "YNEW", "FM")}
+        self._v_y, self._v_fp, self._v_pred = named["Y"], named["FP"], named["PRED"]
+        self._v_ynew, self._v_fm = named["YNEW"], named["FM"]
         self._y = self._v_y
         self._shape = (d,)
         self._keep = self._rec.every
         # What every compiled step reads, in one attribute.
-        self._consts = (V, I, self._rhs, self._shape, self._v_pred, self._v_ynew, self._v_fm)
+        self._consts = (V, self._rhs, self._shape, self._v_pred, self._v_ynew, self._v_fm)
 
     # -- state -------------------------------------------------------------------------------
     @property
@@ -441,7 +443,7 @@ class FractionalStepper:
         n = self._n
         n1 = n + 1
         t_next = n1 * self._dt
-        V, I, rhs, shape, v_pred, y_new, v_fm = self._consts
+        V, rhs, shape, v_pred, y_new, v_fm = self._consts
         prev = self._u_prev
         held = self._fm is not None and (
             (u is None and prev is None) if u is None or prev is None else self._same_input(u)
@@ -458,12 +460,12 @@ class FractionalStepper:
             # into rows HP, HC of V.
             self._tables[n % self._ring_len].dot(self._flat, self._H)  # out: positional is faster
             if held:
-                _predict_held(V, I)
+                _predict_held(V)
             else:
-                _predict_rows(V, fp, I)
+                _predict_rows(V, fp)
         else:
             pred, corr = self._memory.history(n)
-            _predict(V, fp, pred, corr, I)
+            _predict(V, fp, pred, corr)
         # The rhs values are read at once by the kernels and never kept: no copies (the
         # checks are _eval_lean's, inlined).
         f = rhs(t_next, v_pred, yd_next, u)
@@ -476,7 +478,7 @@ class FractionalStepper:
         f = rhs(t_next, y_new, yd_next, u)
         if not (type(f) is _NDARRAY and f.dtype is _F64 and f.shape == shape):
             f = self._checked(f, t_next)
-        if not _finish(V, f, self._slots, I):
+        if not _finish(V, f):
             self._diverged(y_new.copy(), n1, t_next)
         if self._single_fast:
             # finish wrote the ring slot; the memory counts and folds at multiples of W.
