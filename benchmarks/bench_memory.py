@@ -1,6 +1,7 @@
 """Cost per step of the exact and the fast (sum-of-exponentials) memory, against run length.
 
-Run: ``python benchmarks/bench_memory.py [--quick] [--exact-max N] [--no-pycaputo] [--numpy]``.
+Run: ``python benchmarks/bench_memory.py [--quick] [--exact-max N] [--no-pycaputo] [--numpy]
+[--baseline SRC]``.
 
 The system is the paper's Example 1 pair (eqs. 46-47: master and slave Duffing-Holmes, 4 states,
 q = 0.98, tau = dt = 1e-3 on the delayed terms), closed by a state feedback inside ``rhs``
@@ -14,8 +15,10 @@ q = 0.98, tau = dt = 1e-3 on the delayed terms), closed by a state feedback insi
    delays), the time of pycaputo 0.10.3 against both memories.
 
 The stepper runs its compiled step when numba is installed (``fracsync._jit``; the same
-trajectory bit for bit). ``--numpy`` adds the numpy path (``FRACSYNC_JIT=0``, the step as it
-was before the kernels) to the table, measured in the same rotation.
+trajectory bit for bit). ``--numpy`` adds the numpy path (``FRACSYNC_JIT=0``) to the table and
+``--baseline SRC`` the ``fracsync`` of another source tree (e.g. ``git archive <commit> src``
+unpacked), both measured in the same rotation; the last lines check that they give the same
+trajectory.
 
 Times are CPU seconds of this process (``time.process_time``) with BLAS limited to one thread,
 which the other jobs on a shared machine disturb less than wall-clock time; the median of
@@ -34,6 +37,7 @@ import math  # noqa: E402
 import statistics  # noqa: E402
 import time  # noqa: E402
 from collections.abc import Callable  # noqa: E402
+from typing import Any  # noqa: E402
 
 import numpy as np  # noqa: E402
 
@@ -64,6 +68,8 @@ def master_rhs(t: float, y: np.ndarray) -> np.ndarray:
 
 
 WALL: dict[tuple[str, int], list[float]] = {}  # wall-clock seconds of each run, for reference
+#: Other solvers timed in the same rotation: label -> (solve, FRACSYNC_JIT value).
+PATHS: dict[str, tuple[Callable[..., Any], str]] = {}
 
 
 def use_numpy(on: bool) -> None:
@@ -71,17 +77,40 @@ def use_numpy(on: bool) -> None:
     os.environ["FRACSYNC_JIT"] = "0" if on else "1"
 
 
+def load_baseline(src: str) -> Callable[..., Any]:
+    """``solve`` of the ``fracsync`` package under ``src`` (another checkout), renamed.
+
+    The package is copied to a temporary directory as ``fracsync_baseline`` (its modules
+    import each other relatively), so both versions live in this process.
+    """
+    import importlib
+    import shutil
+    import sys
+    import tempfile
+
+    tmp = tempfile.mkdtemp(prefix="bench_memory_")
+    shutil.copytree(
+        os.path.join(src, "fracsync"),
+        os.path.join(tmp, "fracsync_baseline"),
+        ignore=shutil.ignore_patterns("__pycache__"),
+    )
+    sys.path.insert(0, tmp)
+    return importlib.import_module("fracsync_baseline").solve
+
+
 def run_pair(
-    memory: str, n_steps: int, keep: int = 0, numpy_path: bool = False
+    memory: str, n_steps: int, keep: int = 0, path: str = "compiled"
 ) -> tuple[float, np.ndarray]:
-    use_numpy(numpy_path)
+    """CPU seconds and states of one run; ``path`` is ``compiled`` or a key of PATHS."""
+    solver, jit = PATHS.get(path, (solve, "1"))
+    os.environ["FRACSYNC_JIT"] = jit
     w0, t0 = time.perf_counter(), time.process_time()
-    sol = solve(
+    sol = solver(
         pair_rhs, Q, Y0, t_final=n_steps * DT, dt=DT, delays=[DT], memory=memory, keep_every=keep
     )
     cpu = time.process_time() - t0
     use_numpy(False)
-    if not numpy_path:
+    if path == "compiled":
         WALL.setdefault((memory, n_steps), []).append(time.perf_counter() - w0)
     return cpu, sol.y
 
@@ -90,42 +119,41 @@ def timed(fn: Callable[[], float], repeat: int) -> float:
     return statistics.median(fn() for _ in range(repeat))
 
 
-def table(ns: list[int], exact_max: int, repeat: int, numpy_too: bool = False) -> None:
+def table(ns: list[int], exact_max: int, repeat: int) -> None:
     head = (
         f"{'N':>9} {'exact us/step':>14} {'fast us/step':>13} {'exact/fast':>11} "
         f"{'fast run, s':>12} {'(wall, s)':>10}"
     )
-    if numpy_too:
-        head += f" | {'numpy: exact':>12} {'fast':>6} {'exact/fast':>10}"
+    for label in PATHS:
+        head += f" | {label + ': exact':>15} {'fast':>6} {'exact/fast':>10}"
     print(head)
     fast_per_step = []
     for n in ns:
         reps = repeat if n <= 20000 else 1
         # Alternate the memories (and paths) so that all see the same machine load.
-        samples: dict[tuple[str, bool], list[float]] = {}
-        paths = (False, True) if numpy_too else (False,)
+        samples: dict[tuple[str, str], list[float]] = {}
         for _ in range(reps):
-            for numpy_path in paths:
+            for path in ("compiled", *PATHS):
                 for memory in ("fast", "exact"):
                     if memory == "exact" and n > exact_max:
                         continue
-                    cpu = run_pair(memory, n, numpy_path=numpy_path)[0]
-                    samples.setdefault((memory, numpy_path), []).append(cpu)
+                    cpu = run_pair(memory, n, path=path)[0]
+                    samples.setdefault((memory, path), []).append(cpu)
 
-        def per_step(memory: str, numpy_path: bool, samples: dict = samples, n: int = n) -> float:
-            got = samples.get((memory, numpy_path))
+        def per_step(memory: str, path: str, samples: dict = samples, n: int = n) -> float:
+            got = samples.get((memory, path))
             return statistics.median(got) / n * 1e6 if got else math.nan
 
-        t_fast, t_exact = per_step("fast", False), per_step("exact", False)
+        t_fast, t_exact = per_step("fast", "compiled"), per_step("exact", "compiled")
         fast_per_step.append(t_fast)
         wall = statistics.median(WALL[("fast", n)])
         line = (
             f"{n:>9} {t_exact:>14.1f} {t_fast:>13.1f} {t_exact / t_fast:>11.2f} "
             f"{t_fast * n * 1e-6:>12.2f} {wall:>10.2f}"
         )
-        if numpy_too:
-            np_fast, np_exact = per_step("fast", True), per_step("exact", True)
-            line += f" | {np_exact:>12.1f} {np_fast:>6.1f} {np_exact / np_fast:>10.2f}"
+        for label in PATHS:
+            o_fast, o_exact = per_step("fast", label), per_step("exact", label)
+            line += f" | {o_exact:>15.1f} {o_fast:>6.1f} {o_exact / o_fast:>10.2f}"
         print(line, flush=True)
     print(
         f"fast per step, max/min over N = {ns[0]}..{ns[-1]}: "
@@ -134,13 +162,15 @@ def table(ns: list[int], exact_max: int, repeat: int, numpy_too: bool = False) -
 
 
 def agreement(n: int) -> None:
-    """The compiled step against the numpy path on the pair (both memories)."""
+    """The compiled step against the numpy path (and the baseline) on the pair."""
+    PATHS.setdefault("numpy", (solve, "0"))
     for memory in ("fast", "exact"):
         y_c = run_pair(memory, n, keep=1)[1]
-        y_n = run_pair(memory, n, keep=1, numpy_path=True)[1]
-        same = "bit for bit" if np.array_equal(y_c, y_n) else "NOT bitwise"
-        dev = np.max(np.abs(y_c - y_n)) / np.max(np.abs(y_n))
-        print(f"N = {n}, {memory}: compiled vs numpy path {same} (max deviation {dev:.1e})")
+        for label in PATHS:
+            y_o = run_pair(memory, n, keep=1, path=label)[1]
+            same = "bit for bit" if np.array_equal(y_c, y_o) else "NOT bitwise"
+            dev = np.max(np.abs(y_c - y_o)) / np.max(np.abs(y_o))
+            print(f"N = {n}, {memory}: compiled vs {label} {same} (max deviation {dev:.1e})")
 
 
 def deviation(n: int) -> None:
@@ -225,7 +255,16 @@ def main() -> None:
     parser.add_argument(
         "--numpy", action="store_true", help="also time the numpy path (FRACSYNC_JIT=0)"
     )
+    parser.add_argument(
+        "--baseline",
+        metavar="SRC",
+        help="also time the fracsync under SRC (e.g. an older checkout's src/)",
+    )
     args = parser.parse_args()
+    if args.numpy:
+        PATHS["numpy"] = (solve, "0")
+    if args.baseline:
+        PATHS["baseline"] = (load_baseline(args.baseline), "1")
     ns = [1000, 2000, 5000, 10000, 20000, 50000, 100000]
     if not args.quick:
         ns += [300000, 1000000]
@@ -238,7 +277,7 @@ def main() -> None:
 
     path = "compiled step (numba)" if jit_available() else "numpy step (numba not installed)"
     print(f"Example 1 pair, 4 states, delay 1 sample, q = {Q}, dt = {DT}; CPU time; {path}")
-    table(ns, args.exact_max, args.repeat, args.numpy)
+    table(ns, args.exact_max, args.repeat)
     deviation(20000)
     agreement(20000)
     if not args.no_pycaputo:
