@@ -372,8 +372,69 @@ class FractionalStepper:
             If the new state is not finite (or its Euclidean norm exceeds 1e150). The stepper
             stays at the last finite sample and ``exc.partial`` holds the trajectory.
         """
-        if self.use_jit:
-            return self._step_compiled(u)
+        if not self.use_jit:
+            return self._step_numpy(u)
+        # The compiled step: the element-wise work in three kernel calls, the same result.
+        # Written for few attribute look-ups: at 4 states the Python around the kernels, not
+        # the arithmetic, is what a step costs.
+        n = self._n
+        n1 = n + 1
+        t_next = n1 * self._dt
+        V, rhs, shape, v_pred, y_new, v_fm = self._consts
+        prev = self._u_prev
+        held = self._fm is not None and (
+            (u is None and prev is None) if u is None or prev is None else self._same_input(u)
+        )
+        fp = v_fm if held else self._eval_lean(n * self._dt, self._y, self._yd, u)
+        if self._fused_delay:
+            yd_next = self._yd_blocks[n1 & 1]  # filled by predict
+        elif self._has_delays:
+            yd_next = self._delay.lookup(n1)
+        else:
+            yd_next = self._yd
+        if self._single_fast:
+            # FastMemory.history's own product (ndarray.dot is np.dot without its dispatch),
+            # into rows HP, HC of V.
+            self._tables[n % self._ring_len].dot(self._flat, self._H)  # out: positional is faster
+            if held:
+                _predict_held(V)
+            else:
+                _predict_rows(V, fp)
+        else:
+            pred, corr = self._memory.history(n)
+            _predict(V, fp, pred, corr)
+        # The rhs values are read at once by the kernels and never kept: no copies (the
+        # checks are _eval_lean's, inlined).
+        f = rhs(t_next, v_pred, yd_next, u)
+        if not (type(f) is _NDARRAY and f.dtype is _F64 and f.shape == shape):
+            f = self._checked(f, t_next)
+        _correct(V, f)
+        if self._iters:
+            for _ in range(self._iters):
+                _correct(V, self._eval_lean(t_next, y_new, yd_next, u))
+        f = rhs(t_next, y_new, yd_next, u)
+        if not (type(f) is _NDARRAY and f.dtype is _F64 and f.shape == shape):
+            f = self._checked(f, t_next)
+        if not _finish(V, f):
+            self._diverged(y_new.copy(), n1, t_next)
+        if self._single_fast:
+            # finish wrote the ring slot; the memory counts and folds at multiples of W.
+            if n1 == self._sync_at:
+                self._sync_memory(n1)
+        else:
+            self._memory.append(self._v_fp, self._v_fm)
+        if self._push:
+            self._delay.push(self._v_y)  # delays the kernels do not read
+        self._n = n1
+        self._yd = yd_next
+        self._fm = v_fm
+        self._u_prev = None if u is None else _snapshot(u)
+        if self._keep:
+            self._rec.add(n1, t_next, self._y)
+        return self._y.copy()
+
+    def _step_numpy(self, u: Any) -> Array:
+        """:meth:`step` with numpy (the reference)."""
         n, dt = self._n, self._dt
         t_next = (n + 1) * dt
         # Left end of the new interval: the integrand with the *new* input. If the input did not
@@ -433,68 +494,6 @@ class FractionalStepper:
         if type(res) is _NDARRAY and res.dtype is _F64 and res.shape == self._shape:
             return res
         return self._checked(res, t)
-
-    def _step_compiled(self, u: Any) -> Array:
-        """:meth:`step` with the element-wise work in three kernel calls (same result).
-
-        Written for few attribute look-ups: at 4 states the Python around the kernels, not
-        the arithmetic, is what a step costs.
-        """
-        n = self._n
-        n1 = n + 1
-        t_next = n1 * self._dt
-        V, rhs, shape, v_pred, y_new, v_fm = self._consts
-        prev = self._u_prev
-        held = self._fm is not None and (
-            (u is None and prev is None) if u is None or prev is None else self._same_input(u)
-        )
-        fp = v_fm if held else self._eval_lean(n * self._dt, self._y, self._yd, u)
-        if self._fused_delay:
-            yd_next = self._yd_blocks[n1 & 1]  # filled by predict
-        elif self._has_delays:
-            yd_next = self._delay.lookup(n1)
-        else:
-            yd_next = self._yd
-        if self._single_fast:
-            # FastMemory.history's own product (ndarray.dot is np.dot without its dispatch),
-            # into rows HP, HC of V.
-            self._tables[n % self._ring_len].dot(self._flat, self._H)  # out: positional is faster
-            if held:
-                _predict_held(V)
-            else:
-                _predict_rows(V, fp)
-        else:
-            pred, corr = self._memory.history(n)
-            _predict(V, fp, pred, corr)
-        # The rhs values are read at once by the kernels and never kept: no copies (the
-        # checks are _eval_lean's, inlined).
-        f = rhs(t_next, v_pred, yd_next, u)
-        if not (type(f) is _NDARRAY and f.dtype is _F64 and f.shape == shape):
-            f = self._checked(f, t_next)
-        _correct(V, f)
-        if self._iters:
-            for _ in range(self._iters):
-                _correct(V, self._eval_lean(t_next, y_new, yd_next, u))
-        f = rhs(t_next, y_new, yd_next, u)
-        if not (type(f) is _NDARRAY and f.dtype is _F64 and f.shape == shape):
-            f = self._checked(f, t_next)
-        if not _finish(V, f):
-            self._diverged(y_new.copy(), n1, t_next)
-        if self._single_fast:
-            # finish wrote the ring slot; the memory counts and folds at multiples of W.
-            if n1 == self._sync_at:
-                self._sync_memory(n1)
-        else:
-            self._memory.append(self._v_fp, self._v_fm)
-        if self._push:
-            self._delay.push(self._v_y)  # delays the kernels do not read
-        self._n = n1
-        self._yd = yd_next
-        self._fm = v_fm
-        self._u_prev = None if u is None else _snapshot(u)
-        if self._keep:
-            self._rec.add(n1, t_next, self._y)
-        return self._y.copy()
 
     def _sync_memory(self, n1: int) -> None:
         """Bring the fast memory's count to ``n1`` (it folds) and set the next sync point."""
