@@ -288,3 +288,32 @@ def test_fast_memory_move_state_keeps_working_in_the_new_buffer() -> None:
         FastMemory(np.array([0.7, 0.5]), 1e-2).move_state(np.zeros((2, 3, 2)))
     with pytest.raises(ValueError, match="move_state"):
         b.move_state(np.zeros((2, 3, 3)))
+
+
+def _picklable_rhs(t, y, yd, u):
+    return -y + 0.1 * yd[0] + (0.0 if u is None else u)
+
+
+@pytest.mark.parametrize("jit", [False, True])
+@pytest.mark.parametrize("memory", ["fast", "exact"])
+@pytest.mark.parametrize("order", [0.8, (0.8, 0.6)])
+@pytest.mark.parametrize("delays", [(0.02,), (0.015,)])
+@pytest.mark.parametrize("how", ["deepcopy", "pickle"])
+def test_a_copied_stepper_continues_like_the_original(jit, memory, order, delays, how) -> None:
+    # The work array's views (and the fast memory's) are remade after a copy, not copied.
+    import copy
+    import pickle
+
+    st = FractionalStepper(
+        _picklable_rhs, order, [1.0, 2.0], dt=0.01, delays=delays, memory=memory, use_jit=jit
+    )
+    for k in range(70):
+        st.step(float(k // 5))
+    c = copy.deepcopy(st) if how == "deepcopy" else pickle.loads(pickle.dumps(st))
+    _assert_same(st, c)
+    for k in range(70, 170):
+        assert np.array_equal(st.step(float(k // 5)), c.step(float(k // 5)))
+    _assert_same(st, c)
+    for _ in range(10):
+        c.step(5.0)  # the copy is independent
+    assert c.n == st.n + 10 and st.n == 170

@@ -401,6 +401,15 @@ class _Group:
         self.modes = [state[c, ring:] for c in range(2)]
         self.entries = [[state[c, a : a + w_len] for c in range(2)] for a in (0, w_len)]
 
+    def __getstate__(self) -> dict[str, object]:
+        # The views of state are copied on their own by copy/pickle: remade by bind.
+        views = ("flat", "slot_fp", "slot_fm", "modes", "entries")
+        return {k: v for k, v in self.__dict__.items() if k not in views}
+
+    def __setstate__(self, state: dict[str, object]) -> None:
+        self.__dict__.update(state)
+        self.bind(self.state)
+
     def fold_in(self, half: int) -> None:
         """Decay the modes by ``W`` steps and add the ``W`` ring entries of ``half``."""
         for mode, entries in zip(self.modes, self.entries[half], strict=True):
@@ -499,16 +508,13 @@ class FastMemory:
         self._single = len(self._groups) == 1
         self._flip = 0
         self._n = 0
-        if self._single:
-            g = self._groups[0]
-            self._views = [(o[0], o[1]) for o in g.out]
-        else:
+        if not self._single:
             # Group outputs side by side, then put back into the caller's state order.
             perm = np.concatenate([g.cols for g in self._groups])
             self._inv = np.argsort(perm)
             self._cat = np.zeros((2, d))
             self._res = [np.zeros((2, d)) for _ in range(2)]
-            self._views = [(o[0], o[1]) for o in self._res]
+        self._make_views()
         b1 = np.empty(d)
         l1 = np.empty(d)
         r1 = np.empty(d)
@@ -516,6 +522,19 @@ class FastMemory:
             bb, ll, rr = abm_weights(float(q), self._dt, 1)
             b1[i], l1[i], r1[i] = bb[1], ll[1], rr[1]
         self._local = (b1, l1, r1)
+
+    def _make_views(self) -> None:
+        """The ``(pred, corr)`` row views of the output buffers that :meth:`history` returns."""
+        outs = self._groups[0].out if self._single else self._res
+        self._views = [(o[0], o[1]) for o in outs]
+
+    def __getstate__(self) -> dict[str, object]:
+        # Views are copied on their own by copy/pickle: remade after.
+        return {k: v for k, v in self.__dict__.items() if k != "_views"}
+
+    def __setstate__(self, state: dict[str, object]) -> None:
+        self.__dict__.update(state)
+        self._make_views()
 
     @property
     def window(self) -> int:

@@ -27,6 +27,8 @@ BLOWUP = 1e150
 _BLOWUP2 = BLOWUP * BLOWUP
 _F64 = np.dtype(np.float64)
 _NDARRAY = np.ndarray
+# Attributes of the compiled step that are views of its work array (remade after a copy).
+_VIEWS = ("_yd_blocks", "_flat", "_H", "_v_y", "_v_fp", "_v_pred", "_v_ynew", "_v_fm", "_y")
 # The kernels as globals: one look-up fewer per call than _sk.<name>.
 _predict, _predict_rows, _predict_held = _sk.predict, _sk.predict_rows, _sk.predict_held
 _correct, _finish = _sk.correct, _sk.finish
@@ -239,34 +241,61 @@ class FractionalStepper:
                 _sk.set_meta(V, _sk.M_LAGS + k, lag)
             V[yd_at : yd_at + nd] = self._yd
             V[ring_at] = self._y0  # sample 0 in ring slot 0
-            self._yd_blocks = (V[yd_at : yd_at + nd], V[yd_at + nd : yd_at + 2 * nd])
-            self._yd = self._yd_blocks[0]
         self._fused_delay = grid is not None
         self._push = self._has_delays and not self._fused_delay
+        self._single_fast = single is not None
         if single is not None:
             self._tables = single[0]
             self._ring_len = len(self._tables)
-            self._flat = V[mem_at:]  # C-contiguous (2 J, d): the product's right operand
-            self._memory.move_state(self._flat.reshape(mem_shape))  # type: ignore[attr-defined]
             _sk.set_meta(V, _sk.M_SLOTS, self._ring_len)
             _sk.set_meta(V, _sk.M_MEM, mem_at)
             _sk.set_meta(V, _sk.M_J, mem_shape[1])
-            self._H = V[_sk.HP : _sk.HC + 1]  # C-contiguous (2, d): the product's out
             self._fold_every = self._memory.window  # type: ignore[attr-defined]
             self._horizon_n = math.ceil(self._memory.horizon)  # type: ignore[attr-defined]
             self._sync_at = self._fold_every
         else:
             self._tables = ()
-        self._single_fast = single is not None
         self._V = V
+        self._layout = (yd_at, nd, mem_at, mem_shape)
+        self._shape = (d,)
+        self._keep = self._rec.every
+        self._bind_views()
+
+    def _bind_views(self) -> None:
+        """The views of the work array ``V`` the compiled step uses (again after a copy).
+
+        Copies (``copy.deepcopy``, pickle) copy each view on its own, so they are dropped by
+        :meth:`__getstate__` and made here; the fast memory's state moves back into ``V``.
+        """
+        V = self._V
+        yd_at, nd, mem_at, mem_shape = self._layout
+        if self._fused_delay:
+            self._yd_blocks = (V[yd_at : yd_at + nd], V[yd_at + nd : yd_at + 2 * nd])
+            self._yd = self._yd_blocks[self._n & 1]
+        if self._single_fast:
+            self._flat = V[mem_at:]  # C-contiguous (2 J, d): the product's right operand
+            self._memory.move_state(self._flat.reshape(mem_shape))  # type: ignore[attr-defined]
+            self._H = V[_sk.HP : _sk.HC + 1]  # C-contiguous (2, d): the product's out
         named = {k: V[getattr(_sk, k)] for k in ("Y", "FP", "PRED", "YNEW", "FM")}
         self._v_y, self._v_fp, self._v_pred = named["Y"], named["FP"], named["PRED"]
         self._v_ynew, self._v_fm = named["YNEW"], named["FM"]
         self._y = self._v_y
-        self._shape = (d,)
-        self._keep = self._rec.every
+        if self._fm is not None:
+            self._fm = self._v_fm
         # What every compiled step reads, in one attribute.
         self._consts = (V, self._rhs, self._shape, self._v_pred, self._v_ynew, self._v_fm)
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        if self.use_jit:
+            for key in (*_VIEWS, "_consts", "_yd" if self._fused_delay else ""):
+                state.pop(key, None)
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        if self.use_jit:
+            self._bind_views()
 
     # -- state -------------------------------------------------------------------------------
     @property
