@@ -38,7 +38,6 @@ from .._jit import njit
 __all__ = [
     "correct",
     "finish",
-    "get_meta",
     "layout",
     "predict",
     "predict_held",
@@ -100,28 +99,17 @@ def predict(V: Array, fp: Array, pred: Array, corr: Array) -> None:
     _delayed(V)
 
 
+# Two argument-light forms of predict (numba's dispatch costs per argument; the body inlines).
 @njit
 def predict_rows(V: Array, fp: Array) -> None:
     """:func:`predict` with the lag sums in rows ``HP`` and ``HC`` of ``V``."""
-    d = V.shape[1]
-    for i in range(d):
-        f = fp[i]
-        V[FP, i] = f
-        V[PRED, i] = (V[Y0, i] + V[HP, i]) + V[B1, i] * f
-        V[BASE, i] = (V[Y0, i] + V[HC, i]) + V[L1, i] * f
-    _delayed(V)
+    predict(V, fp, V[HP], V[HC])
 
 
 @njit
 def predict_held(V: Array) -> None:
     """:func:`predict_rows` with ``fp`` the last step's ``fm`` (row ``FM``): the input is held."""
-    d = V.shape[1]
-    for i in range(d):
-        f = V[FM, i]
-        V[FP, i] = f
-        V[PRED, i] = (V[Y0, i] + V[HP, i]) + V[B1, i] * f
-        V[BASE, i] = (V[Y0, i] + V[HC, i]) + V[L1, i] * f
-    _delayed(V)
+    predict(V, V[FM], V[HP], V[HC])
 
 
 @njit
@@ -183,13 +171,5 @@ def finish(V: Array, fm: Array) -> bool:
     return True
 
 
-def set_meta(V: Array, k: int, value: int) -> None:
-    """Write integer ``k`` of ``V`` (from Python, at set-up)."""
-    d = V.shape[1]
-    V[META + k // d, k % d] = value
-
-
-def get_meta(V: Array, k: int) -> int:
-    """Read integer ``k`` of ``V`` (from Python)."""
-    d = V.shape[1]
-    return int(V[META + k // d, k % d])
+#: Write integer ``k`` of ``V`` (from Python, at set-up).
+set_meta = _set_meta
