@@ -424,6 +424,8 @@ class PredictiveController:
         self._buf = np.zeros(L + self.Np + 2)
         self._sbuf = np.zeros_like(self._buf)
         self._gpad = np.zeros(self.Np + 1)
+        self._gabs = np.zeros(self.Np)  # work buffers of the step_tol floor
+        self._gbelow = np.zeros(self.Np, dtype=bool)
         self.reset()
 
     # -- state -----------------------------------------------------------------------------
@@ -624,8 +626,11 @@ class PredictiveController:
         g = self._gpad
         np.subtract(E_step, E_free, out=g[:Np])
         if self.step_tol > 0.0:  # differences at round-off level carry no information
-            floor = self.step_tol * max(float(np.abs(E_step).max()), float(np.abs(E_free).max()))
-            g[:Np][np.abs(g[:Np]) <= floor] = 0.0
+            scale = max(E_step.max(), -E_step.min(), E_free.max(), -E_free.min())
+            gabs, below = self._gabs, self._gbelow
+            np.abs(g[:Np], out=gabs)
+            np.less_equal(gabs, self.step_tol * float(scale), out=below)
+            np.copyto(g[:Np], 0.0, where=below)
         g[:Np] *= 1.0 / du
         self._g_last = g[:Np].copy()
         # 4. G (27) and the Cholesky factor of G^T Q G + R

@@ -24,6 +24,7 @@ from typing import Any, Literal, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
+from ..fde.delay import DelayBuffer
 from .compensators import SignCompensator, SmoothCompensator
 from .design import check_matignon, companion_matrix, input_vector, lyapunov_P
 from .predictive import PredictiveController, PsiInputs, RegressorModel
@@ -688,8 +689,6 @@ class IdealEstimator:
     """
 
     def __init__(self, config: ControllerConfig, plant: Any) -> None:
-        from ..fde.delay import DelayBuffer
-
         if config.channel is not None:
             raise ValueError("IdealEstimator supports chain-form plants only (channel unset)")
         for attr in ("unknown", "delays", "x0"):
@@ -702,13 +701,12 @@ class IdealEstimator:
         self._plant = plant
         self._x0 = np.asarray(plant.x0, dtype=np.float64).reshape(-1)
         self._delays = list(plant.delays)
-        self._buffer_type = DelayBuffer
         self.reset()
 
     def reset(self) -> None:
         """Back to the initial state (the law and the buffer of delayed states)."""
         self.inner.reset()
-        self._buf = self._buffer_type(self._delays, self.config.dt, self._x0.copy())
+        self._buf = DelayBuffer(self._delays, self.config.dt, self._x0.copy())
         self._n = 0
 
     @property
