@@ -23,6 +23,21 @@ from .base import (
 __all__ = ["DuffingMaster", "DuffingSlave"]
 
 
+def _duffing(p: Any, t: float, x: Array, x_delayed: Array) -> float:
+    """The second equation of (46)/(47) without ``d`` and ``u``, with ``p``'s coefficients."""
+    x1, x2 = float(x[0]), float(x[1])
+    x1d, x2d = float(x_delayed[0, 0]), float(x_delayed[0, 1])
+    return (
+        -p.a3 * x1**3
+        - p.a1 * x1
+        - p.c * x2
+        + p.b1 * x1d
+        + p.b2 * x1d**2
+        + p.b3 * x2d
+        + p.F * math.cos(p.omega * t)
+    )
+
+
 def _validate_coefficients(obj: Any, skip: tuple[str, ...]) -> None:
     for f in fields(obj):
         if f.name not in skip:
@@ -79,17 +94,7 @@ class DuffingMaster:
 
     def g(self, t: float, y: Array, y_delayed: Array) -> float:
         """The right-hand side of the last equation (``D^q y_2``)."""
-        y1, y2 = float(y[0]), float(y[1])
-        y1d, y2d = float(y_delayed[0, 0]), float(y_delayed[0, 1])
-        return (
-            -self.a3 * y1**3
-            - self.a1 * y1
-            - self.c * y2
-            + self.b1 * y1d
-            + self.b2 * y1d**2
-            + self.b3 * y2d
-            + self.F * math.cos(self.omega * t)
-        )
+        return _duffing(self, t, y, y_delayed)
 
     def disturbance(self, t: float) -> Array:
         """The master has none (the forcing ``F cos(omega t)`` is part of ``g``)."""
@@ -156,17 +161,7 @@ class DuffingSlave:
 
     def f(self, t: float, x: Array, x_delayed: Array) -> float:
         """The unknown function ``f`` of eq. (4) (without ``d``)."""
-        x1, x2 = float(x[0]), float(x[1])
-        x1d, x2d = float(x_delayed[0, 0]), float(x_delayed[0, 1])
-        return (
-            -self.a3 * x1**3
-            - self.a1 * x1
-            - self.c * x2
-            + self.b1 * x1d
-            + self.b2 * x1d**2
-            + self.b3 * x2d
-            + self.F * math.cos(self.omega * t)
-        )
+        return _duffing(self, t, x, x_delayed)
 
     def unknown(self, t: float, x: Array, x_delayed: Array) -> Array:
         return np.array([self.f(t, x, x_delayed)])
