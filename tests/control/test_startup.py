@@ -111,3 +111,18 @@ def test_compiled_path_applies_the_same_floor(network: str) -> None:
     else:
         assert np.ptp(a) > 1.0
         np.testing.assert_allclose(b, a, rtol=0.0, atol=1e-6 * np.max(np.abs(a)))
+
+
+def test_a_bad_step_tol_in_a_config_names_it() -> None:
+    from fracsync.experiments.closedloop import (
+        ConfigError,
+        build_controller,
+        build_system,
+        example_config,
+    )
+
+    cfg = example_config("example1")
+    master = build_system(cfg["master"], key="master")
+    plant = build_system(cfg["plant"], key="plant")
+    with pytest.raises(ConfigError, match="step_tol"):
+        build_controller(dict(cfg["controller"], step_tol=-1.0), master, plant)
