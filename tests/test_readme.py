@@ -22,6 +22,11 @@ def test_readme_has_exactly_two_setup_commands() -> None:
     assert "pytest" in cmds[1]
 
 
-def test_ci_runs_the_readme_test_command() -> None:
-    ci = (ROOT / ".ci" / "run").read_text().splitlines()
-    assert _readme_commands()[1] in [line.strip() for line in ci]
+def test_ci_runs_both_readme_commands_in_its_own_venv() -> None:
+    ci = [line.strip() for line in (ROOT / ".ci" / "run").read_text().splitlines()]
+    main_job, tests = _readme_commands()
+    assert main_job in ci and tests in ci
+    venv = ci.index("python3 -m venv .ci-venv")
+    activate = ci.index(". .ci-venv/bin/activate")
+    assert venv < activate < ci.index(main_job) < ci.index(tests)
+    assert any(line.startswith("export") and "CI=true" in line for line in ci[:activate])

@@ -1,7 +1,9 @@
 """Optional compiled kernels: a lazy, switchable front end to numba (the ``fast`` extra).
 
 Every compiled kernel of the library is a plain Python function decorated with :func:`njit`.
-With numba importable (``pip install fracsync[fast]``) and the environment variable
+numba is a dependency of fracsync wherever it publishes wheels; on an interpreter without
+them fracsync installs without it, warns once, and runs the numpy path. With numba importable
+and the environment variable
 ``FRACSYNC_NO_JIT`` unset (or ``0``/empty), :func:`njit` compiles it with
 ``numba.njit(cache=True, fastmath=False)`` on first call (the machine code is cached next to
 the module, so later interpreters only load it) and :func:`jit_available` is ``True``;
@@ -25,6 +27,7 @@ contraction, NaN and infinities as numpy's).
 from __future__ import annotations
 
 import os
+import warnings
 from collections.abc import Callable
 from typing import Any, TypeVar
 
@@ -50,8 +53,15 @@ def _numba() -> Any:
                 import numba
 
                 _NUMBA = numba
-            except ImportError:  # the optional extra is not installed
+            except ImportError:  # no numba wheels for this interpreter
                 _NUMBA = None
+                warnings.warn(
+                    "numba is not installed for this interpreter: fracsync runs its numpy "
+                    "path (the reference; same numbers to round-off, about 3x slower). "
+                    "Set FRACSYNC_NO_JIT=1 to silence this.",
+                    RuntimeWarning,
+                    stacklevel=3,
+                )
     return _NUMBA
 
 
@@ -89,7 +99,5 @@ def resolve_use_jit(use_jit: bool | None) -> bool:
     if use_jit is None:
         return jit_default()
     if use_jit and not jit_available():
-        raise ValueError(
-            "use_jit=True needs numba (pip install fracsync[fast]) and FRACSYNC_NO_JIT unset"
-        )
+        raise ValueError("use_jit=True needs numba (pip install numba) and FRACSYNC_NO_JIT unset")
     return bool(use_jit)

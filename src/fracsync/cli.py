@@ -5,46 +5,36 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
 
 from ._errors import ConfigError, SimulationDiverged
-from .experiments.sweep_cli import add_sweep_parser, sweep_command
+from .experiments.sweep_cli import _positive_int, add_sweep_parser, sweep_command
 
 __all__ = ["main"]
 
 
-def _progress(total: int | None, desc: str, quiet: bool) -> tuple[Callable[[str], None], Any]:
-    """A tqdm bar on a terminal (nothing otherwise); returns ``(update, bar)``."""
-    if quiet or not sys.stderr.isatty():
-        return (lambda name: None), None
-    from tqdm import tqdm
-
-    bar = tqdm(total=total, desc=desc, unit="run", leave=False)
-
-    def update(name: str) -> None:
-        bar.set_postfix_str(name)
-        bar.update(1)
-
-    return update, bar
-
-
 def _cmd_reproduce(args: argparse.Namespace) -> int:
-    from .experiments.reproduce import TARGETS, reproduce
+    from .experiments.progress import make_progress
+    from .experiments.reproduce import reproduce
+    from .experiments.targets import TARGETS
 
     if args.target not in TARGETS:
         raise ConfigError(f"unknown target {args.target!r}; available: {', '.join(TARGETS)}")
-    update, bar = _progress(None, f"reproduce {args.target}", args.quiet)
     t0 = time.perf_counter()
-    try:
-        summary = reproduce(
-            args.target, args.out, t_final=args.t_final, workers=args.workers, progress=update
-        )
-    finally:
-        if bar is not None:
-            bar.close()
-    print(f"reproduce {args.target}: wrote {summary['target']} in {time.perf_counter() - t0:.1f} s")
+    summary = reproduce(
+        args.target,
+        args.out,
+        t_final=args.t_final,
+        workers=args.workers,
+        force=args.force,
+        progress=make_progress(args.quiet),
+    )
+    where = summary.get("report", summary["target"])
+    print(
+        f"reproduce {args.target}: {summary['runs']} runs ({summary['computed']} computed, "
+        f"{summary['reused']} reused) in {time.perf_counter() - t0:.1f} s; wrote {where}"
+    )
     return 0
 
 
@@ -52,15 +42,16 @@ def _cmd_run(args: argparse.Namespace) -> int:
     import json
 
     from .experiments._files import write_config
-    from .experiments.closedloop import load_toml, resolve_config, run_closed_loop
+    from .experiments.closedloop import build_closed_loop, load_toml, resolve_config
+    from .experiments.reproduce import check_output_dir
 
     source = str(args.config)
     config = resolve_config(load_toml(args.config), source=source)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    loop = build_closed_loop(config, source=source)  # everything checked before any file
+    out = check_output_dir(args.out)
     write_config(out / "config.toml", config, f"# Resolved from {source}")
     try:
-        res = run_closed_loop(config, source=source)
+        res = loop.run()
     except SimulationDiverged as exc:
         if exc.partial is not None:
             exc.partial.save(out, name="partial")
@@ -83,12 +74,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _cmd_list(args: argparse.Namespace) -> int:
-    from .experiments.registry import list_experiments
-    from .experiments.reproduce import TARGETS
-    from .systems import list_systems
+    from .experiments.targets import BUILTIN_EXPERIMENTS, TARGETS
+    from .systems.catalogue import list_systems
 
     print("reproduce targets: " + ", ".join(TARGETS))
-    print("experiments:       " + ", ".join(list_experiments()))
+    print("experiments:       " + ", ".join(sorted(BUILTIN_EXPERIMENTS)))
     print("systems:")
     for name, desc in list_systems().items():
         print(f"  {name:18s} {desc}")
@@ -106,8 +96,13 @@ def _build_parser() -> argparse.ArgumentParser:
     rep.add_argument("target", help="what to reproduce (see 'fracsync list')")
     rep.add_argument("--out", type=Path, default=Path("results"), help="output directory")
     rep.add_argument("--t-final", type=float, default=None, help="shorten every run (s)")
-    rep.add_argument("--workers", type=int, default=None, help="parallel runs (default: cores)")
-    rep.add_argument("--quiet", action="store_true", help="no progress bar")
+    rep.add_argument(
+        "--workers", type=_positive_int, default=None, help="parallel runs (default: cores)"
+    )
+    rep.add_argument(
+        "--force", action="store_true", help="compute everything again (ignore finished runs)"
+    )
+    rep.add_argument("--quiet", action="store_true", help="no progress bars or lines")
     rep.set_defaults(func=_cmd_reproduce)
 
     run = sub.add_parser("run", help="run one experiment described by a TOML file")

@@ -10,6 +10,9 @@ the line just before a fence change that:
 ``<!-- file: PATH -->``
     the block is the content of a file: ``docs/...`` paths must match the file in the
     repository, other paths are written into the working directory (the tutorial's TOML).
+``<!-- output -->``
+    the block is what the python block before it prints, and must equal its standard output
+    (so a page never shows numbers that the code no longer prints).
 
 The tutorial's TOML is then run through ``fracsync.cli.main(["run", ...])`` and must give the
 metrics its Python blocks computed. ``docs/cli.md`` must list every flag of the parser and
@@ -18,7 +21,9 @@ every field of ``ControllerConfig`` with its default.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import io
 import json
 import re
 import sys
@@ -38,7 +43,7 @@ OTHER_PAGES = ("docs/solver.md", "docs/fuzzy.md", "docs/eha.md")
 SLOW_PAGES = ("docs/baselines.md",)
 
 _FENCE = re.compile(r"^```(\w*)\s*$")
-_MARK = re.compile(r"^<!--\s*(notest|file:\s*(\S+))\s*-->\s*$")
+_MARK = re.compile(r"^<!--\s*(notest|output|file:\s*(\S+))\s*-->\s*$")
 
 
 @dataclass(frozen=True)
@@ -48,6 +53,7 @@ class Block:
     line: int  # 1-based line of the first code line
     notest: bool
     file: str | None
+    output: bool = False
 
 
 def blocks(page: str) -> list[Block]:
@@ -72,6 +78,7 @@ def blocks(page: str) -> list[Block]:
                 line=i + 2,
                 notest=mark is not None and mark.group(1) == "notest",
                 file=mark.group(2) if mark is not None else None,
+                output=mark is not None and mark.group(1) == "output",
             )
         )
         i = j + 1
@@ -81,7 +88,18 @@ def blocks(page: str) -> list[Block]:
 def run_page(page: str) -> dict[str, Any]:
     """Execute the python blocks of ``page`` in one namespace; tracebacks name page:line."""
     ns: dict[str, Any] = {"__name__": f"docs_{Path(page).stem}"}
+    printed: str | None = None
     for b in blocks(page):
+        if b.output:
+            assert printed is not None, f"{page}:{b.line}: an output block needs a python block"
+            shown = [line.rstrip() for line in b.code.rstrip("\n").splitlines()]
+            got = [line.rstrip() for line in printed.rstrip("\n").splitlines()]
+            assert got == shown, (
+                f"{page}:{b.line}: the page shows\n" + "\n".join(shown) + "\nbut the code "
+                "prints\n" + "\n".join(got)
+            )
+            printed = None
+            continue
         if b.file is not None:
             if b.file.startswith("docs/"):
                 assert b.code == (ROOT / b.file).read_text(), (
@@ -93,7 +111,11 @@ def run_page(page: str) -> dict[str, Any]:
         if b.lang != "python" or b.notest:
             continue
         # pad so that line numbers in a traceback are those of the page
-        exec(compile("\n" * (b.line - 1) + b.code, page, "exec"), ns)
+        buf = io.StringIO()
+        with contextlib.redirect_stdout(buf):
+            exec(compile("\n" * (b.line - 1) + b.code, page, "exec"), ns)
+        printed = buf.getvalue()
+        sys.stdout.write(printed)
     return ns
 
 
@@ -242,3 +264,62 @@ def test_relative_links_resolve(page: str) -> None:
         if "://" in target:
             continue
         assert (ROOT / page).parent.joinpath(target).exists(), f"{page}: broken link {target}"
+
+
+def _shown_messages(page: str, first: str) -> list[str]:
+    """The messages of the ```text block of ``page`` that starts with ``first`` (wrapped lines
+    joined: a line that does not start with the file name continues the one before)."""
+    block = next(b for b in blocks(page) if b.lang == "text" and b.code.startswith(first))
+    prefix = first.split(":", 1)[0] + ":"
+    messages: list[str] = []
+    for line in block.code.splitlines():
+        if line.startswith(prefix) or not messages:
+            messages.append(line.strip())
+        else:
+            messages[-1] += " " + line.strip()
+    return messages
+
+
+def _matches(shown: str, actual: str) -> bool:
+    """``actual`` is ``shown``, where a ``...`` in ``shown`` stands for anything."""
+    pattern = ".*".join(re.escape(part) for part in shown.split("..."))
+    return re.fullmatch(pattern, actual.strip(), re.S) is not None
+
+
+def test_cli_page_error_messages_are_what_run_prints(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from fracsync.cli import main
+
+    shown = _shown_messages("docs/cli.md", "my.toml: key 'controller.gama'")
+    got = []
+    for body in ("[controller]\ngama = 1.0\n", "[controller]\nNp = 10.0\n"):
+        (tmp_path / "my.toml").write_text(body)
+        assert main(["run", "my.toml", "--out", "out"]) == 2
+        got.append(capsys.readouterr().err.removeprefix("fracsync: error: ").strip())
+    assert len(shown) == len(got)
+    for s, g in zip(shown, got, strict=True):
+        assert _matches(s, g), f"docs/cli.md shows {s!r}, run prints {g!r}"
+    assert not (tmp_path / "out").exists()  # refused before writing anything
+
+
+def test_sweeps_page_error_messages_are_what_load_spec_raises(tmp_path: Path) -> None:
+    from fracsync import ConfigError
+    from fracsync.experiments.sweep import load_spec
+
+    shown = _shown_messages("docs/sweeps.md", "study.toml: key 'grid.taux'")
+    specs = (
+        "[grid]\ntaux = [1.0]\n",
+        "[grid]\ntau = []\n",
+        "[random]\nn = 2\nnoise = { normal = [0, 1] }\n",
+    )
+    got = []
+    for body in specs:
+        head = 'experiment = "toy_relaxation"\nroot_seed = 0\n'
+        (tmp_path / "study.toml").write_text(head + body)
+        with pytest.raises(ConfigError) as exc:
+            load_spec(tmp_path / "study.toml")
+        got.append(str(exc.value).replace(str(tmp_path) + "/", ""))
+    assert len(shown) == len(got)
+    for s, g in zip(shown, got, strict=True):
+        assert _matches(" ".join(s.split()), " ".join(g.split())), f"shown {s!r}, raised {g!r}"

@@ -99,6 +99,8 @@ def test_ctrl_c_writes_the_summary_of_finished_runs(write_spec, tmp_path: Path) 
         _cli(spec, out, "--workers", "1", module="fracsync.experiments.sweep_cli"),
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
+        # a shell's background job starts with SIGINT ignored, and children inherit that
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     try:
         _wait_for_records(proc, out / "runs", 2)

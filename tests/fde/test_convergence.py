@@ -51,7 +51,7 @@ def test_garrappa_forced(q: float) -> None:
 
 
 def test_pure_delay_reference_values() -> None:
-    # ../shared/reference/test-problems.md, problem 3 (q = 0.8, b = -1, tau = 1, phi0 = 1).
+    # pure delay D^q y = b y(t - tau), constant history phi0 (q = 0.8, b = -1, tau = 1, phi0 = 1).
     sol = solve(lambda t, y, yd: -yd[0], 0.8, [1.0], t_final=10.0, dt=1e-2, delays=[1.0])
     ref = {100: -0.073671274030834314352, 200: -0.16988591851099383634}
     ref[1000] = 0.033537694724482019194

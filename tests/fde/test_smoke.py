@@ -9,7 +9,7 @@ from fracsync import FractionalStepper, SimulationDiverged, solve
 
 
 def test_relaxation_value_from_reference() -> None:
-    # ../shared/reference/test-problems.md, problem 1: q = 0.6, lam = 1, t = 10
+    # relaxation D^q y = -lam y, y = E_q(-lam t^q): q = 0.6, lam = 1, t = 10
     sol = solve(lambda t, y, yd: -y, 0.6, [1.0], t_final=10.0, dt=1e-3)
     assert abs(sol.y[-1, 0] - 0.12011304499569668563) < 1e-7
     assert sol.t.shape == (10001,) and sol.y.shape == (10001, 1)

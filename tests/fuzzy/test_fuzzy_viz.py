@@ -37,12 +37,12 @@ def test_footprint_on_given_axes_and_bad_arguments():
     plt.close("all")
 
 
-def test_missing_matplotlib_names_the_extra(monkeypatch):
+def test_missing_matplotlib_says_how_to_install_it(monkeypatch):
     import sys
 
     monkeypatch.setitem(sys.modules, "matplotlib", None)
     monkeypatch.setitem(sys.modules, "matplotlib.pyplot", None)
-    with pytest.raises(ImportError, match=r"fracsync\[plot\]"):
+    with pytest.raises(ImportError, match="pip install matplotlib"):
         plot_footprint(RNT1FNN([[0.0, 1.0]], 0.4))
 
 

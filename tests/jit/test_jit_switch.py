@@ -72,3 +72,27 @@ def test_the_kernels_are_on_when_available_and_opt_out() -> None:
     assert got["objects"] == [True] * 6  # numba installed: the compiled path by default
     assert got["default"] is False and got["opted_out"] == [False] * 6  # FRACSYNC_JIT=0
     assert got["forced"] is True
+
+
+_NO_NUMBA = """
+import sys, warnings
+sys.modules["numba"] = None  # as on an interpreter without numba wheels: import fails
+warnings.simplefilter("always")
+with warnings.catch_warnings(record=True) as caught:
+    from fracsync import solve
+    sol = solve(lambda t, y, yd: -y, 0.5, [1.0], t_final=0.01, dt=1e-3)
+    from fracsync.fuzzy import RLS
+    RLS(2)
+msgs = [str(w.message) for w in caught if issubclass(w.category, RuntimeWarning)]
+print(len(msgs), msgs[0] if msgs else "")
+"""
+
+
+def test_without_numba_one_warning_and_the_numpy_path() -> None:
+    env = {k: v for k, v in os.environ.items() if not k.startswith("FRACSYNC_")}
+    out = subprocess.run(
+        [sys.executable, "-c", _NO_NUMBA], env=env, capture_output=True, text=True, check=True
+    )
+    count, _, message = out.stdout.strip().partition(" ")
+    assert count == "1", out.stdout + out.stderr  # once per process, not per kernel
+    assert "numba is not installed" in message and "numpy path" in message

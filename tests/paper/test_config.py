@@ -29,7 +29,7 @@ def test_example1_config_holds_the_papers_numbers() -> None:
     cfg = example_config("example1")
     c = cfg["controller"]
     assert c["K"] == [900.0, 30.0] and c["max_up"] == 10.0 and c["max_eps"] == 1.0
-    assert c["f_centers"] == [-10.0, 0.0, 10.0]  # DESIGN.md: the printed [10, 0, 10] lost a sign
+    assert c["f_centers"] == [-10.0, 0.0, 10.0]  # the printed [10, 0, 10] lost a sign
     assert c["f_sigma"] == [5.0, 10.0] and c["f_input_sigma"] == [0.01, 0.1]
     assert c["Np"] == 10 and c["p0"] == 100.0 and c["psi_e_lags"] == [1, 2]
     assert cfg["run"]["dt"] == 1e-3 and cfg["run"]["t_final"] == 10.0

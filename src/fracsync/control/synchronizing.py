@@ -671,7 +671,7 @@ class IdealEstimator:
     constant history ``plant.x0``). Every other part is the :class:`SynchronizingController`
     of ``config`` (``use_fhat`` is switched off). For Example 1 it shows that the 10 s MSEs
     sit at the transient of the linear error dynamics: the ideal estimator's MSE(e2) is
-    *higher* than the learned ones (DESIGN.md, calibration facts; docs/method.md).
+    *higher* than the learned ones (docs/method.md, "What Table 1's MSEs measure").
 
     Parameters
     ----------

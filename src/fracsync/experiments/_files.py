@@ -18,7 +18,14 @@ import tomli_w
 
 from .registry import merge_config
 
-__all__ = ["jsonable", "md_table", "shorten", "write_config", "write_csv"]
+__all__ = [
+    "jsonable",
+    "md_table",
+    "shorten",
+    "write_config",
+    "write_csv",
+    "write_text_atomic",
+]
 
 
 def _csv_cell(v: Any) -> Any:
@@ -35,6 +42,18 @@ def write_csv(path: Path, rows: Sequence[Mapping[str, Any]], columns: Sequence[s
         for row in rows:
             w.writerow({k: _csv_cell(row.get(k, "")) for k in columns})
     os.replace(tmp, path)
+
+
+def write_text_atomic(path: Path, text: str) -> None:
+    """Write ``text`` to a temporary name beside ``path``, then rename it into place."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        tmp.write_text(text, encoding="utf-8")
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
 
 
 def _drop_none(tree: Any) -> Any:

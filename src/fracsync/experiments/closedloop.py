@@ -21,7 +21,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import importlib
-import os
+import math
 import sys
 import tomllib
 from collections.abc import Mapping
@@ -36,6 +36,8 @@ from ..sim import CallableReference, Result, Sinusoid, SquarePulse, simulate
 from .registry import RunOutput, check_value, merge_config, register_experiment
 
 __all__ = [
+    "ClosedLoop",
+    "build_closed_loop",
     "build_controller",
     "build_reference",
     "build_system",
@@ -189,12 +191,16 @@ def resolve_config(user: Mapping[str, Any], *, source: str = "<config>") -> dict
 
 
 def _import_attr(spec: str, *, source: str, key: str) -> Any:
+    """Import ``"module:attribute"`` named by a config (this runs the module's code).
+
+    The module is looked up where Python looks (installed packages, ``PYTHONPATH``), then in
+    the folder of the config file ``source``: a ``chen.py`` beside ``my_chen.toml`` is found
+    whatever the working directory is. The working directory itself is not searched.
+    """
     mod, _, attr = spec.partition(":")
-    # A user's module next to the config file (or in the working directory) is importable,
-    # as it is for `python -m fracsync`; the console script alone would not see it.
-    for folder in (str(Path(source).resolve().parent) if source[:1] != "<" else None, os.getcwd()):
-        if folder and folder not in sys.path:
-            sys.path.append(folder)
+    folder = str(Path(source).resolve().parent) if source[:1] != "<" else None
+    if folder is not None and folder not in sys.path:
+        sys.path.append(folder)  # appended: a user's file never shadows an installed module
     try:
         obj: Any = importlib.import_module(mod)
         for part in attr.split("."):
@@ -416,18 +422,92 @@ def random_delay(
     return TimeVaryingDelay(tau, hi * dt), kappas
 
 
-def run_closed_loop(
+@dataclasses.dataclass(frozen=True)
+class ClosedLoop:
+    """Everything a resolved config describes, built and checked, ready to :meth:`run`.
+
+    ``master`` is ``None`` when the plant tracks ``reference``; ``options`` are the keyword
+    arguments of :func:`fracsync.sim.simulate` (horizon, step, noise, seed, memory, info).
+    """
+
+    plant: Any
+    master: Any
+    reference: Any
+    controller: Any
+    options: Mapping[str, Any]
+
+    def run(self) -> Result:
+        """Simulate the loop (:func:`fracsync.sim.simulate`)."""
+        return simulate(
+            self.plant,
+            self.controller,
+            master=self.master,
+            reference=self.reference,
+            **self.options,
+        )
+
+
+_MEMORIES = ("exact", "fast")
+
+
+def _run_options(run: Mapping[str, Any], source: str) -> dict[str, Any]:
+    """The ``[run]`` keys that :func:`simulate` takes, checked here so errors name the key."""
+
+    def positive(key: str) -> float:
+        value = run.get(key)
+        if not (
+            isinstance(value, (int, float))
+            and not isinstance(value, bool)
+            and math.isfinite(value)
+            and value > 0
+        ):
+            raise ConfigError(
+                f"expected a positive finite number, got {value!r}", source=source, key=f"run.{key}"
+            )
+        return float(value)
+
+    t_final, dt = positive("t_final"), positive("dt")
+    if dt > t_final:
+        raise ConfigError(
+            f"the step {dt!r} is longer than the horizon t_final = {t_final!r}",
+            source=source,
+            key="run.dt",
+        )
+    memory = run.get("memory", "exact")
+    if memory not in _MEMORIES:
+        raise ConfigError(
+            f"expected one of {', '.join(map(repr, _MEMORIES))}, got {memory!r}",
+            source=source,
+            key="run.memory",
+        )
+    noise = run.get("noise", 0.0)
+    levels = np.atleast_1d(np.asarray(noise, dtype=object))
+    if not all(
+        isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v) and v >= 0
+        for v in levels
+    ):
+        raise ConfigError(
+            f"expected a standard deviation >= 0 (or one per plant state), got {noise!r}",
+            source=source,
+            key="run.noise",
+        )
+    return {"t_final": t_final, "dt": dt, "memory": str(memory), "noise": noise}
+
+
+def build_closed_loop(
     config: Mapping[str, Any],
     seed: int | np.random.SeedSequence | None = None,
     *,
     source: str = "<config>",
-) -> Result:
-    """Build everything a resolved ``config`` describes and simulate it.
+) -> ClosedLoop:
+    """Build (and so check) everything a resolved ``config`` describes, without running it.
 
-    ``seed`` (default: ``config["run"]["seed"]``) seeds the measurement noise and, with
-    ``run.tau_random = true``, the random delay (:func:`random_delay`).
+    Every problem a run would meet at its start is raised here as a
+    :class:`~fracsync.ConfigError` naming ``source`` and the key: callers check a whole batch
+    of configs before computing any of them.
     """
     run = config["run"]
+    options = _run_options(run, source)
     sections = {k: dict(config.get(k, {})) for k in ("plant", "master")}
     extra: dict[str, Any] = {}
     if run.get("tau_random", False):
@@ -443,18 +523,23 @@ def run_closed_loop(
     controller = build_controller(
         config["controller"], master, plant, baseline=config.get("baseline"), source=source
     )
-    return simulate(
-        plant,
-        controller,
-        master=master,
-        reference=reference,
-        t_final=float(run["t_final"]),
-        dt=float(run["dt"]),
-        noise=run.get("noise", 0.0),
-        seed=run.get("seed", 0) if seed is None else seed,
-        memory=str(run.get("memory", "exact")),
-        info={"config": copy.deepcopy(dict(config)), **extra},
-    )
+    options["seed"] = run.get("seed", 0) if seed is None else seed
+    options["info"] = {"config": copy.deepcopy(dict(config)), **extra}
+    return ClosedLoop(plant, master, reference, controller, options)
+
+
+def run_closed_loop(
+    config: Mapping[str, Any],
+    seed: int | np.random.SeedSequence | None = None,
+    *,
+    source: str = "<config>",
+) -> Result:
+    """Build everything a resolved ``config`` describes and simulate it.
+
+    ``seed`` (default: ``config["run"]["seed"]``) seeds the measurement noise and, with
+    ``run.tau_random = true``, the random delay (:func:`random_delay`).
+    """
+    return build_closed_loop(config, seed, source=source).run()
 
 
 def _register(name: str) -> None:

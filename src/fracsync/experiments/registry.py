@@ -18,6 +18,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .targets import BUILTIN_EXPERIMENTS
+
 __all__ = [
     "Experiment",
     "ExperimentFunc",
@@ -32,8 +34,8 @@ __all__ = [
     "set_path",
 ]
 
-#: Modules that register the built-in experiments; imported on the first lookup that misses.
-BUILTIN_MODULES: tuple[str, ...] = ("fracsync.experiments.toy", "fracsync.experiments.closedloop")
+#: The modules of :data:`BUILTIN_EXPERIMENTS`, in lookup order.
+BUILTIN_MODULES: tuple[str, ...] = tuple(dict.fromkeys(BUILTIN_EXPERIMENTS.values()))
 
 #: Python types a parameter value may have (TOML's, minus dates).
 _SCALARS = (bool, int, float, str)
@@ -179,7 +181,10 @@ def get_experiment(name: str, module: str | None = None) -> Experiment:
     if ":" in name:
         module, name = name.split(":", 1)
     # The experiment's own module first: a worker then imports only what its runs need.
-    for mod in (*([module] if module else []), *BUILTIN_MODULES):
+    own = [module] if module else []
+    if name in BUILTIN_EXPERIMENTS:
+        own.append(BUILTIN_EXPERIMENTS[name])
+    for mod in (*own, *BUILTIN_MODULES):
         if name in _REGISTRY:
             break
         importlib.import_module(mod)
@@ -191,10 +196,11 @@ def get_experiment(name: str, module: str | None = None) -> Experiment:
 
 
 def list_experiments() -> list[str]:
-    """Names of all registered experiments (the built-in ones included), sorted."""
-    for mod in BUILTIN_MODULES:
-        importlib.import_module(mod)
-    return sorted(_REGISTRY)
+    """Names of all registered experiments (the built-in ones included), sorted.
+
+    The built-in ones are listed without importing their modules.
+    """
+    return sorted(set(BUILTIN_EXPERIMENTS) | set(_REGISTRY))
 
 
 # -- nested parameter dicts -----------------------------------------------------------------

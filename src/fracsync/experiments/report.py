@@ -95,7 +95,8 @@ def _type2_vs_type1(m: Mapping[str, Mapping[str, float]]) -> str:
         )
     return (
         text + ". The whole-run MSEs are dominated by the first 0.1 s, the transient of the linear "
-        "error dynamics (DESIGN.md, calibration facts); `max_e1` and `steady_rms` measure "
+        'error dynamics (docs/method.md, "What Table 1\'s MSEs measure"); `max_e1` and '
+        "`steady_rms` measure "
         "the estimator after it. With theta(0) = 0 and MFs symmetric about u_p = 0, the "
         "type-1 psi cannot learn u_p's effect (its step response is exactly zero, "
         "docs/method.md, start-up), so its u_p stays 0."

@@ -8,29 +8,39 @@ independent and go to a process pool.
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import json
 import os
-from collections.abc import Callable, Mapping, Sequence
-from concurrent.futures import Executor, ProcessPoolExecutor
+import tempfile
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from concurrent.futures import Executor, as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from .._errors import ConfigError
 from ..sim import Result
 from ._files import shorten as _shorten
 from ._files import write_config
 from ._files import write_csv as _write_csv
-from .closedloop import example_config, run_closed_loop
+from .closedloop import build_closed_loop, example_config, run_closed_loop
 from .example3 import plan_example3, write_example3
+from .pool import SerialExecutor, default_workers, local_pool
+from .progress import Progress
 from .registry import merge_config
+from .runcache import RunCache
+from .targets import STUDY_TARGETS, TARGETS
 
 __all__ = [
     "PAPER_TABLE1",
     "PARTS",
     "TARGETS",
     "Part",
+    "Plan",
     "Variant",
+    "check_output_dir",
+    "plan_reproduction",
     "reproduce",
     "run_variants",
     "write_config",
@@ -101,9 +111,22 @@ EXAMPLE1_SQUARE = Variant(
 )
 
 
-def _run_one(args: tuple[str, dict[str, Any]]) -> tuple[str, Result]:
-    name, cfg = args
+def _run_one(job: tuple[str, dict[str, Any]]) -> tuple[str, Result]:
+    name, cfg = job
     return name, run_closed_loop(cfg)
+
+
+def _results_as_done(
+    executor: Executor, jobs: Sequence[tuple[str, dict[str, Any]]]
+) -> Iterator[tuple[str, Result]]:
+    """``(name, result)`` of every job as it finishes (one by one on a serial executor)."""
+    if isinstance(executor, SerialExecutor):
+        for job in jobs:
+            yield _run_one(job)
+        return
+    futures = [executor.submit(_run_one, job) for job in jobs]
+    for future in as_completed(futures):
+        yield future.result()
 
 
 def run_variants(
@@ -113,28 +136,31 @@ def run_variants(
     executor: Executor | None = None,
     progress: Callable[[str], None] | None = None,
 ) -> dict[str, Result]:
-    """Run named resolved configs, in parallel; returns ``{name: Result}`` in input order."""
+    """Run named resolved configs, in parallel; returns ``{name: Result}`` in input order.
+
+    ``workers`` processes of :func:`fracsync.experiments.pool.local_pool` (default: the
+    usable CPUs, at most one per run; ``1`` runs here), or any ``executor``. ``progress`` is
+    called with each name as its run finishes.
+    """
     jobs = [(name, copy.deepcopy(dict(cfg))) for name, cfg in configs.items()]
     results: dict[str, Result] = {}
-    n_workers = workers if workers is not None else min(len(jobs), os.cpu_count() or 1)
-    if executor is None and n_workers <= 1:
-        for job in jobs:
-            name, res = _run_one(job)
+    n_workers = _check_workers(workers, len(jobs))
+    with contextlib.ExitStack() as stack:
+        ex = executor if executor is not None else stack.enter_context(local_pool(n_workers))
+        for name, res in _results_as_done(ex, jobs):
             results[name] = res
             if progress:
                 progress(name)
-    else:
-        own = executor is None
-        ex = executor or ProcessPoolExecutor(max_workers=n_workers)
-        try:
-            for name, res in ex.map(_run_one, jobs):
-                results[name] = res
-                if progress:
-                    progress(name)
-        finally:
-            if own:
-                ex.shutdown()
     return {name: results[name] for name, _ in jobs}
+
+
+def _check_workers(workers: int | None, n_jobs: int) -> int:
+    """The pool size for ``n_jobs`` runs: ``workers`` (checked) or the usable CPUs."""
+    if workers is None:
+        return max(1, min(n_jobs, default_workers()))
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
+    return max(1, min(n_jobs, workers))
 
 
 @dataclass(frozen=True)
@@ -393,19 +419,86 @@ PARTS: dict[str, Part] = {
     "example3": Part("example3", plan_example3, write_example3),
 }
 
-#: What each target of ``fracsync reproduce`` is made of.
-TARGETS: dict[str, tuple[str, ...]] = {
-    "example1": ("example1",),
-    "table1": ("table1",),
-    "example2": ("example2",),
-    "example3": ("example3",),
-    "table2": ("table2",),
-    "noise": ("noise",),
-    "all": ("example1", "table1", "example2", "example3", "table2"),
-}
 
-#: Targets that are studies run through the sweep engine (:mod:`.studies`), not parts.
-STUDY_TARGETS = ("table2", "noise")
+@dataclass(frozen=True)
+class Plan:
+    """A checked reproduction: its parts' runs and the studies, before anything is computed."""
+
+    target: str
+    parts: tuple[Part, ...]
+    runs: dict[str, dict[str, Any]]  # every run of the parts, by name (shared runs once)
+    part_runs: dict[str, tuple[str, ...]]  # the runs each part needs
+    studies: tuple[str, ...]
+
+
+def plan_reproduction(target: str, t_final: float | None = None) -> Plan:
+    """The runs and studies of ``target``, every config built once so that a bad one fails now.
+
+    Raises
+    ------
+    ValueError
+        An unknown target or a non-positive ``t_final``.
+    ConfigError
+        A config (shipped or changed) that would fail when its run starts.
+    """
+    try:
+        names = TARGETS[target]
+    except (KeyError, TypeError):
+        raise ValueError(
+            f"unknown target {target!r}; available: {', '.join(sorted(TARGETS))}"
+        ) from None
+    if t_final is not None and not (isinstance(t_final, (int, float)) and t_final > 0):
+        raise ValueError(f"t_final must be a positive number of seconds, got {t_final!r}")
+    parts = tuple(PARTS[name] for name in names if name not in STUDY_TARGETS)
+    runs: dict[str, dict[str, Any]] = {}
+    part_runs: dict[str, tuple[str, ...]] = {}
+    for part in parts:
+        planned = part.plan(t_final)
+        part_runs[part.name] = tuple(planned)
+        runs.update(planned)
+    for name, cfg in runs.items():
+        build_closed_loop(cfg, source=f"reproduce {target}: run {name}")
+    studies = tuple(name for name in names if name in STUDY_TARGETS)
+    for name in studies:
+        from .studies import check_study
+
+        check_study(name, t_final)
+    return Plan(target, parts, runs, part_runs, studies)
+
+
+def check_output_dir(out: str | os.PathLike[str]) -> Path:
+    """``out`` as a folder that exists and can be written to (created if missing).
+
+    Raises
+    ------
+    ConfigError
+        If ``out`` is a file, or a folder that cannot be created or written to.
+    """
+    path = Path(out)
+    if path.exists() and not path.is_dir():
+        raise ConfigError(f"--out {str(path)!r} is a file, not a folder")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(dir=path, prefix=".fracsync-probe-")
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise ConfigError(f"cannot write to --out {str(path)!r}: {exc.strerror or exc}") from None
+    return path
+
+
+def _check_figures() -> None:
+    """The figures need matplotlib: say so before computing anything."""
+    try:
+        import matplotlib  # noqa: F401
+    except ImportError:
+        raise ConfigError(
+            "reproduce writes figures and needs matplotlib: pip install matplotlib"
+        ) from None
+
+
+#: The folder under ``--out`` that keeps every finished run (see :mod:`.runcache`).
+CACHE_DIR = ".fracsync-cache"
 
 
 def reproduce(
@@ -414,34 +507,98 @@ def reproduce(
     *,
     t_final: float | None = None,
     workers: int | None = None,
-    progress: Callable[[str], None] | None = None,
+    force: bool = False,
+    progress: Progress | None = None,
 ) -> dict[str, Any]:
     """Reproduce ``target`` (a key of :data:`TARGETS`) into ``out``.
 
-    All runs the target needs go to one pool (shared runs are done once); then each part
-    writes its files. ``target = "all"`` also writes ``out/report.md``.
-    """
-    try:
-        names = TARGETS[target]
-        parts = [PARTS[name] for name in names if name not in STUDY_TARGETS]
-    except KeyError:
-        raise ValueError(
-            f"unknown target {target!r}; available: {', '.join(sorted(TARGETS))}"
-        ) from None
-    outp = Path(out)
-    outp.mkdir(parents=True, exist_ok=True)
-    configs: dict[str, dict[str, Any]] = {}
-    for part in parts:
-        configs.update(part.plan(t_final))
-    results = run_variants(configs, workers=workers, progress=progress)
-    summaries = {part.name: part.write(results, outp, t_final) for part in parts}
-    for name in (n for n in names if n in STUDY_TARGETS):
-        from .studies import run_study
+    Everything is checked first (the target, ``out``, the figures' dependency, every config),
+    then every run the target's parts need goes to one pool (shared runs are done once). Each
+    finished run is kept under ``out/.fracsync-cache`` (keyed by its resolved config, the
+    fracsync version and the arithmetic path) and each part writes its files as soon as its
+    runs are done, so an interrupted reproduction resumes where it stopped: a rerun computes
+    nothing that finished. The studies resume the same way through the sweep engine.
+    ``target = "all"`` also writes ``out/report.md``.
 
-        summaries[name] = run_study(name, outp, t_final=t_final, workers=workers, progress=progress)
+    Parameters
+    ----------
+    target
+        A key of :data:`TARGETS`.
+    out
+        The output folder (created).
+    t_final
+        Shorten every run to this horizon (s); the numbers are then not the paper's.
+    workers
+        Worker processes (default: the usable CPUs; ``1`` runs in this process).
+    force
+        Compute everything again, ignoring finished runs.
+    progress
+        Where to report the parts' progress (default: nothing).
+
+    Returns
+    -------
+    dict
+        ``target`` (where it was written), ``parts`` (each part's summary), ``runs``,
+        ``computed`` and ``reused`` (counts of closed-loop runs and study runs), and
+        ``report`` for ``"all"``.
+    """
+    plan = plan_reproduction(target, t_final)
+    n_workers = _check_workers(workers, max(1, len(plan.runs)))
+    outp = check_output_dir(out)
+    _check_figures()
+    progress = progress if progress is not None else Progress()
+    cache = RunCache(outp / CACHE_DIR)
+    results: dict[str, Result] = {}
+    pending: list[tuple[str, dict[str, Any]]] = []
+    for name, cfg in plan.runs.items():
+        res = None if force else cache.get(cfg)
+        if res is None:
+            pending.append((name, copy.deepcopy(cfg)))
+        else:
+            results[name] = res
+    computed = {name for name, _ in pending}
+    summaries: dict[str, Any] = {}
+
+    def write_ready() -> None:
+        for part in plan.parts:
+            needs = plan.part_runs[part.name]
+            if part.name not in summaries and all(r in results for r in needs):
+                summaries[part.name] = part.write(results, outp, t_final)
+                reused = not any(r in computed for r in needs)
+                progress.finish(part.name, str(outp / part.name), "reused" if reused else "")
+
+    try:
+        for part in plan.parts:
+            needs = plan.part_runs[part.name]
+            progress.start(part.name, len(needs))
+            progress.advance(part.name, sum(r in results for r in needs))
+        write_ready()
+        if pending:
+            with local_pool(min(n_workers, len(pending))) as ex:
+                for name, res in _results_as_done(ex, pending):
+                    cache.put(plan.runs[name], res)
+                    results[name] = res
+                    for part in plan.parts:
+                        if name in plan.part_runs[part.name]:
+                            progress.advance(part.name)
+                    write_ready()
+        n_runs, n_computed = len(plan.runs), len(computed)
+        for name in plan.studies:
+            from .studies import run_study
+
+            summaries[name] = run_study(
+                name, outp, t_final=t_final, workers=workers, progress=progress, force=force
+            )
+            n_runs += int(summaries[name].get("n_runs", 0))
+            n_computed += int(summaries[name].get("n_executed", 0))
+    finally:
+        progress.close()
     summary: dict[str, Any] = {
-        "target": str(outp / target if len(names) == 1 else outp),
+        "target": str(outp / target if len(TARGETS[target]) == 1 else outp),
         "parts": summaries,
+        "runs": n_runs,
+        "computed": n_computed,
+        "reused": n_runs - n_computed,
     }
     if target == "all":
         from .report import write_report

@@ -37,10 +37,12 @@ import numpy as np
 
 from .._errors import ConfigError
 from ._files import jsonable as _jsonable
-from ._files import md_table
+from ._files import md_table, write_text_atomic
 from ._files import write_csv as _write_csv
 from .closedloop import example_config, run_closed_loop
+from .progress import Progress
 from .registry import RunOutput, merge_config, register_experiment
+from .sweep import SweepResult, load_spec, run_sweep
 
 __all__ = [
     "NOISE_LEVELS",
@@ -49,6 +51,7 @@ __all__ = [
     "STUDIES",
     "TABLE2_COLUMNS",
     "TABLE2_KAPPAS",
+    "check_study",
     "mean_ci",
     "noise_section",
     "reproduce_noise",
@@ -292,8 +295,9 @@ def reproduce_table2(
     *,
     t_final: float | None = None,
     workers: int | None = None,
-    progress: Callable[[str], None] | None = None,
+    progress: Progress | None = None,
     kappas: Sequence[int] | None = None,
+    force: bool = False,
 ) -> dict[str, Any]:
     """Table 2 of the paper through the sweep engine, into ``out/table2``.
 
@@ -311,9 +315,11 @@ def reproduce_table2(
     workers
         Worker processes of the sweeps (default: the usable CPUs; 1 runs in this process).
     progress
-        Called with a message after each sweep.
+        Where to report the runs done (a :class:`~fracsync.experiments.progress.Progress`).
     kappas
         Subset of :data:`TABLE2_KAPPAS` (for tests; 0 is the random-delay row).
+    force
+        Compute every run again (the finished ones are discarded).
 
     Returns
     -------
@@ -323,30 +329,17 @@ def reproduce_table2(
         finite and within its allowed spread), the horizon, the random delay schedules and
         the sweeps' counts.
     """
-    from .sweep import run_sweep
-
     target = Path(out) / "table2"
-    target.mkdir(parents=True, exist_ok=True)
     ks = tuple(TABLE2_KAPPAS if kappas is None else kappas)
     horizon = float(_TABLE2_DEFAULTS["t_final"] if t_final is None else t_final)
     settle = min(float(_TABLE2_DEFAULTS["settle_time"]), 0.5 * horizon)
-    n_runs = n_exec = 0
-    results = {}
-    for name, exp in (("sweep_master", "table2_master"), ("sweep", "table2")):
-        spec = {
-            "experiment": f"fracsync.experiments.studies:{exp}",
-            "root_seed": 2,
-            "save_trajectories": True,
-            "base": {"t_final": horizon, "settle_time": settle},
-            # kappa outermost: consecutive runs alternate between the (unequally costly)
-            # examples
-            "grid": {"kappa": list(ks), "example": ["example1", "example2"]},
-        }
-        res = run_sweep(spec, target / name, workers=workers, progress=False, force=True)
-        results[name] = res
-        n_runs, n_exec = n_runs + res.n_runs, n_exec + res.n_executed
-        if progress:
-            progress(f"table2/{name}: {res.n_runs} runs ({res.n_executed} computed)")
+    specs = [
+        (name, _table2_spec(exp, ks, horizon, settle), None)
+        for name, exp in (("sweep_master", "table2_master"), ("sweep", "table2"))
+    ]
+    results, n_runs, n_exec = _run_sweeps(
+        "table2", target, specs, workers=workers, progress=progress, force=force
+    )
     recs = {(int(r["kappa"]), str(r["example"])): r for r in results["sweep"].rows}
     mrecs = {(int(r["kappa"]), str(r["example"])): r for r in results["sweep_master"].rows}
     traj = _load_trajectories(target / "sweep", results["sweep"].rows)
@@ -616,9 +609,10 @@ def reproduce_noise(
     *,
     t_final: float | None = None,
     workers: int | None = None,
-    progress: Callable[[str], None] | None = None,
+    progress: Progress | None = None,
     levels: Sequence[float] | None = None,
     seeds: int | None = None,
+    force: bool = False,
 ) -> dict[str, Any]:
     """The noise study of Example 1 through the sweep engine, into ``out/noise``.
 
@@ -631,53 +625,33 @@ def reproduce_noise(
     workers
         Worker processes of the sweeps.
     progress
-        Called with a message after each sweep.
+        Where to report the runs done (a :class:`~fracsync.experiments.progress.Progress`).
     levels, seeds
         Noise levels (default :data:`NOISE_LEVELS`) and seeds per noisy level (default
         :data:`NOISE_SEEDS`; a level 0 is deterministic and run once).
+    force
+        Compute every run again (the finished ones are discarded).
 
     Returns
     -------
     dict
         ``rows`` (noise.csv), ``paired`` (noise_paired.csv), the horizon, seeds and levels.
     """
-    from .sweep import run_sweep
-
     target = Path(out) / "noise"
-    target.mkdir(parents=True, exist_ok=True)
     lv = tuple(float(v) for v in (NOISE_LEVELS if levels is None else levels))
     n_seeds = NOISE_SEEDS if seeds is None else int(seeds)
     horizon = float(NOISE_T_FINAL if t_final is None else t_final)
     settle = min(float(_NOISE_DEFAULTS["settle_time"]), 0.5 * horizon)
-    base = {"t_final": horizon, "settle_time": settle}
-    noisy = [v for v in lv if v > 0]
-    sweeps = []
-    if any(v == 0 for v in lv):
-        sweeps.append(("clean", [0.0], 1))
-    if noisy:
-        sweeps.append(("noisy", noisy, n_seeds))
+    specs = [
+        (f"sweep_{name}", _noise_spec(horizon, settle, values, reps), 1)
+        for name, values, reps in _noise_sweeps(lv, n_seeds)
+    ]
+    # small chunks (1): runs take seconds, and the tail of the sweep is then short
+    results, n_runs, n_exec = _run_sweeps(
+        "noise", target, specs, workers=workers, progress=progress, force=force
+    )
     rows_by_level: dict[float, list[dict[str, Any]]] = {}
-    n_runs = n_exec = 0
-    for name, values, reps in sweeps:
-        spec = {
-            "experiment": "fracsync.experiments.studies:noise_example1",
-            "root_seed": 7,
-            "base": base,
-            "grid": {"noise": values},
-            "repeat": {"seeds": reps},
-        }
-        # small chunks: runs take seconds, and the tail of the sweep is then short
-        res = run_sweep(
-            spec,
-            target / f"sweep_{name}",
-            workers=workers,
-            progress=False,
-            force=True,
-            chunk_size=1,
-        )
-        n_runs, n_exec = n_runs + res.n_runs, n_exec + res.n_executed
-        if progress:
-            progress(f"noise/{name}: {res.n_runs} runs ({res.n_executed} computed)")
+    for res in results.values():
         bad = [r for r in res.rows if r["status"] != "ok"]
         if bad:
             raise RuntimeError(
@@ -945,7 +919,147 @@ def run_study(
     *,
     t_final: float | None = None,
     workers: int | None = None,
-    progress: Callable[[str], None] | None = None,
+    progress: Progress | None = None,
+    force: bool = False,
 ) -> dict[str, Any]:
     """Run the study ``name`` (a key of :data:`STUDIES`) into ``out/<name>``; its summary."""
-    return STUDIES[name](out, t_final=t_final, workers=workers, progress=progress)
+    summary = STUDIES[name](out, t_final=t_final, workers=workers, progress=progress, force=force)
+    if progress is not None:
+        reused = not summary.get("n_executed", 0)
+        progress.finish(name, str(summary["target"]), "reused" if reused else "")
+    return summary
+
+
+def check_study(name: str, t_final: float | None = None) -> None:
+    """Build every closed loop of study ``name`` without running it (a bad config fails now)."""
+    from .closedloop import build_closed_loop
+
+    if name not in STUDIES:
+        raise ValueError(f"unknown study {name!r}; available: {', '.join(STUDIES)}")
+    for spec in _study_specs(name, t_final):
+        load_spec(spec)  # the spec itself
+    if name == "table2":
+        horizon = float(_TABLE2_DEFAULTS["t_final"] if t_final is None else t_final)
+        for k in TABLE2_KAPPAS:
+            for ex in ("example1", "example2"):
+                params = {**_TABLE2_DEFAULTS, "kappa": k, "example": ex, "t_final": horizon}
+                build_closed_loop(table2_config(params), source=f"table2 (kappa={k}, {ex})")
+    else:
+        base = example_config("example1")
+        for variant, over in NOISE_VARIANTS.items():
+            cfg = merge_config(base, {"controller": over})
+            build_closed_loop(cfg, source=f"noise (variant {variant})")
+
+
+def _study_specs(name: str, t_final: float | None) -> list[dict[str, Any]]:
+    if name == "table2":
+        horizon = float(_TABLE2_DEFAULTS["t_final"] if t_final is None else t_final)
+        settle = min(float(_TABLE2_DEFAULTS["settle_time"]), 0.5 * horizon)
+        return [
+            _table2_spec(exp, TABLE2_KAPPAS, horizon, settle) for exp in ("table2_master", "table2")
+        ]
+    horizon = float(NOISE_T_FINAL if t_final is None else t_final)
+    settle = min(float(_NOISE_DEFAULTS["settle_time"]), 0.5 * horizon)
+    return [
+        _noise_spec(horizon, settle, values, reps)
+        for _, values, reps in _noise_sweeps(NOISE_LEVELS, NOISE_SEEDS)
+    ]
+
+
+def _table2_spec(
+    experiment: str, kappas: Sequence[int], horizon: float, settle: float
+) -> dict[str, Any]:
+    return {
+        "experiment": f"fracsync.experiments.studies:{experiment}",
+        "root_seed": 2,
+        "save_trajectories": True,
+        "base": {"t_final": horizon, "settle_time": settle},
+        # kappa outermost: consecutive runs alternate between the (unequally costly) examples
+        "grid": {"kappa": list(kappas), "example": ["example1", "example2"]},
+    }
+
+
+def _noise_sweeps(levels: Sequence[float], n_seeds: int) -> list[tuple[str, list[float], int]]:
+    """``(name, levels, seeds)`` of the noise sweeps: level 0 once, the noisy ones seeded."""
+    sweeps = []
+    if any(v == 0 for v in levels):
+        sweeps.append(("clean", [0.0], 1))
+    noisy = [float(v) for v in levels if v > 0]
+    if noisy:
+        sweeps.append(("noisy", noisy, n_seeds))
+    return sweeps
+
+
+def _noise_spec(
+    horizon: float, settle: float, values: Sequence[float], reps: int
+) -> dict[str, Any]:
+    return {
+        "experiment": "fracsync.experiments.studies:noise_example1",
+        "root_seed": 7,
+        "base": {"t_final": horizon, "settle_time": settle},
+        "grid": {"noise": list(values)},
+        "repeat": {"seeds": reps},
+    }
+
+
+#: The stamp of a study's folder: which fracsync and arithmetic path computed its runs.
+_STAMP = ".fracsync-stamp.json"
+
+
+def _run_sweeps(
+    study: str,
+    target: Path,
+    specs: Sequence[tuple[str, Mapping[str, Any], int | None]],
+    *,
+    workers: int | None,
+    progress: Progress | None,
+    force: bool,
+) -> tuple[dict[str, SweepResult], int, int]:
+    """Run a study's sweeps into ``target/<name>``, resuming, with one progress total.
+
+    The finished runs of a folder are kept only if the same fracsync version and arithmetic
+    path computed them (a stamp records both) and ``force`` is off; otherwise they are
+    discarded first, so a study never mixes releases or paths.
+    """
+    import shutil
+
+    from .. import __version__
+    from .._jit import jit_default
+
+    target.mkdir(parents=True, exist_ok=True)
+    stamp = {"fracsync": __version__, "path": "compiled" if jit_default() else "numpy"}
+    stamp_file = target / _STAMP
+    try:
+        old = json.loads(stamp_file.read_text())
+    except (OSError, ValueError):
+        old = None
+    if force or old != stamp:
+        for name, _, _ in specs:
+            shutil.rmtree(target / name, ignore_errors=True)
+        write_text_atomic(stamp_file, json.dumps(stamp, indent=2) + "\n")
+    loaded = [(name, load_spec(dict(spec)), chunk) for name, spec, chunk in specs]
+    total = sum(len(sp.points()) for _, sp, _ in loaded)
+    if progress is not None:
+        progress.start(study, total)
+    results: dict[str, SweepResult] = {}
+    n_runs = n_exec = 0
+    for name, spec, chunk in loaded:
+        seen = [0]
+
+        def on_run(done: int, _total: int, seen: list[int] = seen) -> None:
+            if progress is not None and done > seen[0]:
+                progress.advance(study, done - seen[0])
+            seen[0] = max(seen[0], done)
+
+        res = run_sweep(
+            spec,
+            target / name,
+            workers=workers,
+            progress=False,
+            force=True,
+            chunk_size=chunk,
+            on_run=on_run,
+        )
+        results[name] = res
+        n_runs, n_exec = n_runs + res.n_runs, n_exec + res.n_executed
+    return results, n_runs, n_exec

@@ -29,7 +29,6 @@ import itertools
 import json
 import math
 import os
-import signal
 import socket
 import sys
 import tempfile
@@ -37,7 +36,7 @@ import time
 import tomllib
 import traceback
 from collections.abc import Callable, Iterator, Mapping, Sequence
-from concurrent.futures import FIRST_COMPLETED, Executor, Future, ProcessPoolExecutor, wait
+from concurrent.futures import FIRST_COMPLETED, Executor, Future, wait
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -46,6 +45,7 @@ import numpy as np
 import tomli_w
 
 from .._errors import ConfigError, SimulationDiverged
+from .pool import SerialExecutor, default_workers, open_pool
 from .registry import (
     Experiment,
     check_value,
@@ -74,8 +74,6 @@ DISTRIBUTIONS = ("uniform", "loguniform", "integers", "choice")
 STATUSES = ("ok", "failed", "diverged")
 
 #: Environment variables that cap the threads of BLAS/OpenMP in worker processes.
-BLAS_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
-
 _TOP_KEYS = ("experiment", "root_seed", "save_trajectories", "base", "grid", "random", "repeat")
 _FIXED_COLUMNS = ("run_id", "index", "repeat")
 _RESULT_COLUMNS = ("status", "error")
@@ -494,31 +492,6 @@ class _Outcome:
     trajectories: dict[str, np.ndarray] | None
 
 
-def _limit_blas_threads() -> Any:
-    """One BLAS/OpenMP thread in this process (threadpoolctl if installed, else env vars)."""
-    for name in BLAS_ENV:
-        os.environ[name] = "1"
-    try:
-        from threadpoolctl import threadpool_limits
-    except ImportError:
-        return None
-    return threadpool_limits(limits=1)
-
-
-_WORKER_LIMITS: Any = None
-
-
-def _init_worker() -> None:
-    """Process-pool initializer: one BLAS thread for the worker's lifetime; Ctrl-C is the parent's.
-
-    Workers ignore SIGINT so that an interrupt from the terminal reaches only the parent, which
-    records what finished and then stops the workers itself.
-    """
-    global _WORKER_LIMITS
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    _WORKER_LIMITS = _limit_blas_threads()
-
-
 def _run_chunk(tasks: Sequence[_Task]) -> list[_Outcome]:
     """Run several points one after the other (one executor task, to amortise its overhead)."""
     return [_run_one(task) for task in tasks]
@@ -559,47 +532,6 @@ def _run_one(task: _Task) -> _Outcome:
 
 
 # -- executors -------------------------------------------------------------------------------
-
-
-class SerialExecutor(Executor):
-    """Runs each submitted call at once, in this process (for debugging and tiny sweeps)."""
-
-    def submit(self, fn: Callable[..., Any], /, *args: Any, **kwargs: Any) -> Future[Any]:
-        future: Future[Any] = Future()
-        try:
-            future.set_result(fn(*args, **kwargs))
-        except BaseException as exc:
-            if not isinstance(exc, Exception):
-                raise
-            future.set_exception(exc)
-        return future
-
-
-def default_workers() -> int:
-    """The number of CPUs this process may use."""
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # pragma: no cover - not on Linux
-        return os.cpu_count() or 1
-
-
-@contextlib.contextmanager
-def _single_thread_env() -> Iterator[None]:
-    """Set the BLAS variables while worker processes start, so they inherit them.
-
-    Spawned workers load NumPy (hence OpenBLAS) while unpickling their first task, before any
-    initializer could run, so the variables must already be in the environment they inherit.
-    """
-    saved = {name: os.environ.get(name) for name in BLAS_ENV}
-    os.environ.update(dict.fromkeys(BLAS_ENV, "1"))
-    try:
-        yield
-    finally:
-        for name, value in saved.items():
-            if value is None:
-                os.environ.pop(name, None)
-            else:
-                os.environ[name] = value
 
 
 def _dask_executor(address: str) -> tuple[Executor, int, Callable[[], None]]:
@@ -812,6 +744,7 @@ def run_sweep(
     progress: bool = True,
     force: bool = False,
     retry_failed: bool = False,
+    on_run: Callable[[int, int], None] | None = None,
 ) -> SweepResult:
     """Run every point of a sweep that is not finished yet, and write the summary.
 
@@ -838,6 +771,9 @@ def run_sweep(
         Continue in a directory whose saved spec differs from ``spec``.
     retry_failed
         Run again the runs recorded as failed or diverged.
+    on_run
+        Called as ``on_run(done, total)`` once the finished runs are known and after each run
+        (for a caller's own progress report).
 
     Returns
     -------
@@ -872,6 +808,8 @@ def run_sweep(
             if rec is not None and not (retry_failed and rec["status"] != "ok"):
                 records[p.run_id] = rec
         pending = [p for p in points if p.run_id not in records]
+        if on_run is not None:
+            on_run(len(records), len(points))
         n_executed = 0
         try:
             if pending:
@@ -887,6 +825,7 @@ def run_sweep(
                     chunk_size=chunk_size,
                     progress=progress,
                     n_total=len(points),
+                    on_run=on_run,
                 )
         finally:
             # After an interrupt, a run may be on disk but not yet in ``records``: the summary
@@ -914,11 +853,11 @@ def _execute(
     chunk_size: int | None,
     progress: bool,
     n_total: int,
+    on_run: Callable[[int, int], None] | None = None,
 ) -> int:
     """Submit the pending runs in chunks, write each outcome as its chunk returns."""
     cleanup: Callable[[], None] = lambda: None  # noqa: E731
     interrupted = True  # until the loop below completes
-    env: contextlib.AbstractContextManager[None] = contextlib.nullcontext()
     if executor is not None:
         n_workers = int(getattr(executor, "_max_workers", 0) or default_workers())
     elif scheduler is not None:
@@ -926,22 +865,12 @@ def _execute(
     elif workers == 1:
         executor, n_workers = SerialExecutor(), 1
     else:
-        import multiprocessing
-
         n_workers = min(workers or default_workers(), len(pending))
-        # "spawn": workers start clean (no forked locks or threads) on every platform.
-        pool = ProcessPoolExecutor(
-            n_workers, mp_context=multiprocessing.get_context("spawn"), initializer=_init_worker
-        )
-        executor, env = pool, _single_thread_env()
+        executor, close = open_pool(n_workers)
 
         def cleanup() -> None:
-            if interrupted:  # do not wait for the chunks in flight: their results are lost anyway
-                procs = getattr(pool, "_processes", None) or {}
-                for proc in list(procs.values()):
-                    with contextlib.suppress(Exception):
-                        proc.terminate()
-            pool.shutdown(wait=not interrupted, cancel_futures=True)
+            # After an interrupt, do not wait for the chunks in flight: their results are lost.
+            close(interrupted)
 
     serial = isinstance(executor, SerialExecutor)
     if chunk_size is None:
@@ -978,44 +907,45 @@ def _execute(
     bar.set_postfix(failed=n_failed, remaining=n_total - len(records), refresh=False)
     in_flight: dict[Future[list[_Outcome]], list[_Task]] = {}
     try:
-        with env:
 
-            def submit_next() -> None:
-                chunk = next(chunks, None)
-                if chunk is not None:
-                    in_flight[executor.submit(_run_chunk, chunk)] = chunk
+        def submit_next() -> None:
+            chunk = next(chunks, None)
+            if chunk is not None:
+                in_flight[executor.submit(_run_chunk, chunk)] = chunk
 
-            for _ in range(max_in_flight):
-                submit_next()
-            failure: tuple[list[_Task], Exception] | None = None
-            while in_flight:
-                done, _ = wait(list(in_flight), return_when=FIRST_COMPLETED)
-                for future in sorted(done, key=lambda f: in_flight[f][0].index):
-                    chunk = in_flight.pop(future)
-                    try:
-                        outcomes = future.result()
-                    except Exception as exc:
-                        # Stop submitting, but keep whatever the chunks in flight still deliver.
-                        failure = failure or (chunk, exc)
-                        continue
-                    for outcome in outcomes:
-                        _write_outcome(runs_dir, outcome)
-                        records[outcome.record["run_id"]] = outcome.record
-                        n_executed += 1
-                        n_failed += outcome.record["status"] != "ok"
-                        bar.update(1)
-                        bar.set_postfix(
-                            failed=n_failed, remaining=n_total - len(records), refresh=False
-                        )
-                    if failure is None:
-                        submit_next()
-            if failure is not None:
-                bad, error = failure
-                raise SweepError(
-                    f"the executor failed on runs {bad[0].index}..{bad[-1].index} "
-                    f"({type(error).__name__}: {error}); {len(records)} of {n_total} runs are "
-                    "finished and kept, rerun the same command to resume"
-                ) from error
+        for _ in range(max_in_flight):
+            submit_next()
+        failure: tuple[list[_Task], Exception] | None = None
+        while in_flight:
+            done, _ = wait(list(in_flight), return_when=FIRST_COMPLETED)
+            for future in sorted(done, key=lambda f: in_flight[f][0].index):
+                chunk = in_flight.pop(future)
+                try:
+                    outcomes = future.result()
+                except Exception as exc:
+                    # Stop submitting, but keep whatever the chunks in flight still deliver.
+                    failure = failure or (chunk, exc)
+                    continue
+                for outcome in outcomes:
+                    _write_outcome(runs_dir, outcome)
+                    records[outcome.record["run_id"]] = outcome.record
+                    n_executed += 1
+                    n_failed += outcome.record["status"] != "ok"
+                    bar.update(1)
+                    bar.set_postfix(
+                        failed=n_failed, remaining=n_total - len(records), refresh=False
+                    )
+                    if on_run is not None:
+                        on_run(len(records), n_total)
+                if failure is None:
+                    submit_next()
+        if failure is not None:
+            bad, error = failure
+            raise SweepError(
+                f"the executor failed on runs {bad[0].index}..{bad[-1].index} "
+                f"({type(error).__name__}: {error}); {len(records)} of {n_total} runs are "
+                "finished and kept, rerun the same command to resume"
+            ) from error
         interrupted = False
     finally:
         for future in in_flight:

@@ -1,15 +1,23 @@
 """Caputo numerics: product-integration weights, memory backends, delays, the stepper, ``solve``.
 
-This layer knows nothing of fuzzy systems, controllers or files.
+This layer knows nothing of fuzzy systems, controllers or files. Its names load lazily: a
+model that only needs :class:`TimeVaryingDelay` does not import the stepper's compiled kernels.
 """
 
-from .delay import TimeVaryingDelay
-from .fastmemory import FastMemory
-from .memory import ExactMemory
-from .solve import solve
-from .stepper import FractionalStepper, Solution, make_memory
-from .weights import abm_weights
+from typing import TYPE_CHECKING
 
+from .._lazy import lazy_exports
+
+_EXPORTS = {
+    "ExactMemory": ".memory",
+    "FastMemory": ".fastmemory",
+    "FractionalStepper": ".stepper",
+    "Solution": ".stepper",
+    "TimeVaryingDelay": ".delay",
+    "abm_weights": ".weights",
+    "make_memory": ".stepper",
+    "solve": "._solve",
+}
 __all__ = [
     "ExactMemory",
     "FastMemory",
@@ -20,3 +28,12 @@ __all__ = [
     "make_memory",
     "solve",
 ]
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)
+
+if TYPE_CHECKING:
+    from ._solve import solve
+    from .delay import TimeVaryingDelay
+    from .fastmemory import FastMemory
+    from .memory import ExactMemory
+    from .stepper import FractionalStepper, Solution, make_memory
+    from .weights import abm_weights

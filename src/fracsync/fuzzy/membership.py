@@ -13,7 +13,7 @@ widths. The fuzzifier decides ``sigma_eff``:
   the maximiser ``x_bar = (sigma^2 x + sigma_x^2 m) / (sigma_x^2 + sigma^2)``, which gives
   ``a = sigma^2 / (2 (sigma_x^2 + sigma^2)^2)``. That value is not monotone in ``sigma``
   (it peaks at ``sigma = sigma_x``), so the "upper" membership can fall below the "lower" one;
-  the two are put back in order per MF (DESIGN.md, Fuzzy network, item 1).
+  the two are put back in order per MF (docs/fuzzy.md).
 
 Upper memberships use the upper widths of both the input set and the antecedent, lower
 memberships the lower ones: the sup-product is increasing in each factor, so this is the

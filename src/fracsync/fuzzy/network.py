@@ -20,7 +20,7 @@ Normalisation of ``zeta``
     ``normalization="nie-tan"`` (default): ``zeta_l = (lower_l + upper_l) / sum_k (lower_k +
     upper_k)``, which sums to 1 (Nie & Tan 2008; PyIT2FLS's ``NT_algorithm``).
     ``normalization="paper"``: half of that, as eqs. (15)-(17) give; it only rescales
-    ``theta`` (DESIGN.md, Fuzzy network, item 3).
+    ``theta`` (docs/method.md, "Where the paper is ambiguous or wrong").
 
 No rule fires
     When every firing degree is 0 (an input so far from every centre that the Gaussians
@@ -55,7 +55,6 @@ from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.signal import lfilter
 
 from .._jit import resolve_use_jit
 from . import _kernels
@@ -643,6 +642,8 @@ class FuzzyNetwork:
                 zi = np.zeros(rows.shape[0])
             b = [1.0 - value] if self.recurrence == "convex" else [1.0]
             # Transposed direct form: y[t] = b0 g[t] + z[t], z[t+1] = lambda y[t].
+            from scipy.signal import lfilter  # here: importing scipy.signal costs about 1-2 s
+
             out[rows] = lfilter(b, [1.0, -value], gr, axis=-1, zi=zi[:, None])[0]
         return out.reshape(g.shape)
 
@@ -709,7 +710,8 @@ class RNT2FNN(FuzzyNetwork):
 
     Examples
     --------
-    Example 1 of the paper (centres with the lost minus sign restored, DESIGN.md item 4):
+    Example 1 of the paper (centres with the lost minus sign restored: the printed
+    ``[10, 0, 10]`` reads ``[-10, 0, 10]``):
 
     >>> import numpy as np
     >>> net = RNT2FNN([[-10, 0, 10], [-10, 0, 10]], (5.0, 10.0), input_sigma=(0.01, 0.1))

@@ -1,10 +1,10 @@
 """Performance metrics of a closed-loop run.
 
 Error means and sums run over every sample ``t_0 .. t_N`` of the run, initial condition
-included: this is what ``mean(e.^2)`` over a simulated record gives, and it reproduces the
-calibration of ../shared/DESIGN.md (Example 1: the initial error ``e(0) = (1, -1)`` alone adds
-``1/(N+1) = 1e-4`` to each MSE). Integrals use the rectangle rule on the sample grid, which is
-exact for the zero-order-held control and consistent for the errors.
+included: this is what ``mean(e.^2)`` over a simulated record gives (in Example 1 the initial
+error ``e(0) = (1, -1)`` alone adds ``1/(N+1) = 1e-4`` to each MSE; docs/method.md, "What
+Table 1's MSEs measure"). Integrals use the rectangle rule on the sample grid, which is exact
+for the zero-order-held control and consistent for the errors.
 """
 
 from __future__ import annotations

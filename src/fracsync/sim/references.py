@@ -15,7 +15,6 @@ from typing import Literal, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.signal import fftconvolve
 
 __all__ = [
     "CallableReference",
@@ -61,6 +60,8 @@ def caputo_l1(values: Array, dt: float, order: float) -> Array:
     b = (k + 1.0) ** (1.0 - order) - k ** (1.0 - order)
     diffs = np.diff(c)
     out = np.zeros_like(c)
+    from scipy.signal import fftconvolve  # here: importing scipy.signal costs about 1-2 s
+
     out[1:] = fftconvolve(diffs, b)[: n - 1] * dt ** (-order) / math.gamma(2.0 - order)
     return out
 

@@ -9,21 +9,27 @@ expose ``unknown``, ``known`` and ``disturbance``; :func:`master_derivative` giv
 This layer imports nothing from the rest of fracsync but the numerics it may need.
 """
 
-from .base import (
-    ChainMaster,
-    ChainSlave,
-    ChannelMaster,
-    ChannelSlave,
-    Master,
-    Slave,
-    System,
-    master_derivative,
-)
-from .catalogue import get_system, list_systems
-from .duffing import DuffingMaster, DuffingSlave
-from .eha_factory import eha_plant
-from .example2 import LiuSlave, WangMaster
+from typing import TYPE_CHECKING
 
+from .._lazy import lazy_exports
+
+_EXPORTS = {
+    "ChainMaster": ".base",
+    "ChainSlave": ".base",
+    "ChannelMaster": ".base",
+    "ChannelSlave": ".base",
+    "Master": ".base",
+    "Slave": ".base",
+    "System": ".base",
+    "master_derivative": ".base",
+    "get_system": ".catalogue",
+    "list_systems": ".catalogue",
+    "DuffingMaster": ".duffing",
+    "DuffingSlave": ".duffing",
+    "eha_plant": ".eha_factory",
+    "LiuSlave": ".example2",
+    "WangMaster": ".example2",
+}
 __all__ = [
     "ChainMaster",
     "ChainSlave",
@@ -41,3 +47,20 @@ __all__ = [
     "list_systems",
     "master_derivative",
 ]
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)
+
+if TYPE_CHECKING:
+    from .base import (
+        ChainMaster,
+        ChainSlave,
+        ChannelMaster,
+        ChannelSlave,
+        Master,
+        Slave,
+        System,
+        master_derivative,
+    )
+    from .catalogue import get_system, list_systems
+    from .duffing import DuffingMaster, DuffingSlave
+    from .eha_factory import eha_plant
+    from .example2 import LiuSlave, WangMaster

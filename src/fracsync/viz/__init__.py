@@ -1,7 +1,7 @@
-"""Matplotlib figures built from :class:`fracsync.sim.Result` objects (needs ``fracsync[plot]``).
+"""Matplotlib figures built from :class:`fracsync.sim.Result` objects.
 
-Every function imports matplotlib lazily and raises an ImportError naming the extra when it is
-missing, so the rest of fracsync works without it.
+matplotlib is a dependency of fracsync; every function still imports it lazily (the rest of
+fracsync starts faster without it) and raises an ImportError that says how to install it.
 """
 
 from .figures import (

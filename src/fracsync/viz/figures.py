@@ -28,7 +28,7 @@ def _plt() -> Any:
             matplotlib.use("Agg")
         import matplotlib.pyplot as plt
     except ImportError as exc:  # pragma: no cover - depends on the environment
-        raise ImportError("fracsync.viz needs matplotlib: pip install 'fracsync[plot]'") from exc
+        raise ImportError("fracsync.viz needs matplotlib: pip install matplotlib") from exc
     return plt
 
 

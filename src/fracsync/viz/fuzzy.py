@@ -22,7 +22,7 @@ def _plt() -> Any:
             matplotlib.use("Agg")
         import matplotlib.pyplot as plt
     except ImportError as exc:  # pragma: no cover - depends on the environment
-        raise ImportError("plot_footprint needs matplotlib: pip install 'fracsync[plot]'") from exc
+        raise ImportError("plot_footprint needs matplotlib: pip install matplotlib") from exc
     return plt
 
 

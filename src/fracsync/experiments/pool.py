@@ -1,0 +1,137 @@
+"""The one local process-pool driver of fracsync: sweeps, studies and ``reproduce`` use it.
+
+Workers are *spawned* (they start clean, with no forked locks or threads, on every platform),
+run one BLAS/OpenMP thread each (two runs on two cores should not fight over four threads),
+and ignore SIGINT so that an interrupt from the terminal reaches only the parent, which keeps
+what finished and then stops the workers itself (:func:`local_pool` terminates them when its
+block is left by an exception).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import multiprocessing
+import os
+import signal
+from collections.abc import Callable, Iterator
+from concurrent.futures import Executor, Future, ProcessPoolExecutor
+from typing import Any
+
+__all__ = [
+    "BLAS_ENV",
+    "SerialExecutor",
+    "default_workers",
+    "init_worker",
+    "local_pool",
+    "open_pool",
+]
+
+#: Environment variables that cap the BLAS / OpenMP thread pools.
+BLAS_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+_WORKER_LIMITS: Any = None
+
+
+def default_workers() -> int:
+    """The number of CPUs this process may use."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not on Linux
+        return os.cpu_count() or 1
+
+
+def _limit_blas_threads() -> Any:
+    """One BLAS/OpenMP thread in this process (threadpoolctl, and the variables for children)."""
+    for name in BLAS_ENV:
+        os.environ[name] = "1"
+    from threadpoolctl import threadpool_limits
+
+    return threadpool_limits(limits=1)
+
+
+def init_worker() -> None:
+    """Pool initializer: one BLAS thread for the worker's lifetime; Ctrl-C is the parent's."""
+    global _WORKER_LIMITS
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _WORKER_LIMITS = _limit_blas_threads()
+
+
+@contextlib.contextmanager
+def single_thread_env() -> Iterator[None]:
+    """Set the BLAS variables while worker processes start, so they inherit them.
+
+    Spawned workers load NumPy (hence OpenBLAS) while unpickling their first task, before any
+    initializer could run, so the variables must already be in the environment they inherit.
+    """
+    saved = {name: os.environ.get(name) for name in BLAS_ENV}
+    os.environ.update(dict.fromkeys(BLAS_ENV, "1"))
+    try:
+        yield
+    finally:
+        for name, value in saved.items():
+            if value is None:
+                os.environ.pop(name, None)
+            else:
+                os.environ[name] = value
+
+
+class SerialExecutor(Executor):
+    """Runs each submitted call at once, in this process (for debugging and tiny jobs)."""
+
+    def submit(self, fn: Callable[..., Any], /, *args: Any, **kwargs: Any) -> Future[Any]:
+        future: Future[Any] = Future()
+        try:
+            future.set_result(fn(*args, **kwargs))
+        except BaseException as exc:
+            if not isinstance(exc, Exception):
+                raise
+            future.set_exception(exc)
+        return future
+
+
+def open_pool(n_workers: int) -> tuple[Executor, Callable[[bool], None]]:
+    """A pool of ``n_workers`` spawned single-threaded processes.
+
+    Returns ``(executor, close)``: ``close(abort=False)`` waits for the tasks in flight,
+    ``close(abort=True)`` terminates the workers at once (their results would be lost anyway).
+    The BLAS variables stay set until ``close``: workers start when tasks are submitted.
+    """
+    if isinstance(n_workers, bool) or not isinstance(n_workers, int) or n_workers < 1:
+        raise ValueError(f"n_workers must be an integer >= 1, got {n_workers!r}")
+    env = single_thread_env()
+    env.__enter__()
+    pool = ProcessPoolExecutor(
+        n_workers, mp_context=multiprocessing.get_context("spawn"), initializer=init_worker
+    )
+
+    def close(abort: bool) -> None:
+        try:
+            if abort:
+                procs = getattr(pool, "_processes", None) or {}
+                for proc in list(procs.values()):
+                    with contextlib.suppress(Exception):
+                        proc.terminate()
+            pool.shutdown(wait=not abort, cancel_futures=abort)
+        finally:
+            env.__exit__(None, None, None)
+
+    return pool, close
+
+
+@contextlib.contextmanager
+def local_pool(n_workers: int) -> Iterator[Executor]:
+    """:func:`open_pool` as a context: an exception (an error, a Ctrl-C) aborts the workers.
+
+    ``n_workers = 1`` runs in this process (:class:`SerialExecutor`), as every driver's
+    ``workers=1`` does.
+    """
+    if n_workers == 1:
+        yield SerialExecutor()
+        return
+    executor, close = open_pool(n_workers)
+    try:
+        yield executor
+    except BaseException:
+        close(True)
+        raise
+    close(False)
