@@ -77,7 +77,7 @@ def test_progress_lines_off_a_terminal(tmp_path: Path) -> None:
     rep.reproduce("example2", tmp_path, t_final=0.05, workers=1, progress=LineProgress(stream))
     lines = stream.getvalue().splitlines()
     assert len(lines) == 2
-    assert lines[0].startswith("reproduce: example2 done in ") and " s -> " in lines[0]
+    assert lines[0].startswith("reproduce: example2 done after ") and " s -> " in lines[0]
     assert lines[0].endswith(str(tmp_path / "example2"))
     assert "(reused)" in lines[1]
 
@@ -90,7 +90,7 @@ def test_quiet_prints_no_progress(tmp_path: Path, capsys: pytest.CaptureFixture[
     assert "2 runs (2 computed, 0 reused)" in captured.out
     assert main([*args, "--workers", "1"]) == 0
     err = capsys.readouterr().err  # not a terminal here: one line per part
-    assert err.count("\n") == 1 and "example2 done in" in err
+    assert err.count("\n") == 1 and "example2 done after" in err
 
 
 # -- fail fast -------------------------------------------------------------------------------

@@ -4,7 +4,7 @@ Three faces, one interface (:class:`Progress`):
 
 - on a terminal, one tqdm bar per part with its total and an ETA, left on screen when done;
 - off a terminal (CI, ``nohup``, a log file), one line per finished part on standard error:
-  the part, its seconds and where it was written;
+  the part, the seconds since the job started and where it was written;
 - ``quiet``: nothing.
 
 :func:`make_progress` picks the face from the stream and the ``quiet`` flag.
@@ -44,19 +44,20 @@ NullProgress = Progress
 
 
 class LineProgress(Progress):
-    """One line per finished part on ``stream``: ``reproduce: example1 done in 12.3 s -> DIR``."""
+    """One line per finished part on ``stream``: ``reproduce: example1 done after 12.3 s -> DIR``.
+
+    The seconds count from the job's start (the parts of one job share a pool, so a part's
+    own duration is not defined).
+    """
 
     def __init__(self, stream: TextIO | None = None, prefix: str = "reproduce") -> None:
         self.stream = stream if stream is not None else sys.stderr
         self.prefix = prefix
-        self._t0: dict[str, float] = {}
-
-    def start(self, part: str, total: int) -> None:
-        self._t0.setdefault(part, time.perf_counter())
+        self._t0 = time.perf_counter()
 
     def finish(self, part: str, where: str = "", note: str = "") -> None:
-        seconds = time.perf_counter() - self._t0.get(part, time.perf_counter())
-        line = f"{self.prefix}: {part} done in {seconds:.1f} s"
+        seconds = time.perf_counter() - self._t0
+        line = f"{self.prefix}: {part} done after {seconds:.1f} s"
         if note:
             line += f" ({note})"
         if where:
@@ -74,7 +75,6 @@ class TerminalProgress(LineProgress):
     def start(self, part: str, total: int) -> None:
         from tqdm import tqdm
 
-        super().start(part, total)
         if part in self._bars:
             return
         self._bars[part] = tqdm(
@@ -101,10 +101,9 @@ class TerminalProgress(LineProgress):
             return super().finish(part, where, note)
         if bar.total is not None and bar.n < bar.total:
             bar.update(bar.total - bar.n)
-        seconds = time.perf_counter() - self._t0.get(part, time.perf_counter())
-        text = (
-            f"{seconds:.1f} s" + (f", {note}" if note else "") + (f" -> {where}" if where else "")
-        )
+        seconds = time.perf_counter() - self._t0
+        text = f"after {seconds:.1f} s" + (f", {note}" if note else "")
+        text += f" -> {where}" if where else ""
         bar.set_postfix_str(text, refresh=True)
 
     def close(self) -> None:
