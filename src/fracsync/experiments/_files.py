@@ -7,18 +7,19 @@ never leaves a half-written table.
 from __future__ import annotations
 
 import csv
-import math
-import os
+import io
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import tomli_w
 
+from .._atomic import atomic_write, write_text_atomic
+from .._json import jsonable
 from .registry import merge_config
 
 __all__ = [
+    "atomic_write",
     "jsonable",
     "md_table",
     "shorten",
@@ -34,26 +35,12 @@ def _csv_cell(v: Any) -> Any:
 
 def write_csv(path: Path, rows: Sequence[Mapping[str, Any]], columns: Sequence[str]) -> None:
     """Write ``rows`` (missing keys empty, floats to 6 significant digits) atomically."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    with tmp.open("w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=list(columns), extrasaction="ignore")
-        w.writeheader()
-        for row in rows:
-            w.writerow({k: _csv_cell(row.get(k, "")) for k in columns})
-    os.replace(tmp, path)
-
-
-def write_text_atomic(path: Path, text: str) -> None:
-    """Write ``text`` to a temporary name beside ``path``, then rename it into place."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        tmp.write_text(text, encoding="utf-8")
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+    buf = io.StringIO(newline="")
+    w = csv.DictWriter(buf, fieldnames=list(columns), extrasaction="ignore")
+    w.writeheader()
+    for row in rows:
+        w.writerow({k: _csv_cell(row.get(k, "")) for k in columns})
+    write_text_atomic(path, buf.getvalue())
 
 
 def _drop_none(tree: Any) -> Any:
@@ -66,11 +53,8 @@ def _drop_none(tree: Any) -> Any:
 
 def write_config(path: Path, config: Mapping[str, Any], header: str = "") -> None:
     """Write a resolved config as TOML (``None`` values, i.e. library defaults, omitted)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
     text = (header + "\n" if header else "") + tomli_w.dumps(_drop_none(dict(config)))
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
+    write_text_atomic(path, text)
 
 
 def shorten(config: dict[str, Any], t_final: float | None) -> dict[str, Any]:
@@ -79,19 +63,6 @@ def shorten(config: dict[str, Any], t_final: float | None) -> dict[str, Any]:
         return config
     settle = min(float(config["run"].get("settle_time", 2.0)), 0.5 * float(t_final))
     return merge_config(config, {"run": {"t_final": float(t_final), "settle_time": settle}})
-
-
-def jsonable(obj: Any) -> Any:
-    """Plain JSON types: numpy scalars to Python, tuples to lists, non-finite floats to null."""
-    if isinstance(obj, Mapping):
-        return {str(k): jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [jsonable(v) for v in obj]
-    if isinstance(obj, (np.floating, np.integer)):
-        obj = obj.item()
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    return obj
 
 
 def md_table(rows: Sequence[Mapping[str, Any]], cols: Sequence[str]) -> str:

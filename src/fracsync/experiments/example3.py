@@ -12,14 +12,15 @@ simulated plant's structure), ``fig15.png``, ``fig16.png``, ``metrics.json`` and
 from __future__ import annotations
 
 import copy
-import json
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from .._json import dumps
 from ..sim import Result
+from ._files import write_text_atomic
 from .closedloop import example_config
 
 __all__ = [
@@ -308,7 +309,7 @@ def write_example3(
     _write_csv(target / "tracking.csv", rows, _COLS)
     save_figure(_loop_diagram(base), target / "fig13.png")
     save_figure(_plant_diagram(), target / "fig14.png")
-    (target / "metrics.json").write_text(json.dumps(metrics, indent=2, sort_keys=True))
+    write_text_atomic(target / "metrics.json", dumps(metrics, indent=2, sort_keys=True))
     write_config(
         target / "config.toml",
         base,

@@ -12,6 +12,7 @@ from typing import Any
 
 from .. import __version__
 from ._files import md_table as _table
+from ._files import write_text_atomic
 from .example3 import example3_section
 from .studies import noise_section, table2_section
 
@@ -322,5 +323,5 @@ def write_report(
     lines += [f"- **{where}**: {what}" for where, what in ERRATA]
     lines.append("")
     path = outp / "report.md"
-    path.write_text("\n".join(lines))
+    write_text_atomic(path, "\n".join(lines))
     return path

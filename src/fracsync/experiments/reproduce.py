@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import contextlib
 import copy
-import json
 import os
 import tempfile
 from collections.abc import Callable, Iterator, Mapping, Sequence
@@ -20,9 +19,10 @@ from pathlib import Path
 from typing import Any
 
 from .._errors import ConfigError
+from .._json import dumps
 from ..sim import Result
 from ._files import shorten as _shorten
-from ._files import write_config
+from ._files import write_config, write_text_atomic
 from ._files import write_csv as _write_csv
 from .closedloop import build_closed_loop, example_config, run_closed_loop
 from .example3 import plan_example3, write_example3
@@ -275,7 +275,7 @@ def _write_example1(
         ),
         target / "fig07.png",
     )
-    (target / "metrics.json").write_text(json.dumps(metrics, indent=2, sort_keys=True))
+    write_text_atomic(target / "metrics.json", dumps(metrics, indent=2, sort_keys=True))
     write_config(
         target / "config.toml",
         base,
@@ -402,7 +402,7 @@ def _write_example2(
         target / "fig12.png",
     )
     metrics = {"rnt2fnn": mo, "hps": mh}
-    (target / "metrics.json").write_text(json.dumps(metrics, indent=2, sort_keys=True))
+    write_text_atomic(target / "metrics.json", dumps(metrics, indent=2, sort_keys=True))
     write_config(
         target / "config.toml",
         base,

@@ -36,7 +36,7 @@ from typing import Any
 import numpy as np
 
 from .._errors import ConfigError
-from ._files import jsonable as _jsonable
+from .._json import dumps
 from ._files import md_table, write_text_atomic
 from ._files import write_csv as _write_csv
 from .closedloop import example_config, run_closed_loop
@@ -409,7 +409,7 @@ def reproduce_table2(
         "n_executed": n_exec,
         "sweeps": [str(target / name) for name in results],
     }
-    (target / "metrics.json").write_text(json.dumps(_jsonable(summary), indent=2))
+    write_text_atomic(target / "metrics.json", dumps(summary, indent=2))
     _plot_table2(rows, mtraj, ks, target / "fig_table2.png")
     return summary
 
@@ -709,7 +709,7 @@ def reproduce_noise(
         "n_runs": n_runs,
         "n_executed": n_exec,
     }
-    (target / "summary.json").write_text(json.dumps(_jsonable(summary), indent=2))
+    write_text_atomic(target / "summary.json", dumps(summary, indent=2))
     _plot_noise(table, target / "fig_noise.png", horizon)
     return summary
 

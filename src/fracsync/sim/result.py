@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -12,6 +11,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .._atomic import atomic_write, write_text_atomic
+from .._json import dumps
 from .metrics import control_metrics, error_metrics
 
 __all__ = ["Result"]
@@ -83,15 +84,21 @@ class Result:
                     cols[f"{name}{i + 1}"] = a[:, i]
         return pd.DataFrame(cols)
 
-    def save(self, directory: str | os.PathLike[str], *, name: str = "result") -> Path:
-        """Write ``name.npz`` (all arrays) and ``name.json`` (metrics and info) atomically."""
+    def save(
+        self, directory: str | os.PathLike[str], *, name: str = "result", settle_time: float = 2.0
+    ) -> Path:
+        """Write ``name.npz`` (all arrays) and ``name.json`` (metrics and info) atomically.
+
+        The JSON's metrics are :meth:`metrics` with ``settle_time``.
+        """
         out = Path(directory)
         out.mkdir(parents=True, exist_ok=True)
         arrays = {"t": self.t, "x": self.x, "y": self.y, "u": self.u}
         arrays.update({f"part_{k}": np.asarray(v) for k, v in self.parts.items()})
-        _atomic_npz(out / f"{name}.npz", arrays)
-        meta = {"metrics": self.metrics() if len(self) > 1 else {}, "info": _jsonable(self.info)}
-        _atomic_text(out / f"{name}.json", json.dumps(meta, indent=2, sort_keys=True))
+        atomic_write(out / f"{name}.npz", lambda fh: np.savez_compressed(fh, **arrays))  # type: ignore[arg-type]
+        metrics = self.metrics(settle_time=settle_time) if len(self) > 1 else {}
+        meta = {"metrics": metrics, "info": self.info}
+        write_text_atomic(out / f"{name}.json", dumps(meta, indent=2, sort_keys=True))
         return out / f"{name}.npz"
 
     @classmethod
@@ -106,39 +113,3 @@ class Result:
         if meta.exists():
             info = json.loads(meta.read_text()).get("info", {})
         return cls(parts=parts, info=info, **arrays)
-
-
-def _jsonable(obj: Any) -> Any:
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    if isinstance(obj, (np.floating, np.integer)):
-        return obj.item()
-    if isinstance(obj, (str, int, float, bool)) or obj is None:
-        return obj
-    return repr(obj)
-
-
-def _atomic_text(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
-def _atomic_npz(path: Path, arrays: dict[str, Array]) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            np.savez_compressed(fh, **arrays)  # type: ignore[arg-type]
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise

@@ -9,6 +9,8 @@ from typing import Any
 
 import numpy as np
 
+from .._atomic import atomic_write
+
 __all__ = [
     "plot_comparison",
     "plot_control",
@@ -33,11 +35,16 @@ def _plt() -> Any:
 
 
 def save_figure(fig: Any, path: str | os.PathLike[str], *, dpi: int = 110) -> Path:
-    """Save ``fig`` to ``path`` (directories created) and close it."""
+    """Save ``fig`` to ``path`` atomically (directories created) and close it.
+
+    The format follows the suffix of ``path`` (``.png``, ``.pdf``, ``.svg``, ...).
+    """
     p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(p, dpi=dpi, bbox_inches="tight")
-    _plt().close(fig)
+    fmt = p.suffix.lstrip(".") or None
+    try:
+        atomic_write(p, lambda fh: fig.savefig(fh, format=fmt, dpi=dpi, bbox_inches="tight"))
+    finally:
+        _plt().close(fig)
     return p
 
 

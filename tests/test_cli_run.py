@@ -1,0 +1,86 @@
+"""``fracsync run``: everything checked first, one run per folder, the settling time honoured."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from fracsync.cli import main
+from fracsync.experiments.store import directory_lock
+
+QUICK = "[run]\nt_final = 0.05\nsettle_time = 0.02\n"
+
+
+def _write(tmp_path: Path, text: str, name: str = "my.toml") -> Path:
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def _run(cfg: Path, out: Path, *extra: str) -> int:
+    return main(["run", str(cfg), "--out", str(out), "--no-figures", *extra])
+
+
+def test_metrics_in_result_json_use_the_settling_time(tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    assert _run(_write(tmp_path, QUICK), out) == 0
+    from_metrics = json.loads((out / "metrics.json").read_text())
+    from_result = json.loads((out / "result.json").read_text())["metrics"]
+    assert from_result == from_metrics
+    assert from_metrics["max_e1"] > 0  # computed over t >= 0.02 s of a 0.05 s run, not nan
+    assert "NaN" not in (out / "result.json").read_text()  # strict JSON
+
+
+def test_a_bad_config_writes_nothing(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "out"
+    cfg = _write(tmp_path, "[run]\nt_final = 0.05\ndt = -1e-3\n")
+    assert _run(cfg, out) == 2
+    err = capsys.readouterr().err
+    assert "my.toml: key 'run.dt'" in err  # the file and the key, not "controller"
+    assert not out.exists()
+
+
+def test_a_failed_rerun_leaves_the_previous_results(tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    assert _run(_write(tmp_path, QUICK), out) == 0
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    bad = _write(tmp_path, "[controller]\ngama = 1.0\n", "bad.toml")
+    assert _run(bad, out, "--force") == 2
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+
+
+def test_a_non_empty_folder_needs_force(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "old_result.npz").write_text("from another run")
+    cfg = _write(tmp_path, QUICK)
+    assert _run(cfg, out) == 2
+    assert "is not empty (old_result.npz" in capsys.readouterr().err
+    assert _run(cfg, out, "--force") == 0
+    names = {p.name for p in out.iterdir()}
+    assert "old_result.npz" not in names  # replaced, not mixed
+    assert {"config.toml", "result.npz", "result.json", "metrics.json"} <= names
+
+
+def test_two_runs_into_one_folder_at_once_are_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "out"
+    with directory_lock(out):  # as another fracsync process holding the folder
+        assert _run(_write(tmp_path, QUICK), out) == 2
+    assert "another fracsync run is writing into" in capsys.readouterr().err
+    assert [p.name for p in out.iterdir()] == [".lock"]
+
+
+def test_divergence_saves_the_partial_result_and_exits_3(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "out"
+    cfg = _write(tmp_path, 'experiment = "example2"\n' + QUICK + "[controller]\ngamma = 1e14\n")
+    assert _run(cfg, out) == 3
+    assert "partial result saved in" in capsys.readouterr().err
+    names = {p.name for p in out.iterdir()}
+    assert {"config.toml", "partial.npz", "partial.json"} <= names
+    assert "result.npz" not in names
