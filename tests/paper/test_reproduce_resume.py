@@ -158,3 +158,27 @@ def test_missing_matplotlib_is_said_before_computing(
     with pytest.raises(ConfigError, match="needs matplotlib: pip install matplotlib"):
         rep.reproduce("example2", tmp_path, t_final=0.05, workers=1)
     assert not (tmp_path / rep.CACHE_DIR).exists()
+
+
+def test_sigterm_stops_a_reproduction_like_ctrl_c(tmp_path: Path) -> None:
+    out = tmp_path / "results"
+    cmd = [sys.executable, "-m", "fracsync", "reproduce", "example1", "--out", str(out)]
+    proc = subprocess.Popen(
+        [*cmd, "--t-final", T_FINAL, "--workers", "2", "--quiet"],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+    )
+    deadline = time.monotonic() + 300
+    try:
+        while not _cached(out):
+            assert proc.poll() is None and time.monotonic() < deadline
+            time.sleep(0.05)
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        proc.kill()
+    assert proc.returncode == 143, err.decode()
+    assert "terminated; what finished is kept" in err.decode()
+    kept = _cached(out)
+    summary = rep.reproduce("example1", out, t_final=float(T_FINAL), workers=1)
+    assert summary["computed"] == summary["runs"] - len(kept)

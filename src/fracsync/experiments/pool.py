@@ -13,6 +13,9 @@ import contextlib
 import multiprocessing
 import os
 import signal
+import sys
+import threading
+import time
 from collections.abc import Callable, Iterator
 from concurrent.futures import Executor, Future, ProcessPoolExecutor
 from typing import Any
@@ -49,10 +52,46 @@ def _limit_blas_threads() -> Any:
     return threadpool_limits(limits=1)
 
 
+def _die_with_parent() -> None:
+    """End this worker when the process that started it dies (even by SIGKILL).
+
+    On Linux the kernel sends SIGKILL to the worker when its parent thread ends
+    (``prctl(PR_SET_PDEATHSIG)``); elsewhere a daemon thread checks the parent once a second.
+    Either way a killed sweep or reproduction leaves no worker computing.
+    """
+    parent = os.getppid()
+    if sys.platform.startswith("linux"):
+        import ctypes
+
+        try:
+            libc = ctypes.CDLL(None, use_errno=True)
+            if libc.prctl(1, signal.SIGKILL, 0, 0, 0) == 0:  # PR_SET_PDEATHSIG = 1
+                if os.getppid() != parent:  # the parent died before prctl took effect
+                    os._exit(1)
+                return
+        except (OSError, AttributeError):
+            pass
+
+    def watch() -> None:
+        while True:
+            time.sleep(1.0)
+            if os.getppid() != parent:
+                os._exit(1)
+
+    threading.Thread(target=watch, name="fracsync-parent-watch", daemon=True).start()
+
+
 def init_worker() -> None:
-    """Pool initializer: one BLAS thread for the worker's lifetime; Ctrl-C is the parent's."""
+    """Pool initializer: one BLAS thread; Ctrl-C and SIGTERM are the parent's; die with it.
+
+    Workers ignore SIGINT and SIGTERM, so that an interrupt or a scheduler's termination
+    reaches only the parent, which keeps what finished and then stops the workers itself; a
+    parent that dies without doing so (SIGKILL) takes them with it.
+    """
     global _WORKER_LIMITS
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    _die_with_parent()
     _WORKER_LIMITS = _limit_blas_threads()
 
 
@@ -106,11 +145,11 @@ def open_pool(n_workers: int) -> tuple[Executor, Callable[[bool], None]]:
 
     def close(abort: bool) -> None:
         try:
-            if abort:
+            if abort:  # SIGKILL: the workers ignore SIGTERM (it is the parent's to handle)
                 procs = getattr(pool, "_processes", None) or {}
                 for proc in list(procs.values()):
                     with contextlib.suppress(Exception):
-                        proc.terminate()
+                        proc.kill()
             pool.shutdown(wait=not abort, cancel_futures=abort)
         finally:
             env.__exit__(None, None, None)

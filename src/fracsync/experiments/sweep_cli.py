@@ -88,12 +88,14 @@ def sweep_command(args: argparse.Namespace) -> int:
     except (SweepError, ImportError) as exc:
         print(f"fracsync sweep: error: {exc}", file=sys.stderr)
         return 1
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
+        # SIGTERM arrives as a KeyboardInterrupt subclass (fracsync.cli.Terminated): 143
+        what = "interrupted" if type(exc) is KeyboardInterrupt else "terminated"
         print(
-            f"fracsync sweep: interrupted; rerun the same command to resume in {args.out}",
+            f"fracsync sweep: {what}; rerun the same command to resume in {args.out}",
             file=sys.stderr,
         )
-        return 130
+        return 130 if type(exc) is KeyboardInterrupt else 143
     if not args.quiet:
         c = result.counts
         print(

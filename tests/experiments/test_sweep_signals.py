@@ -1,0 +1,104 @@
+"""A scheduler's SIGTERM stops a sweep like Ctrl-C, and workers never outlive their parent."""
+
+from __future__ import annotations
+
+import csv
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+
+def _spec(write_spec, sleep: float) -> Path:
+    return write_spec(
+        f"""
+        experiment = "toy_relaxation"
+        root_seed = 5
+        [base]
+        t_final = 0.1
+        sleep = {sleep}
+        [grid]
+        lam = [0.5, 1.0, 1.5, 2.0]
+        [repeat]
+        seeds = 4
+        """
+    )
+
+
+def _children(pid: int) -> set[int]:
+    """Processes whose parent is ``pid`` (from /proc)."""
+    out = set()
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                stat = (entry / "stat").read_text()
+            except OSError:
+                continue
+            ppid = int(stat.rsplit(")", 1)[1].split()[1])
+            if ppid == pid:
+                out.add(int(entry.name))
+    return out
+
+
+def _alive(pids: set[int]) -> set[int]:
+    alive = set()
+    for p in pids:
+        try:
+            state = Path(f"/proc/{p}/stat").read_text().rsplit(")", 1)[1].split()[0]
+        except OSError:
+            continue
+        if state != "Z":
+            alive.add(p)
+    return alive
+
+
+def _start(spec: Path, out: Path) -> subprocess.Popen[bytes]:
+    cmd = [sys.executable, "-m", "fracsync", "sweep", str(spec), "--out", str(out)]
+    return subprocess.Popen(
+        [*cmd, "--workers", "2", "--chunk-size", "1"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        # a shell's background job starts with SIGINT ignored, and children inherit that
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )
+
+
+def _wait(cond, what: str, timeout: float = 120.0) -> None:
+    deadline = time.monotonic() + timeout
+    while not cond():
+        assert time.monotonic() < deadline, what
+        time.sleep(0.05)
+
+
+def test_sigterm_keeps_what_finished_and_stops_the_workers(write_spec, tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    proc = _start(_spec(write_spec, sleep=0.4), out)
+    try:
+        _wait(lambda: len(list((out / "runs").glob("*.json"))) >= 2, "no run finished")
+        workers = _children(proc.pid)
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        proc.kill()
+    assert proc.returncode == 143, err.decode()
+    assert "terminated; rerun the same command to resume" in err.decode()
+    with open(out / "summary.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert 2 <= len(rows) < 16 and len(rows) == len(list((out / "runs").glob("*.json")))
+    _wait(lambda: not _alive(workers), "a worker outlived the sweep", timeout=15)
+
+
+def test_workers_die_with_a_killed_parent(write_spec, tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    proc = _start(_spec(write_spec, sleep=60.0), out)  # runs far longer than the test
+    try:
+        _wait(lambda: len(_children(proc.pid)) >= 2, "no workers started")
+        time.sleep(1.0)  # let them pick up their (minute-long) runs
+        workers = _children(proc.pid)
+        os.kill(proc.pid, signal.SIGKILL)  # the parent alone, as an OOM killer would
+        proc.communicate(timeout=60)
+        _wait(lambda: not _alive(workers), "workers kept computing", timeout=15)
+    finally:
+        proc.kill()
