@@ -1,0 +1,85 @@
+"""The package reads as its layers: nothing imports upward, and every layer imports on its own.
+
+The order (docs/architecture.md): the private base modules (``fracsync._*``) < ``fde`` <
+``systems`` < ``fuzzy`` < ``control`` < ``sim`` < ``viz`` < ``experiments`` < ``cli``. A
+module may import from its own layer and the ones below, never from one above. Function-level
+imports count too (they hide the graph, not remove the dependency).
+"""
+
+from __future__ import annotations
+
+import ast
+import importlib
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+SRC = Path(__file__).resolve().parents[1] / "src" / "fracsync"
+LAYERS = ("_base", "fde", "systems", "fuzzy", "control", "sim", "viz", "experiments", "cli")
+
+
+def _layer(parts: tuple[str, ...]) -> str:
+    """The layer of a module given by its path parts under ``fracsync``."""
+    head = parts[0].removesuffix(".py") if parts else "__init__"
+    if head in ("__init__", "__main__"):
+        return "cli"  # the package's face re-exports from every layer, as the CLI does
+    if head.startswith("_"):
+        return "_base"
+    return head
+
+
+def _imports(path: Path) -> list[tuple[int, tuple[str, ...]]]:
+    """``(line, target parts under fracsync)`` of every fracsync import in ``path``."""
+    rel = path.relative_to(SRC).parts
+    out = []
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.ImportFrom):
+            if node.level == 0:
+                if not (node.module or "").startswith("fracsync"):
+                    continue
+                target = tuple(node.module.split(".")[1:])  # type: ignore[union-attr]
+            else:
+                base = rel[:-1][: len(rel) - node.level] if node.level > 1 else rel[:-1]
+                target = (*base, *((node.module or "").split(".") if node.module else ()))
+            if not target:  # "from fracsync import x" / "from .. import __version__"
+                target = tuple(a.name for a in node.names[:1])
+            out.append((node.lineno, target))
+        elif isinstance(node, ast.Import):
+            for alias in node.names:
+                if alias.name.startswith("fracsync."):
+                    out.append((node.lineno, tuple(alias.name.split(".")[1:])))
+    return out
+
+
+def _modules() -> list[Path]:
+    return sorted(SRC.rglob("*.py"))
+
+
+@pytest.mark.parametrize("path", _modules(), ids=lambda p: str(p.relative_to(SRC)))
+def test_no_module_imports_upward(path: Path) -> None:
+    own = LAYERS.index(_layer(path.relative_to(SRC).parts))
+    for line, target in _imports(path):
+        layer = _layer(target)
+        if target and target[0] == "__version__":
+            continue
+        assert layer in LAYERS, f"{path.name}:{line}: unknown layer {layer!r} ({target})"
+        assert LAYERS.index(layer) <= own, (
+            f"{path.relative_to(SRC)}:{line} imports {'.'.join(target)} "
+            f"({layer}, above {LAYERS[own]})"
+        )
+
+
+@pytest.mark.parametrize("layer", [name for name in LAYERS if name != "_base"])
+def test_each_layer_imports_on_its_own(layer: str) -> None:
+    # In a fresh interpreter, so that nothing imported by another test hides a missing import.
+    code = f"import importlib; importlib.import_module('fracsync.{layer}')"
+    subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_every_package_is_a_layer() -> None:
+    packages = {p.name for p in SRC.iterdir() if p.is_dir() and (p / "__init__.py").exists()}
+    modules = {p.stem for p in SRC.glob("*.py") if not p.stem.startswith("_")}
+    assert packages | modules == set(LAYERS) - {"_base"}
+    assert importlib.import_module("fracsync").__name__ == "fracsync"
