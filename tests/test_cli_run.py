@@ -84,3 +84,18 @@ def test_divergence_saves_the_partial_result_and_exits_3(
     names = {p.name for p in out.iterdir()}
     assert {"config.toml", "partial.npz", "partial.json"} <= names
     assert "result.npz" not in names
+
+
+def test_unreadable_config_files_are_clear_errors(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    binary = tmp_path / "bin.toml"
+    binary.write_bytes(b"[run]\nt_final = \xff\n")
+    assert _run(binary, tmp_path / "o") == 2
+    assert "bin.toml: not UTF-8 text" in capsys.readouterr().err
+    assert _run(tmp_path, tmp_path / "o") == 2  # a folder
+    assert "cannot read it" in capsys.readouterr().err
+    a_file = tmp_path / "a_file"
+    a_file.write_text("")
+    assert _run(_write(tmp_path, QUICK), a_file) == 2
+    assert "is a file, not a folder" in capsys.readouterr().err

@@ -41,7 +41,13 @@ def _read_csv(path: Path) -> list[dict[str, str]]:
 def test_serial_sweep_writes_records_summary_and_seeds(write_spec, tmp_path: Path) -> None:
     spec_path = write_spec(SPEC)
     res = run_sweep(spec_path, tmp_path / "out", workers=1, progress=False)
-    assert res.n_runs == res.n_executed == 8 and res.counts == {"ok": 8, "failed": 0, "diverged": 0}
+    assert res.n_runs == res.n_executed == 8 and res.counts == {
+        "ok": 8,
+        "failed": 0,
+        "diverged": 0,
+        "timed_out": 0,
+        "flagged": 0,
+    }
     rows = _read_csv(res.summary_path)
     assert list(rows[0]) == [
         *("run_id", "index", "repeat", "tau", "order", "noise", "status", "error"),
@@ -90,7 +96,7 @@ def test_failed_and_diverged_runs_are_recorded_and_the_sweep_goes_on(
     assert "non-finite or exceeded" in status[(-1e4, 0.5)][1]
     for lam in (1.0, -1e4, 2.0):
         assert status[(lam, 1.5)] == ("failed", "ValueError: order must lie in (0, 1], got 1.5")
-    assert res.counts == {"ok": 2, "failed": 3, "diverged": 1}
+    assert res.counts == {"ok": 2, "failed": 3, "diverged": 1, "timed_out": 0, "flagged": 0}
     rows = _read_csv(res.summary_path)
     assert rows[1]["status"] == "failed" and rows[1]["y_final"] == "nan"
     rec = json.loads((tmp_path / "out" / "runs" / f"{rows[1]['run_id']}.json").read_text())
@@ -216,7 +222,7 @@ def test_cli_runs_and_reports_config_errors(write_spec, tmp_path: Path, capsys) 
     spec = write_spec(SPEC)
     assert cli_main(["sweep", str(spec), "--out", str(tmp_path / "o"), "--workers", "1"]) == 0
     out = capsys.readouterr()
-    assert "8 runs: 8 ok, 0 failed, 0 diverged (8 computed now)" in out.out
+    assert "8 runs: 8 ok (8 computed now)" in out.out
     assert out.err == ""  # progress bar off: stderr is not a terminal here
     bad = write_spec(SPEC.replace('"tau"', '"tauu"'), "bad.toml")
     assert cli_main(["sweep", str(bad), "--out", str(tmp_path / "b"), "--quiet"]) == 2

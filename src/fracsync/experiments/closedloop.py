@@ -75,10 +75,17 @@ def load_toml(path: str | Path) -> dict[str, Any]:
     """Read a TOML file; a syntax error becomes a :class:`ConfigError` naming the file."""
     p = Path(path)
     try:
-        with p.open("rb") as fh:
-            return tomllib.load(fh)
+        text = p.read_bytes().decode("utf-8")
     except FileNotFoundError:
         raise ConfigError("file not found", source=str(p)) from None
+    except OSError as exc:  # a folder, no permission, ...
+        raise ConfigError(f"cannot read it: {exc.strerror or exc}", source=str(p)) from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError(
+            f"not UTF-8 text (byte {exc.start}): an experiment file is TOML", source=str(p)
+        ) from None
+    try:
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"not valid TOML: {exc}", source=str(p)) from None
 

@@ -29,9 +29,10 @@ import itertools
 import json
 import math
 import os
+import signal
 import socket
 import sys
-import tempfile
+import threading
 import time
 import tomllib
 import traceback
@@ -44,7 +45,9 @@ from typing import Any
 import numpy as np
 import tomli_w
 
+from .._atomic import TMP_PREFIX, atomic_write
 from .._errors import ConfigError, SimulationDiverged
+from .._json import dumps
 from .pool import SerialExecutor, default_workers, open_pool
 from .registry import (
     Experiment,
@@ -54,6 +57,7 @@ from .registry import (
     lookup_default,
     set_path,
 )
+from .store import directory_lock
 
 __all__ = [
     "DISTRIBUTIONS",
@@ -71,13 +75,30 @@ __all__ = [
 DISTRIBUTIONS = ("uniform", "loguniform", "integers", "choice")
 
 #: Statuses a finished run can have.
-STATUSES = ("ok", "failed", "diverged")
+#: The status of a finished run: ``ok``; ``failed`` (the experiment raised); ``diverged``
+#: (:class:`~fracsync.SimulationDiverged`); ``timed_out`` (longer than the sweep's per-run
+#: timeout); ``flagged`` (finished, but a metric is beyond the spec's ``metric_bound``).
+STATUSES = ("ok", "failed", "diverged", "timed_out", "flagged")
+
+#: The default ``metric_bound``: a finished run with any metric beyond it is ``flagged``.
+METRIC_BOUND = 1e8
+
+#: Most runs one sweep may have (the points are built in memory before anything runs).
+MAX_RUNS = 1_000_000
 
 #: Environment variables that cap the threads of BLAS/OpenMP in worker processes.
-_TOP_KEYS = ("experiment", "root_seed", "save_trajectories", "base", "grid", "random", "repeat")
+_TOP_KEYS = (
+    "experiment",
+    "root_seed",
+    "save_trajectories",
+    "metric_bound",
+    "base",
+    "grid",
+    "random",
+    "repeat",
+)
 _FIXED_COLUMNS = ("run_id", "index", "repeat")
 _RESULT_COLUMNS = ("status", "error")
-_TMP_PREFIX = ".tmp-"
 
 
 class SweepError(RuntimeError):
@@ -168,6 +189,9 @@ class SweepSpec:
         Runs per parameter point, each with its own seed.
     save_trajectories
         Whether runs' trajectories are saved to ``runs/<run_id>.npz``.
+    metric_bound
+        A finished run with a metric whose magnitude exceeds it (or is infinite) is
+        ``flagged``, not ``ok`` (default :data:`METRIC_BOUND`).
     source
         The file the spec came from (or ``"<dict>"``), for messages.
     raw
@@ -187,6 +211,7 @@ class SweepSpec:
     source: str
     raw: Mapping[str, Any] = field(repr=False)
     text: str = field(repr=False)
+    metric_bound: float = METRIC_BOUND
 
     @property
     def parameters(self) -> tuple[str, ...]:
@@ -268,6 +293,10 @@ def load_spec(spec: str | os.PathLike[str] | Mapping[str, Any]) -> SweepSpec:
             raise ConfigError(
                 f"cannot read the sweep spec: {exc.strerror or exc}", source=source
             ) from None
+        except UnicodeDecodeError as exc:
+            raise ConfigError(
+                f"not UTF-8 text (byte {exc.start}): a sweep spec is a TOML file", source=source
+            ) from None
         try:
             raw = tomllib.loads(text)
         except tomllib.TOMLDecodeError as exc:
@@ -303,6 +332,9 @@ class _Validator:
         save = raw.get("save_trajectories", False)
         if not isinstance(save, bool):
             raise self.fail("save_trajectories", f"expected true or false, got {save!r}")
+        bound = raw.get("metric_bound", METRIC_BOUND)
+        if not _is_real(bound) or bound <= 0:
+            raise self.fail("metric_bound", f"expected a positive number, got {bound!r}")
         base = self.base(exp, self.table(raw, "base"))
         grid = self.grid(exp, self.table(raw, "grid"))
         n_random, random = self.random(exp, self.table(raw, "random"))
@@ -316,6 +348,17 @@ class _Validator:
         seeds = repeat.get("seeds", 1)
         if not _is_int(seeds) or seeds < 1:
             raise self.fail("repeat.seeds", f"expected an integer >= 1, got {seeds!r}")
+        n_grid = math.prod(len(v) for _, v in grid)
+        n_runs = n_grid * max(n_random, 1) * int(seeds)
+        if n_runs > MAX_RUNS:
+            big = "random.n" if n_random > 1 and n_random >= n_grid else "grid"
+            big = "repeat.seeds" if seeds > max(n_random, n_grid) else big
+            raise self.fail(
+                big,
+                f"the sweep has {n_runs:,} runs ({n_grid} grid points x {max(n_random, 1)} "
+                f"random samples x {seeds} seeds); at most {MAX_RUNS:,} are supported: split it "
+                "into several sweeps",
+            )
         return {
             "experiment": exp.name,
             "root_seed": int(root_seed),
@@ -325,6 +368,7 @@ class _Validator:
             "n_random": n_random,
             "repeats": int(seeds),
             "save_trajectories": save,
+            "metric_bound": float(bound),
         }
 
     def experiment(self, name: Any) -> Experiment:
@@ -482,6 +526,8 @@ class _Task:
     config: Mapping[str, Any]
     seed: np.random.SeedSequence
     save_trajectories: bool
+    metric_bound: float = METRIC_BOUND
+    timeout: float | None = None
 
 
 @dataclass(frozen=True)
@@ -497,6 +543,56 @@ def _run_chunk(tasks: Sequence[_Task]) -> list[_Outcome]:
     return [_run_one(task) for task in tasks]
 
 
+class _RunTimedOut(BaseException):
+    """Raised by the alarm inside a run that outlived its timeout (not an ``Exception``, so
+    that an experiment's own ``except Exception`` cannot swallow it)."""
+
+
+@contextlib.contextmanager
+def _alarm(seconds: float | None) -> Iterator[None]:
+    """Raise :class:`_RunTimedOut` in this thread after ``seconds`` (main thread only)."""
+    usable = (
+        seconds is not None
+        and hasattr(signal, "setitimer")
+        and threading.current_thread() is threading.main_thread()
+    )
+    if not usable:
+        yield
+        return
+
+    def fire(signum: int, frame: Any) -> None:
+        raise _RunTimedOut()
+
+    old = signal.signal(signal.SIGALRM, fire)
+    signal.setitimer(signal.ITIMER_REAL, float(seconds))  # type: ignore[arg-type]
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0.0)
+        signal.signal(signal.SIGALRM, old)
+
+
+def provenance() -> dict[str, str]:
+    """What computes a run here: the fracsync version, the arithmetic path, numpy's version."""
+    from .. import __version__
+    from .._jit import jit_default
+
+    return {
+        "fracsync": __version__,
+        "path": "compiled" if jit_default() else "numpy",
+        "numpy": np.__version__,
+    }
+
+
+def _beyond(metrics: Mapping[str, Any], bound: float) -> str:
+    """The first metric whose magnitude exceeds ``bound`` (or is infinite), described."""
+    for name, value in metrics.items():
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            if math.isinf(value) or abs(value) > bound:
+                return f"metric {name} = {value:.4g} is beyond the bound {bound:.4g}"
+    return ""
+
+
 def _run_one(task: _Task) -> _Outcome:
     start = time.perf_counter()
     status, error, tb = "ok", "", ""
@@ -504,10 +600,16 @@ def _run_one(task: _Task) -> _Outcome:
     trajectories = None
     try:
         exp = get_experiment(task.experiment, task.module)
-        out = exp(copy.deepcopy(dict(task.config)), task.seed)
+        with _alarm(task.timeout):
+            out = exp(copy.deepcopy(dict(task.config)), task.seed)
         metrics = dict(out.metrics)
         if task.save_trajectories:
             trajectories = dict(out.trajectories)
+        error = _beyond(metrics, task.metric_bound)
+        if error:
+            status = "flagged"
+    except _RunTimedOut:
+        status, error = "timed_out", f"longer than the timeout of {task.timeout:g} s"
     except SimulationDiverged as exc:
         status, error = "diverged", str(exc)
     except Exception as exc:  # any failure of one run is data, not a reason to stop the sweep
@@ -525,8 +627,9 @@ def _run_one(task: _Task) -> _Outcome:
         "elapsed_s": time.perf_counter() - start,
         "host": socket.gethostname(),
         "pid": os.getpid(),
+        "provenance": provenance(),
         "traceback": tb,
-        "trajectories": f"{task.run_id}.npz" if trajectories else None,
+        "trajectories": None,  # set when the file is written (name, size, hash)
     }
     return _Outcome(record, trajectories)
 
@@ -542,7 +645,10 @@ def _dask_executor(address: str) -> tuple[Executor, int, Callable[[], None]]:
             "running a sweep on a Dask cluster needs the 'distributed' package: "
             "pip install 'fracsync[dask]'"
         ) from exc
-    client = Client(address)
+    try:
+        client = Client(address, timeout="10s")
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise SweepError(f"cannot reach the Dask scheduler at {address!r}: {exc}") from None
     threads = sum(int(w.get("nthreads", 1)) for w in client.scheduler_info()["workers"].values())
     return client.get_executor(pure=False), max(threads, 1), client.close
 
@@ -550,57 +656,83 @@ def _dask_executor(address: str) -> tuple[Executor, int, Callable[[], None]]:
 # -- files -----------------------------------------------------------------------------------
 
 
-def _atomic_write(path: Path, write: Callable[[io.BufferedWriter], Any]) -> None:
-    """Write ``path`` through a temporary file in its directory, then rename it into place."""
-    fd, tmp = tempfile.mkstemp(prefix=f"{_TMP_PREFIX}{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            write(fh)
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
-
-
 def _write_text(path: Path, text: str) -> None:
-    _atomic_write(path, lambda fh: fh.write(text.encode("utf-8")))
+    atomic_write(path, lambda fh: fh.write(text.encode("utf-8")))
+
+
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with path.open("rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
 
 
 def _write_outcome(runs_dir: Path, outcome: _Outcome) -> None:
     rec = outcome.record
-    if outcome.trajectories:
+    if outcome.trajectories is not None and not outcome.trajectories:
+        rec["trajectories"] = {"file": None}  # asked for, but the run returned none
+    elif outcome.trajectories:
         arrays: dict[str, Any] = dict(outcome.trajectories)
-        _atomic_write(
+        path = atomic_write(
             runs_dir / f"{rec['run_id']}.npz", lambda fh: np.savez_compressed(fh, **arrays)
         )
+        # Part of the record: a deleted or damaged file makes the run unfinished on resume.
+        rec["trajectories"] = {
+            "file": path.name,
+            "bytes": path.stat().st_size,
+            "sha256": _sha256(path),
+        }
     # The JSON is written last: its presence is what marks the run as finished.
-    _write_text(runs_dir / f"{rec['run_id']}.json", json.dumps(rec, indent=1) + "\n")
+    _write_text(runs_dir / f"{rec['run_id']}.json", dumps(rec, indent=1) + "\n")
 
 
-def _read_record(path: Path, run_id: str) -> dict[str, Any] | None:
+#: Fields every record must have to count as a finished run.
+_RECORD_FIELDS = ("run_id", "index", "status", "error", "metrics", "elapsed_s", "host", "pid")
+
+
+def _read_record(path: Path, run_id: str, *, trajectories: bool = False) -> dict[str, Any] | None:
+    """The record of a finished run, or ``None`` if it is missing, damaged or incomplete.
+
+    A record that lacks a field, or (``trajectories``) whose trajectory file is missing or
+    differs from the size and hash recorded, is not finished: the run is computed again.
+    """
     try:
         rec = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, ValueError):
         return None
-    ok = isinstance(rec, dict) and rec.get("run_id") == run_id and rec.get("status") in STATUSES
-    return rec if ok else None
-
-
-@contextlib.contextmanager
-def _directory_lock(out_dir: Path) -> Iterator[None]:
-    """Refuse two sweeps writing into one directory at once (released even on SIGKILL)."""
-    try:
-        import fcntl
-    except ImportError:  # pragma: no cover - not POSIX
-        yield
-        return
-    with open(out_dir / ".lock", "w") as fh:
+    ok = (
+        isinstance(rec, dict)
+        and all(k in rec for k in _RECORD_FIELDS)
+        and rec.get("run_id") == run_id
+        and rec.get("status") in STATUSES
+        and isinstance(rec.get("metrics"), dict)
+    )
+    if not ok:
+        return None
+    if trajectories and rec["status"] in ("ok", "flagged"):
+        info = rec.get("trajectories")
+        if not isinstance(info, dict) or "file" not in info:
+            return None  # computed without saving them: compute again, this time saving
+        if info["file"] is None:
+            return rec  # the run has no trajectories to save
+        npz = path.parent / str(info["file"])
         try:
-            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            raise SweepError(f"another sweep is writing into {out_dir}") from None
-        yield
+            if npz.stat().st_size != info.get("bytes") or _sha256(npz) != info.get("sha256"):
+                return None
+        except OSError:
+            return None
+    return rec
+
+
+def _describe(prov: Any) -> str:
+    """``fracsync 0.1.0 on the compiled path with numpy 2.4.6`` (or "an older fracsync")."""
+    if not isinstance(prov, Mapping):
+        return "an older fracsync (no provenance recorded)"
+    return (
+        f"fracsync {prov.get('fracsync')} on the {prov.get('path')} path with numpy "
+        f"{prov.get('numpy')}"
+    )
 
 
 def _spec_differences(old: Mapping[str, Any], new: Mapping[str, Any]) -> list[str]:
@@ -745,6 +877,7 @@ def run_sweep(
     force: bool = False,
     retry_failed: bool = False,
     on_run: Callable[[int, int], None] | None = None,
+    timeout: float | None = None,
 ) -> SweepResult:
     """Run every point of a sweep that is not finished yet, and write the summary.
 
@@ -774,6 +907,9 @@ def run_sweep(
     on_run
         Called as ``on_run(done, total)`` once the finished runs are known and after each run
         (for a caller's own progress report).
+    timeout
+        Seconds a run may take; a longer one stops and is recorded ``timed_out`` (enforced in
+        the local pool and in serial runs, not on Dask workers, which run tasks in threads).
 
     Returns
     -------
@@ -782,7 +918,9 @@ def run_sweep(
     Raises
     ------
     ConfigError
-        For a malformed spec, or a directory started with another spec; before any run.
+        For a malformed spec, a directory started with another spec, or finished runs in it
+        computed by another fracsync version, arithmetic path or numpy (their provenance
+        differs; with ``force`` they are computed again); before any run.
     SweepError
         If the executor itself fails (a worker process dies); what finished is kept.
     """
@@ -792,21 +930,41 @@ def run_sweep(
         raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
     if chunk_size is not None and (not _is_int(chunk_size) or chunk_size < 1):
         raise ValueError(f"chunk_size must be an integer >= 1, got {chunk_size!r}")
+    if timeout is not None and not (_is_real(timeout) and timeout > 0):
+        raise ValueError(f"timeout must be a positive number of seconds, got {timeout!r}")
     points = spec.points()
     exp = get_experiment(spec.experiment)
     out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"--out {str(out)!r} is a file, not a folder")
     runs_dir = out / "runs"
     runs_dir.mkdir(parents=True, exist_ok=True)
-    with _directory_lock(out):
+    with directory_lock(out, "sweep"):
         _check_spec_dir(out, spec, force)
-        for tmp in runs_dir.glob(f"{_TMP_PREFIX}*"):  # left by a killed sweep
+        for tmp in runs_dir.glob(f"{TMP_PREFIX}*"):  # left by a killed sweep
             with contextlib.suppress(OSError):
                 tmp.unlink()
         records: dict[str, Any] = {}
+        here = provenance()
+        stale: dict[str, dict[str, Any]] = {}
         for p in points:
-            rec = _read_record(runs_dir / f"{p.run_id}.json", p.run_id)
-            if rec is not None and not (retry_failed and rec["status"] != "ok"):
-                records[p.run_id] = rec
+            rec = _read_record(
+                runs_dir / f"{p.run_id}.json", p.run_id, trajectories=spec.save_trajectories
+            )
+            if rec is None or (retry_failed and rec["status"] != "ok"):
+                continue
+            if rec.get("provenance") != here:
+                stale[p.run_id] = rec
+                continue
+            records[p.run_id] = rec
+        if stale and not force:
+            raise ConfigError(
+                f"{len(stale)} finished run(s) in {out} were computed by "
+                f"{_describe(next(iter(stale.values())).get('provenance'))}, this environment "
+                f"is {_describe(here)}; resume where they were computed, use another output "
+                "directory, or --force (force=True) to compute them again here",
+                source=spec.source,
+            )
         pending = [p for p in points if p.run_id not in records]
         if on_run is not None:
             on_run(len(records), len(points))
@@ -826,13 +984,16 @@ def run_sweep(
                     progress=progress,
                     n_total=len(points),
                     on_run=on_run,
+                    timeout=timeout,
                 )
         finally:
             # After an interrupt, a run may be on disk but not yet in ``records``: the summary
             # describes what is on disk.
             for p in pending:
-                if p.run_id not in records:
-                    rec = _read_record(runs_dir / f"{p.run_id}.json", p.run_id)
+                if p.run_id not in records and p.run_id not in stale:
+                    rec = _read_record(
+                        runs_dir / f"{p.run_id}.json", p.run_id, trajectories=spec.save_trajectories
+                    )
                     if rec is not None:
                         records[p.run_id] = rec
             path, rows = _write_summary(out, spec, points, records)
@@ -854,6 +1015,7 @@ def _execute(
     progress: bool,
     n_total: int,
     on_run: Callable[[int, int], None] | None = None,
+    timeout: float | None = None,
 ) -> int:
     """Submit the pending runs in chunks, write each outcome as its chunk returns."""
     cleanup: Callable[[], None] = lambda: None  # noqa: E731
@@ -886,6 +1048,8 @@ def _execute(
             p.config,
             p.seed,
             spec.save_trajectories,
+            spec.metric_bound,
+            timeout,
         )
         for p in pending
     ]

@@ -28,6 +28,16 @@ def _positive_int(text: str) -> int:
     return value
 
 
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}") from None
+    if not (value > 0 and value != float("inf")):
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
+    return value
+
+
 def add_sweep_parser(subparsers: Any) -> argparse.ArgumentParser:
     """Add the ``sweep`` sub-command to ``subparsers`` (from ``add_subparsers``) and return it."""
     p = subparsers.add_parser(
@@ -59,7 +69,17 @@ def add_sweep_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument(
         "--force", action="store_true", help="resume into DIR even if its saved spec differs"
     )
-    p.add_argument("--retry-failed", action="store_true", help="run failed and diverged runs again")
+    p.add_argument(
+        "--retry-failed",
+        action="store_true",
+        help="run failed, diverged, timed-out and flagged runs again",
+    )
+    p.add_argument(
+        "--timeout",
+        type=_positive_float,
+        metavar="S",
+        help="seconds a run may take; a longer one is recorded as timed_out",
+    )
     return p
 
 
@@ -81,6 +101,7 @@ def sweep_command(args: argparse.Namespace) -> int:
             progress=not args.quiet,
             force=args.force,
             retry_failed=args.retry_failed,
+            timeout=args.timeout,
         )
     except ConfigError as exc:
         print(f"fracsync sweep: error: {exc}", file=sys.stderr)
@@ -98,8 +119,9 @@ def sweep_command(args: argparse.Namespace) -> int:
         return 130 if type(exc) is KeyboardInterrupt else 143
     if not args.quiet:
         c = result.counts
+        others = "".join(f", {c[s]} {s.replace('_', ' ')}" for s in c if s != "ok" and c[s])
         print(
-            f"{result.n_runs} runs: {c['ok']} ok, {c['failed']} failed, {c['diverged']} diverged "
+            f"{result.n_runs} runs: {c['ok']} ok{others} "
             f"({result.n_executed} computed now) -> {result.summary_path}"
         )
     return 0

@@ -1,0 +1,144 @@
+"""Sweeps never lose or mix work: trajectories verified, provenance checked, limits enforced."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from fracsync import ConfigError
+from fracsync.experiments.sweep import SweepError, load_spec, provenance, run_sweep
+from fracsync.experiments.sweep_cli import main as sweep_main
+
+SPEC = """
+experiment = "toy_relaxation"
+root_seed = 3
+save_trajectories = {save}
+{extra}
+[base]
+t_final = 0.05
+{base}
+[grid]
+lam = [0.5, 1.0, 1.5]
+"""
+
+
+def _spec(write_spec, save: bool = True, extra: str = "", base: str = "") -> Path:
+    return write_spec(SPEC.format(save=str(save).lower(), extra=extra, base=base))
+
+
+def _records(out: Path) -> dict[str, dict]:
+    return {p.stem: json.loads(p.read_text()) for p in (out / "runs").glob("*.json")}
+
+
+def test_trajectories_are_part_of_a_record(write_spec, tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    first = run_sweep(_spec(write_spec, save=False), out, workers=1, progress=False)
+    assert first.n_executed == 3 and not list((out / "runs").glob("*.npz"))
+    # Asking for trajectories afterwards computes the runs again, this time keeping them.
+    again = run_sweep(_spec(write_spec, save=True), out, workers=1, progress=False, force=True)
+    assert again.n_executed == 3 and len(list((out / "runs").glob("*.npz"))) == 3
+    for rec in _records(out).values():
+        info = rec["trajectories"]
+        assert info["bytes"] == (out / "runs" / info["file"]).stat().st_size
+        assert len(info["sha256"]) == 64
+    assert run_sweep(_spec(write_spec), out, workers=1, progress=False).n_executed == 0
+
+
+def test_a_deleted_or_damaged_trajectory_file_is_noticed(write_spec, tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    run_sweep(_spec(write_spec), out, workers=1, progress=False)
+    npz = sorted((out / "runs").glob("*.npz"))
+    npz[0].unlink()
+    data = bytearray(npz[1].read_bytes())
+    data[len(data) // 2] ^= 0xFF  # one flipped byte, same size
+    npz[1].write_bytes(bytes(data))
+    res = run_sweep(_spec(write_spec), out, workers=1, progress=False)
+    assert res.n_executed == 2 and res.counts["ok"] == 3
+    assert all(p.exists() for p in npz)
+
+
+def test_a_record_missing_fields_is_computed_again(write_spec, tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    run_sweep(_spec(write_spec), out, workers=1, progress=False)
+    path = sorted((out / "runs").glob("*.json"))[0]
+    rec = json.loads(path.read_text())
+    del rec["metrics"], rec["elapsed_s"]
+    path.write_text(json.dumps(rec))
+    res = run_sweep(_spec(write_spec), out, workers=1, progress=False)
+    assert res.n_executed == 1 and res.counts["ok"] == 3
+
+
+def test_records_say_what_produced_them_and_a_mixed_resume_is_refused(
+    write_spec, tmp_path: Path
+) -> None:
+    out = tmp_path / "out"
+    run_sweep(_spec(write_spec), out, workers=1, progress=False)
+    recs = _records(out)
+    assert all(r["provenance"] == provenance() for r in recs.values())
+    assert set(provenance()) == {"fracsync", "path", "numpy"}
+    path = out / "runs" / f"{sorted(recs)[0]}.json"
+    rec = json.loads(path.read_text())
+    rec["provenance"] = {**rec["provenance"], "path": "other", "fracsync": "0.0.1"}
+    path.write_text(json.dumps(rec))
+    with pytest.raises(ConfigError, match=r"1 finished run\(s\) .* fracsync 0\.0\.1 on the other"):
+        run_sweep(_spec(write_spec), out, workers=1, progress=False)
+    res = run_sweep(_spec(write_spec), out, workers=1, progress=False, force=True)
+    assert res.n_executed == 1
+    assert all(r["provenance"] == provenance() for r in _records(out).values())
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_a_run_longer_than_the_timeout_is_timed_out(
+    write_spec, tmp_path: Path, workers: int
+) -> None:
+    spec = _spec(write_spec, base="sleep = 5.0")
+    res = run_sweep(spec, tmp_path / "out", workers=workers, progress=False, timeout=0.5)
+    assert res.counts["timed_out"] == 3
+    assert all(r["error"] == "longer than the timeout of 0.5 s" for r in res.rows)
+    again = run_sweep(spec, tmp_path / "out", workers=1, progress=False, retry_failed=True)
+    assert again.n_executed == 3  # retry_failed runs them again (here without a timeout)
+
+
+def test_a_metric_beyond_the_bound_is_flagged(write_spec, tmp_path: Path) -> None:
+    res = run_sweep(
+        _spec(write_spec, extra="metric_bound = 0.9"), tmp_path / "out", workers=1, progress=False
+    )
+    flagged = [r for r in res.rows if r["status"] == "flagged"]
+    assert flagged and res.counts["ok"] + len(flagged) == 3
+    assert all("is beyond the bound 0.9" in r["error"] for r in flagged)
+    with pytest.raises(ConfigError, match=r"metric_bound.*expected a positive number"):
+        load_spec(_spec(write_spec, extra="metric_bound = -1.0"))
+
+
+def test_too_many_runs_are_refused_before_anything_is_built(write_spec) -> None:
+    path = write_spec(
+        'experiment = "toy_relaxation"\nroot_seed = 0\n'
+        "[random]\nn = 100000000\nlam = { uniform = [0.5, 2.0] }\n"
+    )
+    with pytest.raises(ConfigError, match=r"key 'random.n': the sweep has 100,000,000 runs"):
+        load_spec(path)
+
+
+def test_unreadable_specs_and_outputs_are_clear_errors(
+    write_spec, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    binary = tmp_path / "spec.toml"
+    binary.write_bytes(b"experiment = \xff\xfe\n")
+    assert sweep_main(["sweep", str(binary), "--out", str(tmp_path / "o")]) == 2
+    assert "not UTF-8 text" in capsys.readouterr().err
+    assert sweep_main(["sweep", str(tmp_path), "--out", str(tmp_path / "o")]) == 2
+    assert "cannot read the sweep spec" in capsys.readouterr().err
+    a_file = tmp_path / "a_file"
+    a_file.write_text("")
+    assert sweep_main(["sweep", str(_spec(write_spec)), "--out", str(a_file)]) == 2
+    assert "is a file, not a folder" in capsys.readouterr().err
+
+
+def test_an_unreachable_scheduler_is_a_clear_error(write_spec, tmp_path: Path) -> None:
+    pytest.importorskip("distributed")
+    with pytest.raises(
+        SweepError, match=r"cannot reach the Dask scheduler at 'tcp://127\.0\.0\.1:9'"
+    ):
+        run_sweep(_spec(write_spec), tmp_path / "out", scheduler="tcp://127.0.0.1:9")
