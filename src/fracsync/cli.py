@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from ._errors import ConfigError, SimulationDiverged
+from .experiments.compare_cli import add_compare_parser, compare_command
 from .experiments.sweep_cli import add_sweep_parser, sweep_command
 
 __all__ = ["main"]
@@ -120,6 +121,7 @@ def _build_parser() -> argparse.ArgumentParser:
     lst.set_defaults(func=_cmd_list)
 
     add_sweep_parser(sub)
+    add_compare_parser(sub)
     return parser
 
 
@@ -128,6 +130,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = _build_parser().parse_args(argv)
     if args.command == "sweep":
         return sweep_command(args)
+    if args.command == "compare":
+        return compare_command(args)
     try:
         return int(args.func(args))
     except (ConfigError, ValueError) as exc:

@@ -14,6 +14,12 @@ A random time-varying delay (the row "0 < kappa < 200" of the paper's Table 2) i
 ``tau(t) = kappa(t) * run.dt``, ``kappa`` drawn uniformly from the integers ``run.tau_kappa =
 [lo, hi]`` and held for ``run.tau_hold`` seconds, from the run's seed (see
 :func:`random_delay`); ``master.params.tau`` and ``plant.params.tau`` are then ignored.
+
+``run.u_max`` (default ``inf``: none) is an actuator limit: every controller's input is
+clipped to ``[-u_max, u_max]`` (:class:`fracsync.control.saturation.Saturated`), so that
+methods can be compared at an equal control budget. ``[baseline] model`` states what a
+model-based baseline knows of the plant: ``"plant"`` (the slave's exact equations, with any
+``[baseline.model_params]`` changed: a model error) or ``"none"``.
 """
 
 from __future__ import annotations
@@ -21,6 +27,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import importlib
+import math
 import os
 import sys
 import tomllib
@@ -36,6 +43,8 @@ from ..sim import CallableReference, Result, Sinusoid, SquarePulse, simulate
 from .registry import RunOutput, check_value, merge_config, register_experiment
 
 __all__ = [
+    "ClosedLoop",
+    "build_closed_loop",
     "build_controller",
     "build_reference",
     "build_system",
@@ -44,10 +53,17 @@ __all__ = [
     "random_delay",
     "resolve_config",
     "run_closed_loop",
+    "simulate_closed_loop",
 ]
 
 #: Tables whose keys are not fixed by the base config (checked by the object they build).
-_FREE_TABLES = ("master.params", "plant.params", "reference.params", "baseline.params")
+_FREE_TABLES = (
+    "master.params",
+    "plant.params",
+    "reference.params",
+    "baseline.params",
+    "baseline.model_params",
+)
 
 #: Baseline controllers by ``controller.kind``: (class, parameter dataclass), see
 #: :mod:`fracsync.control.baselines`; their parameters come from ``[baseline.params]``.
@@ -65,8 +81,20 @@ _FACTORIES = {"eha": "fracsync.systems.eha_factory:eha_plant"}
 #: Reference kinds of :mod:`fracsync.sim.signals` (Example 3).
 _SIGNALS = {"multisine": "MultiSine", "staircase": "Staircase"}
 
-#: Keys of ``[run]`` every example has (the random time-varying delay, off by default).
-_RUN_DEFAULTS: dict[str, Any] = {"tau_random": False, "tau_kappa": [1, 199], "tau_hold": 0.1}
+#: Keys of ``[run]`` every example has (the random time-varying delay, off by default; the
+#: actuator limit, none by default).
+_RUN_DEFAULTS: dict[str, Any] = {
+    "tau_random": False,
+    "tau_kappa": [1, 199],
+    "tau_hold": 0.1,
+    "u_max": math.inf,
+}
+
+#: Keys of ``[baseline]`` every example has: what a model-based baseline (the HPS) knows.
+_BASELINE_DEFAULTS: dict[str, Any] = {"model": "plant", "model_params": {}, "params": {}}
+
+#: Values of ``baseline.model``.
+_BASELINE_MODELS = ("plant", "none")
 
 
 def load_toml(path: str | Path) -> dict[str, Any]:
@@ -105,7 +133,11 @@ def example_config(name: str) -> dict[str, Any]:
         raise ConfigError(f"unknown example {name!r}; available: {', '.join(_EXAMPLES)}")
     text = resources.files("fracsync.experiments").joinpath("data", f"{name}.toml").read_text()
     data = tomllib.loads(text)
-    base = {"run": dict(_RUN_DEFAULTS), "controller": _controller_defaults()}
+    base = {
+        "run": dict(_RUN_DEFAULTS),
+        "controller": _controller_defaults(),
+        "baseline": copy.deepcopy(_BASELINE_DEFAULTS),
+    }
     return merge_config(base, data)
 
 
@@ -261,9 +293,57 @@ def build_reference(section: Mapping[str, Any], *, source: str = "<config>") -> 
     )
 
 
-def _build_baseline(kind: str, params: Mapping[str, Any], plant: Any, *, source: str) -> Any:
+def _baseline_model(
+    baseline: Mapping[str, Any], kind: str, plant: Any, plant_section: Any, *, source: str
+) -> Any:
+    """What a model-based baseline cancels: the plant, a plant with other params, or nothing."""
+    model = baseline.get("model", "plant")
+    changed = dict(baseline.get("model_params", {}) or {})
+    if model not in _BASELINE_MODELS:
+        raise ConfigError(
+            f"expected one of {', '.join(map(repr, _BASELINE_MODELS))}, got {model!r}",
+            source=source,
+            key="baseline.model",
+        )
+    if kind != "hps":
+        if model != "plant" or changed:
+            raise ConfigError(
+                f"only the model-based baseline ('hps') takes a model; {kind!r} knows no "
+                "equations of the plant",
+                source=source,
+                key="baseline.model",
+            )
+        return plant
+    if model == "none":
+        if changed:
+            raise ConfigError(
+                "model = 'none' takes no model_params", source=source, key="baseline.model_params"
+            )
+        dim = int(getattr(plant, "dim", 1))
+        return lambda t, x, xd: np.zeros(dim)
+    if not changed:
+        return plant
+    if plant_section is None:
+        raise ConfigError(
+            "model_params needs the plant's section", source=source, key="baseline.model_params"
+        )
+    section = dict(plant_section)
+    section["params"] = {**dict(section.get("params", {})), **changed}
+    return build_system(section, source=source, key="baseline.model_params")
+
+
+def _build_baseline(
+    kind: str,
+    params: Mapping[str, Any],
+    plant: Any,
+    *,
+    source: str,
+    baseline: Mapping[str, Any] | None = None,
+    plant_section: Mapping[str, Any] | None = None,
+) -> Any:
     from ..control import baselines
 
+    model = _baseline_model(baseline or {}, kind, plant, plant_section, source=source)
     cls_name, par_name = _BASELINES[kind]
     par_cls = getattr(baselines, par_name)
     valid = {f.name for f in dataclasses.fields(par_cls)}
@@ -279,7 +359,7 @@ def _build_baseline(kind: str, params: Mapping[str, Any], plant: Any, *, source:
         par = par_cls(**{k: _tupled(v) for k, v in params.items()})
         cls = getattr(baselines, cls_name)
         if kind == "hps":
-            return cls(plant, par)  # HPS cancels the slave's (known) nominal dynamics
+            return cls(model, par)  # HPS cancels the slave's dynamics (as far as it knows them)
         return cls(par)
     except (ValueError, TypeError) as exc:
         raise ConfigError(str(exc), source=source, key="baseline.params") from None
@@ -292,6 +372,7 @@ def build_controller(
     *,
     baseline: Mapping[str, Any] | None = None,
     source: str = "<config>",
+    plant_section: Mapping[str, Any] | None = None,
 ) -> Any:
     """The controller of ``section`` for ``plant`` (and ``master``, if any).
 
@@ -299,8 +380,11 @@ def build_controller(
     ``"channels"`` (one eq.-6 controller per state, Example 2), ``"channel"`` (one eq.-6
     controller on state ``channel`` of a plant whose other states are measured inputs of
     ``f_hat``, Example 3), ``"ideal_estimator"`` (eq. 6 with the plant's exact ``f``, a
-    reference: :class:`~fracsync.control.IdealEstimator`), or a baseline (``"sliding_mode"``,
-    ``"hps"``, ``"pid"``) whose parameters are ``baseline["params"]``.
+    reference: :class:`~fracsync.control.IdealEstimator`, or
+    :class:`~fracsync.control.ideal.IdealChannelBank` for a ``"channels"`` plant), or a
+    baseline (``"sliding_mode"``, ``"hps"``, ``"pid"``) whose parameters are
+    ``baseline["params"]`` (``baseline["model"]``, ``baseline["model_params"]``: what the HPS
+    knows of the plant; ``plant_section`` is the plant's config table, to build that model).
     """
     from ..control import ControllerConfig, IdealEstimator, SynchronizingController, channel_bank
     from ..control.synchronizing import check_compatible
@@ -308,7 +392,14 @@ def build_controller(
     fields = dict(section)
     kind = fields.pop("kind", "synchronizing")
     if kind in _BASELINES:
-        return _build_baseline(kind, dict((baseline or {}).get("params", {})), plant, source=source)
+        return _build_baseline(
+            kind,
+            dict((baseline or {}).get("params", {})),
+            plant,
+            source=source,
+            baseline=baseline,
+            plant_section=plant_section,
+        )
     valid = {f.name for f in dataclasses.fields(ControllerConfig)}
     kwargs: dict[str, Any] = {}
     for k, v in fields.items():
@@ -330,6 +421,10 @@ def build_controller(
                 check_compatible(master, plant, cfg)
             return SynchronizingController(cfg)
         if kind == "ideal_estimator":
+            if getattr(plant, "structure", None) == "channels":
+                from ..control.ideal import IdealChannelBank
+
+                return IdealChannelBank(master if master is not None else plant, plant, cfg)
             if master is not None:
                 check_compatible(master, plant, cfg)
             return IdealEstimator(cfg, plant)
@@ -416,16 +511,37 @@ def random_delay(
     return TimeVaryingDelay(tau, hi * dt), kappas
 
 
-def run_closed_loop(
+@dataclasses.dataclass(frozen=True)
+class ClosedLoop:
+    """The objects a resolved config describes (:func:`build_closed_loop`).
+
+    Attributes
+    ----------
+    plant, master, reference, controller
+        As :func:`fracsync.sim.simulate` takes them (``master`` or ``reference`` is ``None``);
+        ``controller`` is wrapped in :class:`~fracsync.control.saturation.Saturated` when
+        ``run.u_max`` is finite.
+    info
+        Metadata for the result (the random delay schedule, if any).
+    """
+
+    plant: Any
+    master: Any
+    reference: Any
+    controller: Any
+    info: dict[str, Any]
+
+
+def build_closed_loop(
     config: Mapping[str, Any],
     seed: int | np.random.SeedSequence | None = None,
     *,
     source: str = "<config>",
-) -> Result:
-    """Build everything a resolved ``config`` describes and simulate it.
+) -> ClosedLoop:
+    """Build plant, master or reference, and controller of a resolved ``config``.
 
-    ``seed`` (default: ``config["run"]["seed"]``) seeds the measurement noise and, with
-    ``run.tau_random = true``, the random delay (:func:`random_delay`).
+    ``seed`` (default: ``config["run"]["seed"]``) draws the random delay when
+    ``run.tau_random = true`` (:func:`random_delay`).
     """
     run = config["run"]
     sections = {k: dict(config.get(k, {})) for k in ("plant", "master")}
@@ -441,19 +557,58 @@ def run_closed_loop(
     if reference is None:
         master = build_system(sections["master"], source=source, key="master")
     controller = build_controller(
-        config["controller"], master, plant, baseline=config.get("baseline"), source=source
-    )
-    return simulate(
+        config["controller"],
+        master,
         plant,
-        controller,
-        master=master,
-        reference=reference,
+        baseline=config.get("baseline"),
+        source=source,
+        plant_section=sections["plant"],
+    )
+    u_max = run.get("u_max", math.inf)
+    if not (isinstance(u_max, float) and math.isinf(u_max) and u_max > 0):
+        from ..control.saturation import Saturated
+
+        try:
+            controller = Saturated(controller, u_max)
+        except ValueError as exc:
+            raise ConfigError(str(exc), source=source, key="run.u_max") from None
+    return ClosedLoop(plant, master, reference, controller, extra)
+
+
+def run_closed_loop(
+    config: Mapping[str, Any],
+    seed: int | np.random.SeedSequence | None = None,
+    *,
+    source: str = "<config>",
+) -> Result:
+    """Build everything a resolved ``config`` describes (:func:`build_closed_loop`), simulate.
+
+    ``seed`` (default: ``config["run"]["seed"]``) seeds the measurement noise and, with
+    ``run.tau_random = true``, the random delay (:func:`random_delay`).
+    """
+    loop = build_closed_loop(config, seed, source=source)
+    return simulate_closed_loop(loop, config, seed)
+
+
+def simulate_closed_loop(
+    loop: ClosedLoop,
+    config: Mapping[str, Any],
+    seed: int | np.random.SeedSequence | None = None,
+) -> Result:
+    """Simulate a loop built by :func:`build_closed_loop` from ``config`` (horizon, step,
+    noise and memory from ``config["run"]``; ``seed`` as for :func:`run_closed_loop`)."""
+    run = config["run"]
+    return simulate(
+        loop.plant,
+        loop.controller,
+        master=loop.master,
+        reference=loop.reference,
         t_final=float(run["t_final"]),
         dt=float(run["dt"]),
         noise=run.get("noise", 0.0),
         seed=run.get("seed", 0) if seed is None else seed,
         memory=str(run.get("memory", "exact")),
-        info={"config": copy.deepcopy(dict(config)), **extra},
+        info={"config": copy.deepcopy(dict(config)), **loop.info},
     )
 
 

@@ -723,9 +723,11 @@ def _summary_rows(
     for p in points:
         if p.run_id in records:
             metric_names.update(dict.fromkeys(records[p.run_id]["metrics"]))
-    taken = {*_FIXED_COLUMNS, *spec.parameters, *_RESULT_COLUMNS}
+    # The spec's parameters, then any others the points carry (runs built by another driver).
+    params = list(dict.fromkeys([*spec.parameters, *(k for p in points for k in p.params)]))
+    taken = {*_FIXED_COLUMNS, *params, *_RESULT_COLUMNS}
     metric_cols = {m: (f"metric.{m}" if m in taken else m) for m in metric_names}
-    header = [*_FIXED_COLUMNS, *spec.parameters, *_RESULT_COLUMNS, *metric_cols.values()]
+    header = [*_FIXED_COLUMNS, *params, *_RESULT_COLUMNS, *metric_cols.values()]
     rows = []
     for p in points:
         rec = records.get(p.run_id)
@@ -812,6 +814,7 @@ def run_sweep(
     progress: bool = True,
     force: bool = False,
     retry_failed: bool = False,
+    points: Sequence[RunPoint] | None = None,
 ) -> SweepResult:
     """Run every point of a sweep that is not finished yet, and write the summary.
 
@@ -838,6 +841,11 @@ def run_sweep(
         Continue in a directory whose saved spec differs from ``spec``.
     retry_failed
         Run again the runs recorded as failed or diverged.
+    points
+        The runs to make instead of ``spec.points()``, for a driver that builds its own runs
+        on this engine (:func:`fracsync.experiments.compare.run_compare`: variants paired by
+        draw). Each needs a unique ``run_id``; ``spec`` then only names the experiment, is
+        copied to ``spec.toml`` and is compared on resume.
 
     Returns
     -------
@@ -856,7 +864,9 @@ def run_sweep(
         raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
     if chunk_size is not None and (not _is_int(chunk_size) or chunk_size < 1):
         raise ValueError(f"chunk_size must be an integer >= 1, got {chunk_size!r}")
-    points = spec.points()
+    points = spec.points() if points is None else list(points)
+    if len({p.run_id for p in points}) != len(points):
+        raise ValueError("points must have distinct run_ids")
     exp = get_experiment(spec.experiment)
     out = Path(out_dir)
     runs_dir = out / "runs"

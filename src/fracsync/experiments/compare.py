@@ -1,0 +1,1307 @@
+"""Compare variants of an experiment over a population, paired by draw: ``fracsync compare``.
+
+A claim such as "type-2 has a smaller steady error than type-1" is a statement about a
+population of runs, not about one trajectory. A compare spec (TOML, see ``docs/compare.md``)
+names a base experiment, two or more **variants** (nested overrides of its config), a
+**population** (draws of initial conditions, delays or any config value, optionally crossed
+with a grid, plus one noise/random-delay seed per draw) and the metrics to compare. Every
+variant runs on every draw with the *same* drawn values and the *same* seed, so the
+comparison is paired; :mod:`fracsync.experiments.paired` gives per metric the mean paired
+relative difference ``(m_B - m_A) / m_A``, its 95 % t-interval, the sign counts and a verdict
+that names a winner only where the interval excludes 0.
+
+The runs go through the sweep engine (:func:`fracsync.experiments.sweep.run_sweep`): a process
+pool or a Dask cluster, resumable (a rerun computes only what is missing), one JSON record per
+run. :func:`run_compare` writes::
+
+    DIR/spec.toml      what defines the runs (base, seed, window, variants, population)
+    DIR/compare.toml   the whole compare spec, copied
+    DIR/runs/          one record per finished run (the sweep's store)
+    DIR/summary.csv    one row per run: variant, draw, drawn values, status, metrics
+    DIR/pairs.csv      one row per (comparison, stratum, metric, draw): m_A, m_B, d
+    DIR/compare.csv    one row per (comparison, stratum, metric): the statistics; its first
+                       ten columns are a claims row (claim, metric, population, n,
+                       mean_rel_diff, ci_low, ci_high, wins_a, wins_b, verdict)
+    DIR/compare.md     the same as a Markdown table
+    DIR/fig_compare.png  paired relative differences with their intervals
+    DIR/fig_pareto.png   steady error against effort, per variant (closed-loop bases)
+
+Seeding: draw ``j`` takes its population values from
+``default_rng(SeedSequence(root_seed, spawn_key=(j, 0)))`` (parameters in spec order,
+components of a box in order) and runs with the seed ``SeedSequence(root_seed, spawn_key=(j,
+1))`` (the measurement noise and a random delay come from it). A draw is therefore the same
+whatever ``n``, the variants or the grid, and raising ``n`` keeps the finished runs.
+"""
+
+from __future__ import annotations
+
+import copy
+import fnmatch
+import hashlib
+import json
+import math
+import os
+import tomllib
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, TypeGuard
+
+import numpy as np
+
+from .._errors import ConfigError
+from .registry import (
+    RunOutput,
+    check_value,
+    get_experiment,
+    iter_leaves,
+    lookup_default,
+    merge_config,
+    register_experiment,
+    set_path,
+)
+
+__all__ = [
+    "CLAIM_COLUMNS",
+    "CompareResult",
+    "CompareSpec",
+    "Comparison",
+    "PopulationParameter",
+    "describe_knowledge",
+    "load_compare_spec",
+    "run_compare",
+]
+
+#: The columns of a claims row, first in ``compare.csv``.
+CLAIM_COLUMNS = (
+    "claim",
+    "metric",
+    "population",
+    "n",
+    "mean_rel_diff",
+    "ci_low",
+    "ci_high",
+    "wins_a",
+    "wins_b",
+    "verdict",
+)
+
+#: The other columns of ``compare.csv``, after the claims columns.
+EXTRA_COLUMNS = (
+    "winner",
+    "a",
+    "b",
+    "stratum",
+    "window",
+    "mean_a",
+    "mean_b",
+    "ties",
+    "p_sign",
+    "n_excluded",
+    "failed_a",
+    "failed_b",
+    "higher_is_better",
+    "knows_a",
+    "knows_b",
+    "u_max_a",
+    "u_max_b",
+)
+
+#: Metrics compared by default for a closed-loop base (glob patterns, in this order).
+CLOSED_LOOP_METRICS = (
+    "win_rms_e*",
+    "win_max_e*",
+    "win_rms_resid*",
+    "peak_u*",
+    "rms_u*",
+    "tv_u*",
+    "win_tv_u*",
+    "mse_e*",
+)
+
+_TOP_KEYS = (
+    "base",
+    "root_seed",
+    "name",
+    "window",
+    "metrics",
+    "higher_is_better",
+    "level",
+    "save_trajectories",
+    "common",
+    "variants",
+    "population",
+    "comparisons",
+)
+#: The keys of a spec that define the runs (the rest only changes the statistics).
+_RUN_KEYS = ("base", "root_seed", "window", "save_trajectories", "common", "variants", "population")
+_VARIANT_META = ("knows", "label")
+_POPULATION_META = ("n", "name", "grid")
+_EXAMPLES = ("example1", "example2", "example3")
+_DIST_KINDS = ("uniform", "loguniform", "integers", "choice")
+
+#: The registry name of the closed-loop runs of a comparison.
+CLOSED_LOOP_EXPERIMENT = "compare_closed_loop"
+
+
+# -- the spec --------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class PopulationParameter:
+    """One drawn parameter of a population.
+
+    Attributes
+    ----------
+    path
+        Dotted path of the config value drawn (e.g. ``"plant.params.x0"``).
+    kind
+        ``"uniform"``, ``"loguniform"``, ``"integers"`` or ``"choice"``.
+    args
+        ``(a, b)`` for a scalar; for a list value (an initial state) drawn ``uniform``, one
+        ``(a, b)`` per component (a box); the values of a ``choice``.
+    also
+        Other paths set to the same drawn value (e.g. the master's delay with the plant's).
+    """
+
+    path: str
+    kind: str
+    args: tuple[Any, ...]
+    also: tuple[str, ...] = ()
+
+    @property
+    def is_box(self) -> bool:
+        """Whether a list value is drawn component by component."""
+        return self.kind != "choice" and bool(self.args) and isinstance(self.args[0], tuple)
+
+    def draw(self, rng: np.random.Generator) -> Any:
+        """One value from ``rng`` (a box draws its components in order)."""
+        if self.is_box:
+            return [float(rng.uniform(a, b)) for a, b in self.args]
+        if self.kind == "uniform":
+            return float(rng.uniform(self.args[0], self.args[1]))
+        if self.kind == "loguniform":
+            lo, hi = math.log(self.args[0]), math.log(self.args[1])
+            return float(math.exp(rng.uniform(lo, hi)))
+        if self.kind == "integers":
+            return int(rng.integers(self.args[0], self.args[1], endpoint=True))
+        return copy.deepcopy(self.args[int(rng.integers(0, len(self.args)))])
+
+    def describe(self) -> str:
+        """E.g. ``plant.params.x0 ~ U[-2, 2] x [-2, 2]``."""
+        if self.is_box:
+            what = " x ".join(f"[{a:g}, {b:g}]" for a, b in self.args)
+            text = f"{self.path} ~ U{what}"
+        elif self.kind == "choice":
+            text = f"{self.path} ~ choice{list(self.args)}"
+        else:
+            short = {"uniform": "U", "loguniform": "logU", "integers": "int"}[self.kind]
+            text = f"{self.path} ~ {short}[{self.args[0]:g}, {self.args[1]:g}]"
+        return text + (f" (also {', '.join(self.also)})" if self.also else "")
+
+
+@dataclass(frozen=True)
+class Comparison:
+    """One paired comparison: ``B`` against the reference ``A``.
+
+    Attributes
+    ----------
+    a, b
+        Variant names (``a == b`` is allowed: the difference is then exactly 0).
+    claim
+        The claim's text (default ``"<b> vs <a>"``).
+    metrics
+        Metric patterns for this comparison (default: the spec's).
+    """
+
+    a: str
+    b: str
+    claim: str
+    metrics: tuple[str, ...] | None = None
+
+
+@dataclass(frozen=True)
+class CompareSpec:
+    """A validated compare spec (build it with :func:`load_compare_spec`).
+
+    Attributes
+    ----------
+    base
+        The base as written: an example name, a closed-loop config file, or a registered
+        experiment.
+    closed_loop
+        Whether the base is a closed loop (an example or a file): then the runs compute the
+        window, effort and residual metrics, and variants are resolved like ``fracsync run``.
+    experiment
+        The registry name of what each run calls.
+    root_seed
+        Root of the population's draws and seeds.
+    n
+        Draws of the population.
+    window
+        The steady window ``(t0, t1)`` of the ``win_*`` metrics (closed loops), else ``None``.
+    metrics, higher_is_better
+        Metric patterns compared, and those where a larger value is better.
+    level
+        Confidence level of the intervals (0.95).
+    variants
+        Each variant's full config (base, ``[common]``, its overrides), before the draws.
+    knows, labels
+        What each variant knows of the plant, and a display label, by variant.
+    population
+        The drawn parameters, in spec order.
+    grid
+        ``(path, values)`` strata crossed with every draw (cartesian, last fastest).
+    population_name
+        A label of the population (``[population] name``), may be empty.
+    comparisons
+        The comparisons reported.
+    save_trajectories
+        Whether runs save ``t``, ``e``, ``u`` (closed loops) or the experiment's arrays.
+    name
+        The spec's name (for titles), may be empty.
+    source
+        The file the spec came from, for messages.
+    """
+
+    base: str
+    closed_loop: bool
+    experiment: str
+    root_seed: int
+    n: int
+    window: tuple[float, float] | None
+    metrics: tuple[str, ...]
+    higher_is_better: tuple[str, ...]
+    level: float
+    variants: Mapping[str, Mapping[str, Any]]
+    knows: Mapping[str, str]
+    labels: Mapping[str, str]
+    population: tuple[PopulationParameter, ...]
+    grid: tuple[tuple[str, tuple[Any, ...]], ...]
+    population_name: str
+    comparisons: tuple[Comparison, ...]
+    save_trajectories: bool
+    name: str
+    source: str
+    raw: Mapping[str, Any] = field(repr=False)
+    text: str = field(repr=False)
+
+    @property
+    def strata(self) -> list[dict[str, Any]]:
+        """The grid points (``[{}]`` without a grid)."""
+        import itertools
+
+        paths = [p for p, _ in self.grid]
+        return [
+            dict(zip(paths, combo, strict=True))
+            for combo in itertools.product(*(v for _, v in self.grid))
+        ] or [{}]
+
+    def draw(self, j: int) -> dict[str, Any]:
+        """The population values of draw ``j`` (by path; ``also`` paths included)."""
+        rng = np.random.default_rng(np.random.SeedSequence(self.root_seed, spawn_key=(j, 0)))
+        out: dict[str, Any] = {}
+        for p in self.population:
+            value = p.draw(rng)
+            out[p.path] = value
+            for other in p.also:
+                out[other] = copy.deepcopy(value)
+        return out
+
+    def seed(self, j: int) -> np.random.SeedSequence:
+        """The seed of every run of draw ``j`` (noise, random delay)."""
+        return np.random.SeedSequence(self.root_seed, spawn_key=(j, 1))
+
+    def describe_population(self) -> str:
+        """One line: the label, ``n``, the root seed and each drawn parameter."""
+        parts = [f"n={self.n}, root_seed={self.root_seed}"]
+        parts += [p.describe() for p in self.population]
+        if self.grid:
+            parts.append("grid " + ", ".join(f"{p} in {list(v)}" for p, v in self.grid))
+        text = "; ".join(parts)
+        return f"{self.population_name}: {text}" if self.population_name else text
+
+    def run_config(self, variant: str, j: int, stratum: Mapping[str, Any]) -> dict[str, Any]:
+        """The config given to the experiment for ``variant`` on draw ``j`` at ``stratum``."""
+        config = copy.deepcopy(dict(self.variants[variant]))
+        for path, value in {**stratum, **self.draw(j)}.items():
+            set_path(config, path, copy.deepcopy(value))
+        if self.closed_loop:
+            from .closedloop import resolve_config
+
+            # re-resolved: the controller's step follows run.dt, a new system drops params
+            config = resolve_config(config, source=self.source)
+            return {
+                "config": config,
+                "window": list(self.window or (0.0, 0.0)),
+                "save_trajectories": self.save_trajectories,
+            }
+        return config
+
+    def points(self) -> list[Any]:
+        """Every run: strata, then draws, then variants (a draw's pairs finish together).
+
+        Variants with the same config on a draw share one run.
+        """
+        from .sweep import RunPoint
+
+        out: list[RunPoint] = []
+        seen: set[str] = set()
+        for stratum in self.strata:
+            for j in range(self.n):
+                drawn = self.draw(j)
+                seed = self.seed(j)
+                for v in self.variants:
+                    config = self.run_config(v, j, stratum)
+                    rid = _run_id(self.experiment, config, self.root_seed, j)
+                    if rid in seen:
+                        continue
+                    seen.add(rid)
+                    params = {"variant": v, "draw": j, **stratum, **drawn}
+                    out.append(RunPoint(len(out), 0, params, config, seed, rid))
+        return out
+
+    def run_ids(self) -> dict[tuple[int, str, int], str]:
+        """``(stratum index, variant, draw) -> run_id``, every variant included."""
+        out = {}
+        for s, stratum in enumerate(self.strata):
+            for j in range(self.n):
+                for v in self.variants:
+                    config = self.run_config(v, j, stratum)
+                    out[(s, v, j)] = _run_id(self.experiment, config, self.root_seed, j)
+        return out
+
+
+def _run_id(experiment: str, config: Mapping[str, Any], root_seed: int, j: int) -> str:
+    payload = {"compare": experiment, "config": config, "seed": [root_seed, j, 1]}
+    text = json.dumps(payload, sort_keys=True, separators=(",", ":"), default=repr)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def load_compare_spec(spec: str | os.PathLike[str] | Mapping[str, Any]) -> CompareSpec:
+    """Read and validate a compare spec (TOML file or the same content as a dict).
+
+    Everything is checked before anything runs: keys, types, variant overrides against the
+    base (and, for closed loops, that every variant's objects can be built), population
+    paths and distributions, comparisons.
+
+    Raises
+    ------
+    ConfigError
+        Naming the file, the key and what was expected.
+    """
+    import tomli_w
+
+    if isinstance(spec, Mapping):
+        raw, source, folder = copy.deepcopy(dict(spec)), "<dict>", Path.cwd()
+        try:
+            text = tomli_w.dumps(raw)
+        except TypeError as exc:
+            raise ConfigError(f"cannot be written as TOML: {exc}", source=source) from None
+    else:
+        source = str(spec)
+        folder = Path(spec).resolve().parent
+        try:
+            text = Path(spec).read_text(encoding="utf-8")
+        except OSError as exc:
+            raise ConfigError(
+                f"cannot read the compare spec: {exc.strerror or exc}", source=source
+            ) from None
+        try:
+            raw = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as exc:
+            raise ConfigError(f"not valid TOML: {exc}", source=source) from None
+    return _SpecReader(source, folder).read(raw, text)
+
+
+class _SpecReader:
+    """Turns a parsed spec into a :class:`CompareSpec`; problems name file and key."""
+
+    def __init__(self, source: str, folder: Path) -> None:
+        self.source = source
+        self.folder = folder
+
+    def fail(self, key: str | None, message: str) -> ConfigError:
+        return ConfigError(message, source=self.source, key=key)
+
+    def table(self, raw: Mapping[str, Any], key: str, where: str | None = None) -> dict[str, Any]:
+        value = raw.get(key, {})
+        if not isinstance(value, Mapping):
+            raise self.fail(where or key, f"expected a table, got {value!r}")
+        return dict(value)
+
+    def read(self, raw: Mapping[str, Any], text: str) -> CompareSpec:
+        for key in raw:
+            if key not in _TOP_KEYS:
+                raise self.fail(key, f"unknown key; expected one of: {', '.join(_TOP_KEYS)}")
+        base = raw.get("base")
+        if not isinstance(base, str) or not base:
+            raise self.fail(
+                "base",
+                f"expected an example ({', '.join(_EXAMPLES)}), a closed-loop config file "
+                f"(*.toml, relative to the spec) or a registered experiment, got {base!r}",
+            )
+        root_seed = raw.get("root_seed")
+        if not _is_int(root_seed) or root_seed < 0:
+            raise self.fail("root_seed", f"expected an integer >= 0, got {root_seed!r}")
+        name = raw.get("name", "")
+        if not isinstance(name, str):
+            raise self.fail("name", f"expected a string, got {name!r}")
+        save = raw.get("save_trajectories", False)
+        if not isinstance(save, bool):
+            raise self.fail("save_trajectories", f"expected true or false, got {save!r}")
+        level = raw.get("level", 0.95)
+        if not _is_real(level) or not 0.0 < float(level) < 1.0:
+            raise self.fail("level", f"expected a number in (0, 1), got {level!r}")
+        common = self.table(raw, "common")
+        variants_raw = self.table(raw, "variants")
+        if not variants_raw:
+            raise self.fail("variants", "expected at least one [variants.NAME] table")
+        closed_loop = base in _EXAMPLES or base.endswith(".toml")
+        population_raw = self.table(raw, "population")
+        pop_paths = self.population_paths(population_raw)
+        if closed_loop:
+            base_user = self.closed_loop_base(base)
+            variants, experiment, common_cfg = self.closed_loop_variants(
+                base_user, common, variants_raw, pop_paths
+            )
+        else:
+            variants, experiment, common_cfg = self.experiment_variants(
+                base, common, variants_raw, pop_paths
+            )
+        knows, labels = self.variant_meta(variants_raw, variants, closed_loop)
+        window = self.window(raw.get("window"), closed_loop, common_cfg, variants)
+        n, population, grid, pop_name = self.population(population_raw, common_cfg, closed_loop)
+        metrics = self.patterns(
+            raw, "metrics", CLOSED_LOOP_METRICS if closed_loop else ("*",), allow_empty=False
+        )
+        higher = self.patterns(raw, "higher_is_better", (), allow_empty=True)
+        comparisons = self.comparisons(raw.get("comparisons"), list(variants))
+        spec = CompareSpec(
+            base=base,
+            closed_loop=closed_loop,
+            experiment=experiment,
+            root_seed=int(root_seed),
+            n=n,
+            window=window,
+            metrics=metrics,
+            higher_is_better=higher,
+            level=float(level),
+            variants=variants,
+            knows=knows,
+            labels=labels,
+            population=population,
+            grid=grid,
+            population_name=pop_name,
+            comparisons=comparisons,
+            save_trajectories=save,
+            name=name,
+            source=self.source,
+            raw=copy.deepcopy(dict(raw)),
+            text=text,
+        )
+        if closed_loop:
+            self.check_buildable(spec)
+        return spec
+
+    # -- the base and the variants -----------------------------------------------------------
+
+    def closed_loop_base(self, base: str) -> dict[str, Any]:
+        if base in _EXAMPLES:
+            return {"experiment": base}
+        from .closedloop import load_toml
+
+        path = Path(base)
+        if not path.is_absolute():
+            path = self.folder / path
+        try:
+            return load_toml(path)
+        except ConfigError as exc:
+            raise self.fail("base", str(exc)) from None
+
+    def rekey(self, exc: ConfigError, prefix: str) -> ConfigError:
+        """``exc`` (from a closed-loop config) re-addressed into this spec at ``prefix``."""
+        message = str(exc)
+        head = ": ".join(
+            [*([str(exc.source)] if exc.source else []), *([f"key {exc.key!r}"] if exc.key else [])]
+        )
+        if head and message.startswith(head + ": "):
+            message = message[len(head) + 2 :]
+        key = f"{prefix}.{exc.key}" if exc.key else prefix
+        return self.fail(key, message)
+
+    def closed_loop_variants(
+        self,
+        base_user: Mapping[str, Any],
+        common: Mapping[str, Any],
+        variants_raw: Mapping[str, Any],
+        pop_paths: Sequence[str],
+    ) -> tuple[dict[str, dict[str, Any]], str, dict[str, Any]]:
+        from .closedloop import resolve_config
+
+        try:
+            common_cfg = resolve_config(merge_config(base_user, common), source=self.source)
+        except ConfigError as exc:
+            raise self.rekey(exc, "common") from None
+        out: dict[str, dict[str, Any]] = {}
+        for name, over in variants_raw.items():
+            over = self.variant_overrides(name, over, pop_paths)
+            try:
+                merged = merge_config(merge_config(base_user, common), over)
+                resolve_config(merged, source=self.source)
+            except ConfigError as exc:
+                raise self.rekey(exc, f"variants.{name}") from None
+            out[name] = merged
+        return out, f"fracsync.experiments.compare:{CLOSED_LOOP_EXPERIMENT}", common_cfg
+
+    def experiment_variants(
+        self,
+        base: str,
+        common: Mapping[str, Any],
+        variants_raw: Mapping[str, Any],
+        pop_paths: Sequence[str],
+    ) -> tuple[dict[str, dict[str, Any]], str, dict[str, Any]]:
+        try:
+            exp = get_experiment(base)
+        except KeyError as exc:
+            raise self.fail(
+                "base",
+                f"{exc.args[0]}; or an example ({', '.join(_EXAMPLES)}), or a closed-loop "
+                "config file (*.toml)",
+            ) from None
+        except ImportError as exc:
+            raise self.fail("base", f"cannot import its module: {exc}") from None
+        self.check_overrides(exp.defaults, common, "common")
+        common_cfg = exp.config(self.converted(exp.defaults, common))
+        out: dict[str, dict[str, Any]] = {}
+        for name, over in variants_raw.items():
+            over = self.variant_overrides(name, over, pop_paths)
+            self.check_overrides(exp.defaults, over, f"variants.{name}")
+            out[name] = merge_config(common_cfg, self.converted(exp.defaults, over))
+        experiment = base if ":" in base else f"{exp.module}:{exp.name}"
+        return out, experiment, common_cfg
+
+    def variant_overrides(self, name: str, over: Any, pop_paths: Sequence[str]) -> dict[str, Any]:
+        key = f"variants.{name}"
+        if not isinstance(over, Mapping):
+            raise self.fail(key, f"expected a table of overrides, got {over!r}")
+        out = {k: v for k, v in over.items() if k not in _VARIANT_META}
+        for path, _ in iter_leaves(out):
+            for p in pop_paths:
+                if path == p or path.startswith(p + ".") or p.startswith(path + "."):
+                    raise self.fail(
+                        f"{key}.{path}",
+                        f"is drawn by the population ({p}); a drawn value must be the same for "
+                        "every variant, so a variant cannot set it",
+                    )
+        return out
+
+    def check_overrides(
+        self, defaults: Mapping[str, Any], over: Mapping[str, Any], at: str
+    ) -> None:
+        for path, value in iter_leaves(over):
+            key = f"{at}.{path}"
+            try:
+                default = lookup_default(defaults, path)
+            except KeyError as exc:
+                raise self.fail(key, str(exc.args[0])) from None
+            _, problem = check_value(default, value)
+            if problem is not None:
+                raise self.fail(key, f"expected {problem}, got {value!r} (default {default!r})")
+
+    @staticmethod
+    def converted(defaults: Mapping[str, Any], over: Mapping[str, Any]) -> dict[str, Any]:
+        out: dict[str, Any] = {}
+        for path, value in iter_leaves(over):
+            set_path(out, path, check_value(lookup_default(defaults, path), value)[0])
+        return out
+
+    def variant_meta(
+        self,
+        variants_raw: Mapping[str, Any],
+        variants: Mapping[str, Mapping[str, Any]],
+        closed_loop: bool,
+    ) -> tuple[dict[str, str], dict[str, str]]:
+        knows: dict[str, str] = {}
+        labels: dict[str, str] = {}
+        for name, over in variants_raw.items():
+            for meta in _VARIANT_META:
+                value = over.get(meta)
+                if value is not None and not isinstance(value, str):
+                    raise self.fail(f"variants.{name}.{meta}", f"expected a string, got {value!r}")
+            auto = ""
+            if closed_loop:
+                from .closedloop import resolve_config
+
+                auto = describe_knowledge(resolve_config(variants[name], source=self.source))
+            knows[name] = str(over.get("knows") or auto)
+            labels[name] = str(over.get("label") or name)
+        return knows, labels
+
+    def check_buildable(self, spec: CompareSpec) -> None:
+        """Build every variant's loop on draw 0 (refused gains, bad params, before any run)."""
+        from .closedloop import build_closed_loop
+
+        stratum = spec.strata[0]
+        for name in spec.variants:
+            try:
+                config = spec.run_config(name, 0, stratum)["config"]
+                build_closed_loop(config, spec.seed(0), source=self.source)
+            except ConfigError as exc:
+                raise self.rekey(exc, f"variants.{name}") from None
+
+    # -- window, metrics, comparisons --------------------------------------------------------
+
+    def window(
+        self,
+        value: Any,
+        closed_loop: bool,
+        common: Mapping[str, Any],
+        variants: Mapping[str, Mapping[str, Any]],
+    ) -> tuple[float, float] | None:
+        if not closed_loop:
+            if value is not None:
+                raise self.fail(
+                    "window",
+                    "only a closed-loop base (an example or a config file) has a steady window; "
+                    "a registered experiment computes its own metrics",
+                )
+            return None
+        if value is None:
+            run = common["run"]
+            return float(run.get("settle_time", 0.0)), float(run["t_final"])
+        if not (
+            isinstance(value, list) and len(value) == 2 and all(_is_real(v) for v in value)
+        ) or not (0.0 <= value[0] < value[1]):
+            raise self.fail("window", f"expected [t0, t1] with 0 <= t0 < t1 (s), got {value!r}")
+        from .closedloop import resolve_config
+
+        for name, cfg in variants.items():
+            t_final = float(resolve_config(cfg, source=self.source)["run"]["t_final"])
+            if value[1] > t_final * (1 + 1e-12):
+                raise self.fail(
+                    "window",
+                    f"ends at {value[1]!r} s, after the horizon of variant {name!r} "
+                    f"(run.t_final = {t_final!r})",
+                )
+        return float(value[0]), float(value[1])
+
+    def patterns(
+        self, raw: Mapping[str, Any], key: str, default: Sequence[str], *, allow_empty: bool
+    ) -> tuple[str, ...]:
+        value = raw.get(key)
+        if value is None:
+            return tuple(default)
+        if not (isinstance(value, list) and all(isinstance(v, str) and v for v in value)):
+            raise self.fail(key, f"expected a list of metric names or patterns, got {value!r}")
+        if not value and not allow_empty:
+            raise self.fail(key, "expected at least one metric name or pattern")
+        return tuple(value)
+
+    def comparisons(self, value: Any, names: Sequence[str]) -> tuple[Comparison, ...]:
+        if value is None:
+            if len(names) < 2:
+                raise self.fail(
+                    "variants",
+                    "expected at least two variants, or [[comparisons]] naming a and b",
+                )
+            ref = names[0]
+            return tuple(Comparison(ref, b, f"{b} vs {ref}") for b in names[1:])
+        if not isinstance(value, list) or not value:
+            raise self.fail("comparisons", "expected a non-empty array of tables [[comparisons]]")
+        out = []
+        for i, item in enumerate(value):
+            key = f"comparisons[{i}]"
+            if not isinstance(item, Mapping):
+                raise self.fail(key, f"expected a table with a and b, got {item!r}")
+            for k in item:
+                if k not in ("a", "b", "claim", "metrics"):
+                    raise self.fail(f"{key}.{k}", "unknown key; expected a, b, claim, metrics")
+            for side in ("a", "b"):
+                if item.get(side) not in names:
+                    raise self.fail(
+                        f"{key}.{side}",
+                        f"expected the name of a variant ({', '.join(names)}), "
+                        f"got {item.get(side)!r}",
+                    )
+            claim = item.get("claim", f"{item['b']} vs {item['a']}")
+            if not isinstance(claim, str) or not claim:
+                raise self.fail(f"{key}.claim", f"expected a non-empty string, got {claim!r}")
+            metrics = None
+            if "metrics" in item:
+                metrics = self.patterns(item, "metrics", (), allow_empty=False)
+            out.append(Comparison(item["a"], item["b"], claim, metrics))
+        return tuple(out)
+
+    # -- the population ----------------------------------------------------------------------
+
+    def population_paths(self, table: Mapping[str, Any]) -> list[str]:
+        """Every path the population draws or grids (for the variant check), unvalidated."""
+        out = []
+        for path, spec in self.population_leaves(table):
+            out.append(path)
+            if isinstance(spec, Mapping) and isinstance(spec.get("also"), list):
+                out += [str(p) for p in spec["also"]]
+        grid = table.get("grid", {})
+        if isinstance(grid, Mapping):
+            out += [path for path, _ in iter_leaves(grid)]
+        return out
+
+    @staticmethod
+    def population_leaves(table: Mapping[str, Any], prefix: str = "") -> list[tuple[str, Any]]:
+        """``(path, distribution table)``; a table that is no distribution is walked into."""
+        out: list[tuple[str, Any]] = []
+        for k, v in table.items():
+            if not prefix and k in _POPULATION_META:
+                continue
+            path = prefix + k
+            is_dist = isinstance(v, Mapping) and any(d in v for d in _DIST_KINDS)
+            if isinstance(v, Mapping) and not is_dist and v:
+                out += _SpecReader.population_leaves(v, path + ".")
+            else:
+                out.append((path, v))
+        return out
+
+    def population(
+        self, table: Mapping[str, Any], config: Mapping[str, Any], closed_loop: bool
+    ) -> tuple[int, tuple[PopulationParameter, ...], tuple[tuple[str, tuple[Any, ...]], ...], str]:
+        n = table.get("n")
+        if not _is_int(n) or n < 1:
+            raise self.fail(
+                "population.n", f"expected the number of draws (integer >= 1), got {n!r}"
+            )
+        name = table.get("name", "")
+        if not isinstance(name, str):
+            raise self.fail("population.name", f"expected a string, got {name!r}")
+        params = []
+        seen: set[str] = set()
+        for path, spec in self.population_leaves(table):
+            p = self.parameter(path, spec, config)
+            for q in (p.path, *p.also):
+                if q in seen:
+                    raise self.fail(f"population.{path}", f"{q} is drawn twice")
+                seen.add(q)
+            params.append(p)
+        grid_raw = table.get("grid", {})
+        if not isinstance(grid_raw, Mapping):
+            raise self.fail("population.grid", f"expected a table, got {grid_raw!r}")
+        grid = []
+        for path, values in iter_leaves(grid_raw):
+            key = f"population.grid.{path}"
+            if path in seen:
+                raise self.fail(key, "already drawn in [population]; use one of the two")
+            default = self.default(config, path, key)
+            if not isinstance(values, list) or not values:
+                raise self.fail(key, f"expected a non-empty list of values, got {values!r}")
+            grid.append((path, tuple(self.value(default, v, key) for v in values)))
+        return int(n), tuple(params), tuple(grid), name
+
+    def default(self, config: Mapping[str, Any], path: str, key: str) -> Any:
+        try:
+            value = lookup_default(config, path)
+        except KeyError as exc:
+            raise self.fail(key, f"{exc.args[0]} (the base's config)") from None
+        if isinstance(value, Mapping):
+            raise self.fail(key, f"is a table; draw one of: {', '.join(value)}")
+        return value
+
+    def value(self, default: Any, value: Any, key: str) -> Any:
+        converted, problem = check_value(default, value)
+        if problem is not None:
+            raise self.fail(key, f"value {value!r}: expected {problem} (default {default!r})")
+        return converted
+
+    def parameter(self, path: str, spec: Any, config: Mapping[str, Any]) -> PopulationParameter:
+        key = f"population.{path}"
+        kinds = ", ".join(_DIST_KINDS)
+        if not isinstance(spec, Mapping):
+            raise self.fail(
+                key,
+                f"expected a distribution table like {{ uniform = [0.0, 1.0] }} ({kinds}), "
+                f"got {spec!r}",
+            )
+        default = self.default(config, path, key)
+        also = spec.get("also", [])
+        if not isinstance(also, list) or not all(isinstance(a, str) for a in also):
+            raise self.fail(f"{key}.also", f"expected a list of dotted paths, got {also!r}")
+        for other in also:
+            other_default = self.default(config, other, f"{key}.also")
+            if type(other_default) is not type(default):
+                raise self.fail(
+                    f"{key}.also",
+                    f"{other} has a {type(other_default).__name__} value, {path} a "
+                    f"{type(default).__name__}",
+                )
+        kinds_given = [k for k in spec if k != "also"]
+        if len(kinds_given) != 1 or kinds_given[0] not in _DIST_KINDS:
+            raise self.fail(key, f"expected one distribution ({kinds}), got {dict(spec)!r}")
+        kind = kinds_given[0]
+        args = spec[kind]
+        if kind == "choice":
+            if not isinstance(args, list) or not args:
+                raise self.fail(key, f"choice: expected a non-empty list of values, got {args!r}")
+            values = tuple(self.value(default, v, f"{key}.choice") for v in args)
+            return PopulationParameter(path, kind, values, tuple(also))
+        if isinstance(default, list):
+            box_ok = (
+                kind == "uniform"
+                and isinstance(args, list)
+                and len(args) == len(default)
+                and all(
+                    isinstance(c, list)
+                    and len(c) == 2
+                    and all(_is_real(v) for v in c)
+                    and c[0] <= c[1]
+                    for c in args
+                )
+            )
+            if not box_ok:
+                raise self.fail(
+                    key,
+                    f"is a list of {len(default)} values: expected a box "
+                    f"{{ uniform = [[lo, hi], ...] }} with {len(default)} pairs lo <= hi, or a "
+                    f"choice of whole values, got {dict(spec)!r}",
+                )
+            box = tuple((float(c[0]), float(c[1])) for c in args)
+            return PopulationParameter(path, kind, box, tuple(also))
+        pair_ok = isinstance(args, list) and len(args) == 2
+        if kind == "integers":
+            if not (pair_ok and all(_is_int(v) for v in args) and args[0] <= args[1]):
+                raise self.fail(
+                    key, f"integers: expected [lo, hi], integers, lo <= hi, got {args!r}"
+                )
+            self.value(default, args[0], key)
+            return PopulationParameter(path, kind, (int(args[0]), int(args[1])), tuple(also))
+        if not (pair_ok and all(_is_real(v) for v in args) and args[0] <= args[1]):
+            raise self.fail(key, f"{kind}: expected [a, b], finite numbers, a <= b, got {args!r}")
+        if kind == "loguniform" and args[0] <= 0:
+            raise self.fail(key, f"loguniform: expected 0 < a <= b, got {args!r}")
+        self.value(default, float(args[0]), key)
+        return PopulationParameter(path, kind, (float(args[0]), float(args[1])), tuple(also))
+
+
+def _is_int(v: Any) -> TypeGuard[int]:
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+def _is_real(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def describe_knowledge(config: Mapping[str, Any]) -> str:
+    """What the controller of a resolved closed-loop ``config`` knows of the plant, in words."""
+    ctrl = config.get("controller", {})
+    kind = ctrl.get("kind", "synchronizing")
+    base = "measured states and D^q y"
+    if kind in ("synchronizing", "channels", "channel"):
+        what = (
+            "f learned online (fuzzy network)" if ctrl.get("use_fhat", True) else "f not estimated"
+        )
+        text = f"{base}; {what}"
+    elif kind == "ideal_estimator":
+        text = f"{base}; the slave's exact f (not d)"
+    elif kind == "sliding_mode":
+        text = f"{base}; f learned online (fuzzy sliding mode)"
+    elif kind == "hps":
+        bl = config.get("baseline", {})
+        if bl.get("model", "plant") == "none":
+            text = f"{base}; no model of f"
+        elif bl.get("model_params"):
+            changed = ", ".join(f"{k}={v}" for k, v in dict(bl["model_params"]).items())
+            text = f"{base}; the slave's equations with a model error ({changed}), not d"
+        else:
+            text = f"{base}; the slave's exact equations (not d)"
+    elif kind == "pid":
+        text = "measured position error only"
+    else:
+        text = str(kind)
+    u_max = config.get("run", {}).get("u_max", math.inf)
+    if not (isinstance(u_max, float) and math.isinf(u_max)):
+        text += f"; |u| <= {u_max}"
+    return text
+
+
+# -- one closed-loop run ---------------------------------------------------------------------
+
+
+@register_experiment(CLOSED_LOOP_EXPERIMENT, defaults={"window": [0.0, 1.0]})
+def run_compare_point(config: dict[str, Any], seed: np.random.SeedSequence) -> RunOutput:
+    """One closed-loop run of a comparison and every metric of it.
+
+    Parameters
+    ----------
+    config
+        ``{"config": resolved closed-loop config, "window": [t0, t1],
+        "save_trajectories": bool}``.
+    seed
+        The draw's seed (noise, random delay).
+
+    Returns
+    -------
+    RunOutput
+        ``Result.metrics(settle_time=t0)`` (``mse_ei``, ``rss_ei``, ``max_ei``,
+        ``steady_rms_ei``, ... over the whole run or after ``t0``), the window's
+        ``win_rms_ei``, ``win_max_ei``, the effort ``peak_ui``, ``rms_ui``, ``tv_ui``,
+        ``win_peak_ui``, ``win_rms_ui``, ``win_tv_ui``, the estimator residual
+        ``win_rms_residi``, ``win_max_residi`` where the plant exposes its unknown part and the
+        controller logs its estimate, and ``sat_share_ui`` (share of applied samples at the
+        limit) under a finite ``run.u_max``.
+    """
+    from ..sim.metrics import (
+        effort_metrics,
+        estimate_from_parts,
+        residual_metrics,
+        unknown_along,
+        window_error_metrics,
+    )
+    from .closedloop import build_closed_loop, simulate_closed_loop
+
+    cfg = config["config"]
+    t0, t1 = (float(v) for v in config["window"])
+    loop = build_closed_loop(cfg, seed)
+    res = simulate_closed_loop(loop, cfg, seed)
+    metrics = res.metrics(settle_time=t0)
+    metrics.update(window_error_metrics(res.t, res.e, window=(t0, t1)))
+    metrics.update(effort_metrics(res.t, res.u, window=(t0, t1)))
+    fhat = estimate_from_parts(res.parts)
+    if fhat is not None:
+        truth = unknown_along(loop.plant, res.t, res.x)
+        if truth is not None and truth.shape[1] == np.reshape(fhat, (len(res), -1)).shape[1]:
+            resid = truth - np.reshape(fhat, (len(res), -1))
+            metrics.update(residual_metrics(res.t, resid, window=(t0, t1)))
+    if "u_unsat" in res.parts:
+        asked = np.reshape(res.parts["u_unsat"], (len(res), -1))[:-1]
+        applied = res.u[:-1]
+        for i in range(applied.shape[1]):
+            metrics[f"sat_share_u{i + 1}"] = float(np.mean(asked[:, i] != applied[:, i]))
+    traj: dict[str, Any] = {}
+    if config.get("save_trajectories", False):
+        traj = {"t": res.t, "e": res.e, "u": res.u}
+    return RunOutput(metrics=metrics, trajectories=traj)
+
+
+# -- running and reporting -------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class CompareResult:
+    """What :func:`run_compare` did.
+
+    Attributes
+    ----------
+    out_dir
+        The output directory.
+    rows
+        ``compare.csv``: one dict per (comparison, stratum, metric).
+    pairs
+        ``pairs.csv``: one dict per (comparison, stratum, metric, draw).
+    runs
+        The sweep's summary rows (one per run).
+    n_runs, n_executed
+        Runs of the comparison, and those computed by this call.
+    counts
+        Finished runs by status.
+    """
+
+    out_dir: Path
+    rows: list[dict[str, Any]]
+    pairs: list[dict[str, Any]]
+    runs: list[dict[str, Any]]
+    n_runs: int
+    n_executed: int
+    counts: Mapping[str, int]
+
+    def claims(self, stratum: str = "all") -> list[dict[str, Any]]:
+        """The rows of ``stratum`` reduced to the claims columns (:data:`CLAIM_COLUMNS`)."""
+        return [{k: r[k] for k in CLAIM_COLUMNS} for r in self.rows if r["stratum"] == stratum]
+
+    def to_dataframe(self) -> Any:
+        """``compare.csv`` as a :class:`pandas.DataFrame` (needs ``fracsync[data]``)."""
+        try:
+            import pandas as pd
+        except ImportError as exc:
+            raise ImportError("to_dataframe needs pandas: pip install 'fracsync[data]'") from exc
+        return pd.DataFrame(list(self.rows))
+
+
+def run_compare(
+    spec: str | os.PathLike[str] | Mapping[str, Any] | CompareSpec,
+    out_dir: str | os.PathLike[str],
+    *,
+    executor: Any = None,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    chunk_size: int | None = None,
+    progress: bool = True,
+    force: bool = False,
+    retry_failed: bool = False,
+    figures: bool = True,
+) -> CompareResult:
+    """Run every variant on every draw (what is not finished yet) and compare them.
+
+    Parameters
+    ----------
+    spec
+        A compare spec: a TOML file, a dict with its content, or a :class:`CompareSpec`.
+    out_dir
+        Output directory; rerunning into it resumes (finished runs are not recomputed).
+    executor, workers, scheduler, chunk_size, progress, retry_failed
+        As for :func:`fracsync.experiments.sweep.run_sweep`.
+    force
+        Continue in a directory whose saved ``spec.toml`` (the part of the spec that defines
+        the runs) differs: runs whose config and draw are unchanged are kept. Changing only
+        the metrics or the comparisons needs no ``force``.
+    figures
+        Draw ``fig_compare.png`` and ``fig_pareto.png`` (needs matplotlib).
+
+    Returns
+    -------
+    CompareResult
+
+    Raises
+    ------
+    ConfigError
+        For a malformed spec (before any run), or a metric pattern that matches no metric the
+        runs returned (after them: rerunning with a corrected spec computes nothing again).
+    """
+    import tomli_w
+
+    from .sweep import SweepSpec, run_sweep
+
+    if not isinstance(spec, CompareSpec):
+        spec = load_compare_spec(spec)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    run_raw = {k: spec.raw[k] for k in _RUN_KEYS if k in spec.raw}
+    sweep_spec = SweepSpec(
+        experiment=spec.experiment,
+        root_seed=spec.root_seed,
+        base={},
+        grid=(),
+        random=(),
+        n_random=0,
+        repeats=1,
+        save_trajectories=spec.save_trajectories,
+        source=spec.source,
+        raw=run_raw,
+        text=tomli_w.dumps(run_raw),
+    )
+    points = spec.points()
+    res = run_sweep(
+        sweep_spec,
+        out,
+        executor=executor,
+        workers=workers,
+        scheduler=scheduler,
+        chunk_size=chunk_size,
+        progress=progress,
+        force=force,
+        retry_failed=retry_failed,
+        points=points,
+    )
+    _write_text(out / "compare.toml", spec.text)
+    rows, pairs = _statistics(spec, _records(out / "runs", spec.run_ids().values()))
+    from ._files import md_table, write_csv
+
+    write_csv(out / "compare.csv", rows, [*CLAIM_COLUMNS, *EXTRA_COLUMNS])
+    pair_cols = ["claim", "a", "b", "stratum", "metric", "draw", "m_a", "m_b", "rel_diff"]
+    write_csv(out / "pairs.csv", pairs, pair_cols)
+    _write_text(out / "compare.md", _markdown(spec, rows, md_table) + "\n")
+    if figures and rows:
+        from .compare_figures import plot_compare, plot_pareto
+
+        plot_compare(spec, rows, pairs, out / "fig_compare.png")
+        if spec.closed_loop:
+            plot_pareto(spec, res.rows, out / "fig_pareto.png")
+    return CompareResult(out, rows, pairs, res.rows, res.n_runs, res.n_executed, res.counts)
+
+
+def _write_text(path: Path, text: str) -> None:
+    tmp = path.with_name(f".tmp-{path.name}")
+    tmp.write_text(text, encoding="utf-8")
+    os.replace(tmp, path)
+
+
+def _select(patterns: Sequence[str], names: Sequence[str], source: str) -> list[str]:
+    out: dict[str, None] = {}
+    for pat in patterns:
+        hits = [n for n in names if fnmatch.fnmatchcase(n, pat)]
+        if not hits and names:
+            raise ConfigError(
+                f"{pat!r} matches no metric of the runs; they returned: {', '.join(names)}",
+                source=source,
+                key="metrics",
+            )
+        out.update(dict.fromkeys(hits))
+    return list(out)
+
+
+def _records(runs_dir: Path, run_ids: Any) -> dict[str, dict[str, Any]]:
+    """The finished runs' records (status and metrics) by run id."""
+    out = {}
+    for rid in dict.fromkeys(run_ids):
+        path = runs_dir / f"{rid}.json"
+        try:
+            rec = json.loads(path.read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            continue
+        out[rid] = {"status": rec.get("status"), "metrics": dict(rec.get("metrics") or {})}
+    return out
+
+
+def _stratum_label(stratum: Mapping[str, Any]) -> str:
+    return ", ".join(f"{k}={json.dumps(v)}" for k, v in stratum.items()) or "all"
+
+
+def _statistics(
+    spec: CompareSpec, by_id: Mapping[str, Mapping[str, Any]]
+) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+    """``compare.csv`` and ``pairs.csv`` rows from the finished runs."""
+    from .paired import paired_stats
+
+    ids = spec.run_ids()
+    strata = spec.strata
+    metric_names: dict[str, None] = {}
+    for r in by_id.values():
+        if r["status"] == "ok":
+            metric_names.update(dict.fromkeys(r["metrics"]))
+    names = list(metric_names)
+    groups: list[tuple[str, list[int]]] = [("all", list(range(len(strata))))]
+    if len(strata) > 1:
+        groups += [(_stratum_label(s), [i]) for i, s in enumerate(strata)]
+    rows: list[dict[str, Any]] = []
+    pairs: list[dict[str, Any]] = []
+    window = f"[{spec.window[0]:g}, {spec.window[1]:g}]" if spec.window else ""
+    for comp in spec.comparisons:
+        metrics = _select(comp.metrics or spec.metrics, names, spec.source)
+        for label, members in groups:
+            pop = spec.describe_population()
+            if label != "all":
+                pop += f"; {label}"
+            # pairs present on both sides (a draw not yet run is missing, not excluded)
+            keys = [
+                (s, j)
+                for s in members
+                for j in range(spec.n)
+                if ids[(s, comp.a, j)] in by_id and ids[(s, comp.b, j)] in by_id
+            ]
+            ra = [by_id[ids[(s, comp.a, j)]] for s, j in keys]
+            rb = [by_id[ids[(s, comp.b, j)]] for s, j in keys]
+            failed_a = sum(r["status"] != "ok" for r in ra)
+            failed_b = sum(r["status"] != "ok" for r in rb)
+            for m in metrics:
+                higher = any(fnmatch.fnmatchcase(m, p) for p in spec.higher_is_better)
+                va = [_metric(r, m) for r in ra]
+                vb = [_metric(r, m) for r in rb]
+                st = paired_stats(va, vb, higher_is_better=higher, level=spec.level)
+                winner = {"A better": comp.a, "B better": comp.b}.get(st.verdict, "")
+                rows.append(
+                    {
+                        "claim": comp.claim,
+                        "metric": m,
+                        "population": pop,
+                        "n": st.n,
+                        "mean_rel_diff": st.mean_rel_diff,
+                        "ci_low": st.ci_low,
+                        "ci_high": st.ci_high,
+                        "wins_a": st.wins_a,
+                        "wins_b": st.wins_b,
+                        "verdict": st.verdict,
+                        "winner": winner,
+                        "a": comp.a,
+                        "b": comp.b,
+                        "stratum": label,
+                        "window": window,
+                        "mean_a": st.mean_a,
+                        "mean_b": st.mean_b,
+                        "ties": st.ties,
+                        "p_sign": st.p_sign,
+                        "n_excluded": st.n_excluded,
+                        "failed_a": failed_a,
+                        "failed_b": failed_b,
+                        "higher_is_better": higher,
+                        "knows_a": spec.knows[comp.a],
+                        "knows_b": spec.knows[comp.b],
+                        "u_max_a": _u_max(spec, comp.a),
+                        "u_max_b": _u_max(spec, comp.b),
+                    }
+                )
+                if label != "all" and len(groups) > 1:
+                    continue  # pairs.csv lists each pair once, under "all"
+                for (s, j), x, y in zip(keys, va, vb, strict=True):
+                    d = (
+                        (y - x) / x
+                        if x != 0 and math.isfinite(x) and math.isfinite(y)
+                        else (0.0 if x == y == 0 else math.nan)
+                    )
+                    pairs.append(
+                        {
+                            "claim": comp.claim,
+                            "a": comp.a,
+                            "b": comp.b,
+                            "stratum": _stratum_label(strata[s]),
+                            "metric": m,
+                            "draw": j,
+                            "m_a": x,
+                            "m_b": y,
+                            "rel_diff": d,
+                        }
+                    )
+    return rows, pairs
+
+
+def _metric(rec: Mapping[str, Any], name: str) -> float:
+    if rec.get("status") != "ok":
+        return math.nan
+    v = rec["metrics"].get(name, math.nan)
+    try:
+        return float(v)
+    except (TypeError, ValueError):
+        return math.nan
+
+
+def _u_max(spec: CompareSpec, variant: str) -> Any:
+    if not spec.closed_loop:
+        return ""
+    from .closedloop import resolve_config
+
+    return resolve_config(spec.variants[variant], source=spec.source)["run"].get("u_max", math.inf)
+
+
+def _markdown(spec: CompareSpec, rows: Sequence[Mapping[str, Any]], md_table: Any) -> str:
+    lines = [f"# {spec.name or 'Comparison'}", ""]
+    lines.append(f"Population: {spec.describe_population()}.")
+    if spec.window:
+        lines.append(f"Steady window (win_* metrics): [{spec.window[0]:g}, {spec.window[1]:g}] s.")
+    lines.append(
+        "d = (m_B - m_A) / m_A per draw; mean and 95 % t-interval of d in %; a winner only "
+        "where the interval excludes 0."
+    )
+    lines.append("")
+    for name in spec.variants:
+        lines.append(f"- `{name}`: knows {spec.knows[name]}")
+    lines.append("")
+    table = [
+        {
+            "claim": r["claim"],
+            "stratum": r["stratum"],
+            "metric": r["metric"],
+            "n": r["n"],
+            "mean A": f"{r['mean_a']:.4g}",
+            "mean B": f"{r['mean_b']:.4g}",
+            "d [%] (95% CI)": _pct(r),
+            "wins A/B": f"{r['wins_a']}/{r['wins_b']}",
+            "sign p": f"{r['p_sign']:.3g}",
+            "verdict": r["verdict"] + (f" ({r['winner']})" if r["winner"] else ""),
+        }
+        for r in rows
+    ]
+    lines.append(md_table(table, list(table[0]) if table else []))
+    return "\n".join(lines)
+
+
+def _pct(r: Mapping[str, Any]) -> str:
+    m, lo, hi = (100 * float(r[k]) for k in ("mean_rel_diff", "ci_low", "ci_high"))
+    if not math.isfinite(lo):
+        return f"{m:+.3g}"
+    return f"{m:+.3g} [{lo:+.3g}, {hi:+.3g}]"
