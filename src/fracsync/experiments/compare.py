@@ -23,6 +23,7 @@ run. :func:`run_compare` writes::
                        ten columns are a claims row (claim, metric, population, n,
                        mean_rel_diff, ci_low, ci_high, wins_a, wins_b, verdict)
     DIR/compare.md     the same as a Markdown table
+    DIR/variants.csv   one row per (variant, metric): mean, geometric mean, median, range
     DIR/fig_compare.png  paired relative differences with their intervals
     DIR/fig_pareto.png   steady error against effort, per variant (closed-loop bases)
 
@@ -669,7 +670,14 @@ class _SpecReader:
             return None
         if value is None:
             run = common["run"]
-            return float(run.get("settle_time", 0.0)), float(run["t_final"])
+            t0, t1 = float(run.get("settle_time", 0.0)), float(run["t_final"])
+            if not 0.0 <= t0 < t1:
+                raise self.fail(
+                    "window",
+                    f"missing, and the base's run.settle_time ({t0!r}) is not before its "
+                    f"run.t_final ({t1!r}); expected window = [t0, t1] (s)",
+                )
+            value = [t0, t1]
         if not (
             isinstance(value, list) and len(value) == 2 and all(_is_real(v) for v in value)
         ) or not (0.0 <= value[0] < value[1]):
@@ -755,7 +763,10 @@ class _SpecReader:
             if not prefix and k in _POPULATION_META:
                 continue
             path = prefix + k
-            is_dist = isinstance(v, Mapping) and any(d in v for d in _DIST_KINDS)
+            # a distribution names its kind; a table of tables is walked into
+            is_dist = isinstance(v, Mapping) and (
+                any(d in v for d in _DIST_KINDS) or not any(isinstance(x, Mapping) for x in v.values())
+            )
             if isinstance(v, Mapping) and not is_dist and v:
                 out += _SpecReader.population_leaves(v, path + ".")
             else:
@@ -995,6 +1006,10 @@ class CompareResult:
         ``compare.csv``: one dict per (comparison, stratum, metric).
     pairs
         ``pairs.csv``: one dict per (comparison, stratum, metric, draw).
+    variants
+        ``variants.csv``: one dict per (variant, metric) over every draw and stratum: mean,
+        geometric mean, median, min, max (for tuning rules such as "the smallest geometric
+        mean of the steady RMS errors").
     runs
         The sweep's summary rows (one per run).
     n_runs, n_executed
@@ -1006,6 +1021,7 @@ class CompareResult:
     out_dir: Path
     rows: list[dict[str, Any]]
     pairs: list[dict[str, Any]]
+    variants: list[dict[str, Any]]
     runs: list[dict[str, Any]]
     n_runs: int
     n_executed: int
@@ -1100,12 +1116,15 @@ def run_compare(
         points=points,
     )
     _write_text(out / "compare.toml", spec.text)
-    rows, pairs = _statistics(spec, _records(out / "runs", spec.run_ids().values()))
+    records = _records(out / "runs", spec.run_ids().values())
+    rows, pairs = _statistics(spec, records)
+    per_variant = _variant_rows(spec, records)
     from ._files import md_table, write_csv
 
     write_csv(out / "compare.csv", rows, [*CLAIM_COLUMNS, *EXTRA_COLUMNS])
     pair_cols = ["claim", "a", "b", "stratum", "metric", "draw", "m_a", "m_b", "rel_diff"]
     write_csv(out / "pairs.csv", pairs, pair_cols)
+    write_csv(out / "variants.csv", per_variant, list(_VARIANT_COLUMNS))
     _write_text(out / "compare.md", _markdown(spec, rows, md_table) + "\n")
     if figures and rows:
         from .compare_figures import plot_compare, plot_pareto
@@ -1113,7 +1132,9 @@ def run_compare(
         plot_compare(spec, rows, pairs, out / "fig_compare.png")
         if spec.closed_loop:
             plot_pareto(spec, res.rows, out / "fig_pareto.png")
-    return CompareResult(out, rows, pairs, res.rows, res.n_runs, res.n_executed, res.counts)
+    return CompareResult(
+        out, rows, pairs, per_variant, res.rows, res.n_runs, res.n_executed, res.counts
+    )
 
 
 def _write_text(path: Path, text: str) -> None:
@@ -1248,6 +1269,60 @@ def _statistics(
                         }
                     )
     return rows, pairs
+
+
+_VARIANT_COLUMNS = (
+    "variant",
+    "label",
+    "knows",
+    "metric",
+    "n_ok",
+    "n_failed",
+    "mean",
+    "geomean",
+    "median",
+    "min",
+    "max",
+)
+
+
+def _variant_rows(
+    spec: CompareSpec, records: Mapping[str, Mapping[str, Any]]
+) -> list[dict[str, Any]]:
+    """Per variant and metric: the distribution over every draw (and stratum) that finished."""
+    ids = spec.run_ids()
+    names: dict[str, None] = {}
+    for r in records.values():
+        if r["status"] == "ok":
+            names.update(dict.fromkeys(r["metrics"]))
+    out = []
+    for v in spec.variants:
+        recs = [records[rid] for (_, var, _), rid in ids.items() if var == v and rid in records]
+        ok = [r for r in recs if r["status"] == "ok"]
+        for m in names:
+            vals = np.array([_metric(r, m) for r in ok], dtype=float)
+            vals = vals[np.isfinite(vals)]
+            pos = vals[vals > 0]
+            out.append(
+                {
+                    "variant": v,
+                    "label": spec.labels[v],
+                    "knows": spec.knows[v],
+                    "metric": m,
+                    "n_ok": len(ok),
+                    "n_failed": len(recs) - len(ok),
+                    "mean": float(np.mean(vals)) if vals.size else math.nan,
+                    "geomean": (
+                        float(np.exp(np.mean(np.log(pos))))
+                        if vals.size and pos.size == vals.size
+                        else math.nan
+                    ),
+                    "median": float(np.median(vals)) if vals.size else math.nan,
+                    "min": float(np.min(vals)) if vals.size else math.nan,
+                    "max": float(np.max(vals)) if vals.size else math.nan,
+                }
+            )
+    return out
 
 
 def _metric(rec: Mapping[str, Any], name: str) -> float:

@@ -141,9 +141,11 @@ def paired_stats(
     Examples
     --------
     >>> from fracsync.experiments.paired import paired_stats
-    >>> s = paired_stats([1.0, 2.0, 4.0], [0.9, 1.7, 3.8])  # B 10 %, 15 %, 5 % smaller
-    >>> round(s.mean_rel_diff, 4), s.wins_b, s.verdict
-    (-0.1, 3, 'B better')
+    >>> s = paired_stats([1.0, 2.0, 4.0, 5.0], [0.9, 1.76, 3.68, 4.5])  # B 10, 12, 8, 10 % smaller
+    >>> round(s.mean_rel_diff, 4), (round(s.ci_low, 3), round(s.ci_high, 3)), s.wins_b, s.verdict
+    (-0.1, (-0.126, -0.074), 4, 'B better')
+    >>> paired_stats([1.0, 2.0, 4.0], [0.9, 1.7, 3.8]).verdict  # -10, -15, -5 %: n too small
+    'no difference shown'
     """
     from scipy import stats
 
