@@ -96,6 +96,20 @@ def test_toy_with_a_known_winner(write_spec: Any, tmp_path: Path) -> None:
     assert means["fast"] < means["slow"] == means["slow_again"]
 
 
+def test_tuning_score_ranks_the_variants(write_spec: Any, tmp_path: Path) -> None:
+    res = run_compare(
+        write_spec('score = ["rms", "y_final"]\n' + TOY), tmp_path / "o", workers=1, progress=False
+    )
+    score = {r["variant"]: r["mean"] for r in res.variants if r["metric"] == "score"}
+    mean = {(r["variant"], r["metric"]): r["mean"] for r in res.variants}
+    for v in ("slow", "fast"):
+        expected = math.log10(mean[(v, "rms")]) + math.log10(mean[(v, "y_final")])
+        assert score[v] == pytest.approx(expected, rel=1e-12)
+    assert score["fast"] < score["slow"] == score["slow_again"]
+    md = (tmp_path / "o" / "compare.md").read_text()
+    assert md.index("| fast |") < md.index("| slow |")
+
+
 def test_resume_recomputes_nothing_finished(write_spec: Any, tmp_path: Path) -> None:
     log = tmp_path / "runs.log"
     text = TOY.replace("noise = 0.3", f'noise = 0.3\nlog_path = "{log}"')
@@ -121,7 +135,9 @@ def test_resume_recomputes_nothing_finished(write_spec: Any, tmp_path: Path) -> 
     assert grown.n_executed == 4 and len(_log_lines(log)) == 19
     # other metrics or comparisons do not change the runs: no --force, nothing recomputed
     fewer = write_spec(
-        text.replace("n = 6", "n = 8").replace('metrics = ["rms", "noise_rms"]', 'metrics = ["y_*"]'),
+        text.replace("n = 6", "n = 8").replace(
+            'metrics = ["rms", "noise_rms"]', 'metrics = ["y_*"]'
+        ),
         "fewer.toml",
     )
     stats = run_compare(fewer, out, workers=1, progress=False, figures=False)
@@ -197,7 +213,10 @@ def test_cli_compare(write_spec: Any, tmp_path: Path, capsys: pytest.CaptureFixt
     from fracsync.cli import main
 
     spec = write_spec(TOY)
-    assert main(["compare", str(spec), "--out", str(tmp_path / "o"), "--workers", "1", "--no-figures"]) == 0
+    assert (
+        main(["compare", str(spec), "--out", str(tmp_path / "o"), "--workers", "1", "--no-figures"])
+        == 0
+    )
     out = capsys.readouterr().out
     assert "| a faster relaxation has a smaller RMS | all | rms | 6 |" in out
     assert "B better (fast)" in out and "12 runs: 12 ok" in out

@@ -82,7 +82,9 @@ def test_identical_variants_share_their_runs(write_spec: Any) -> None:
 
 
 def test_closed_loop_spec_resolves_variants_and_states_knowledge(write_spec: Any) -> None:
-    text = EX1 + """
+    text = (
+        EX1
+        + """
 [variants.smc]
 controller = { kind = "sliding_mode" }
 run = { u_max = 900.0 }
@@ -91,6 +93,7 @@ knows = "what I say"
 label = "mine"
 controller = { kind = "ideal_estimator" }
 """
+    )
     spec = load_compare_spec(write_spec(text))
     assert spec.closed_loop and spec.window == (0.02, 0.05)
     cfg = spec.run_config("t1", 1, {})
@@ -105,10 +108,15 @@ controller = { kind = "ideal_estimator" }
 
 
 def test_default_window_and_grid_strata(write_spec: Any) -> None:
-    text = EX1.replace("window = [0.02, 0.05]\n", "") + '[population.grid]\n"run.noise" = [0.0, 0.01]\n'
+    text = (
+        EX1.replace("window = [0.02, 0.05]\n", "")
+        + '[population.grid]\n"run.noise" = [0.0, 0.01]\n'
+    )
     # the default window is [run.settle_time, run.t_final]: 2 s is after this horizon
     _refused(write_spec, text, "window", "settle_time", "expected window")
-    spec = load_compare_spec(write_spec(text.replace("t_final = 0.05", "t_final = 0.05\nsettle_time = 0.03")))
+    spec = load_compare_spec(
+        write_spec(text.replace("t_final = 0.05", "t_final = 0.05\nsettle_time = 0.03"))
+    )
     assert spec.window == (0.03, 0.05)
     assert spec.strata == [{"run.noise": 0.0}, {"run.noise": 0.01}]
     assert len(spec.points()) == 2 * 2 * 2
@@ -126,20 +134,38 @@ def test_default_window_and_grid_strata(write_spec: Any) -> None:
         (TOY.replace("lam = 3.0", 'lam = "x"'), "variants.fast.lam", ["expected a number"]),
         (TOY.replace("t_final = 0.2", "t_final = true"), "common.t_final", ["a number"]),
         (TOY.replace("n = 4", "n = 0"), "population.n", ["integer >= 1"]),
-        (TOY.replace("uniform = [0.5, 2.0]", "normal = [0, 1]"), "population.y0", ["one distribution"]),
+        (
+            TOY.replace("uniform = [0.5, 2.0]", "normal = [0, 1]"),
+            "population.y0",
+            ["one distribution"],
+        ),
         (TOY.replace("uniform = [0.5, 2.0]", "uniform = [2.0, 0.5]"), "population.y0", ["a <= b"]),
         (TOY.replace("y0 = {", "y9 = {"), "population.y9", ["unknown parameter 'y9'"]),
-        (TOY.replace("lam = 3.0", "lam = 3.0\ny0 = 1.0"), "variants.fast.y0", ["drawn by the population"]),
+        (
+            TOY.replace("lam = 3.0", "lam = 3.0\ny0 = 1.0"),
+            "variants.fast.y0",
+            ["drawn by the population"],
+        ),
         ("window = [0.0, 0.1]\n" + TOY, "window", ["only a closed-loop base"]),
-        (TOY + "[[comparisons]]\na = \"slow\"\nb = \"quick\"\n", "comparisons[0].b", ["expected the name of a variant"]),
-        (TOY + "[[comparisons]]\na = \"slow\"\nb = \"fast\"\nc = 1\n", "comparisons[0].c", ["unknown key"]),
+        (
+            TOY + '[[comparisons]]\na = "slow"\nb = "quick"\n',
+            "comparisons[0].b",
+            ["expected the name of a variant"],
+        ),
+        (
+            TOY + '[[comparisons]]\na = "slow"\nb = "fast"\nc = 1\n',
+            "comparisons[0].c",
+            ["unknown key"],
+        ),
         ("metrics = []\n" + TOY, "metrics", ["at least one"]),
         ("level = 95\n" + TOY, "level", ["in \\(0, 1\\)"]),
         (TOY.replace("[variants.fast]\nlam = 3.0\n", ""), "variants", ["at least two variants"]),
         (TOY + "[variants.odd]\nknows = 3\n", "variants.odd.knows", ["expected a string"]),
     ],
 )
-def test_bad_toy_specs_are_refused(write_spec: Any, text: str, key: str, expected: list[str]) -> None:
+def test_bad_toy_specs_are_refused(
+    write_spec: Any, text: str, key: str, expected: list[str]
+) -> None:
     _refused(write_spec, text, key, *expected)
 
 
@@ -152,7 +178,11 @@ def test_bad_toy_specs_are_refused(write_spec: Any, text: str, key: str, expecte
             ["unknown key; expected one of"],
         ),
         (EX1.replace("t_final = 0.05", "t_final = 1"), "window", []),  # int -> float is fine
-        (EX1.replace("window = [0.02, 0.05]", "window = [0.02, 0.5]"), "window", ["after the horizon"]),
+        (
+            EX1.replace("window = [0.02, 0.05]", "window = [0.02, 0.5]"),
+            "window",
+            ["after the horizon"],
+        ),
         (EX1.replace("window = [0.02, 0.05]", "window = [0.05, 0.02]"), "window", ["t0 < t1"]),
         (
             EX1.replace("[[-0.5, 0.5], [-1.0, 1.0]]", "[[-0.5, 0.5]]"),
@@ -165,17 +195,19 @@ def test_bad_toy_specs_are_refused(write_spec: Any, text: str, key: str, expecte
             ["unknown parameter"],
         ),
         (
-            EX1 + '[variants.bad]\ncontroller = { K = [-900.0, 30.0] }\n',
+            EX1 + "[variants.bad]\ncontroller = { K = [-900.0, 30.0] }\n",
             "variants.bad.controller",
             ["Matignon|Hurwitz|positive|eig"],
         ),
         (
-            EX1 + '[variants.bad]\nrun = { u_max = -1.0 }\n',
+            EX1 + "[variants.bad]\nrun = { u_max = -1.0 }\n",
             "variants.bad.run.u_max",
             ["u_max must be > 0"],
         ),
         (
-            EX1 + '[variants.bad]\ncontroller = { kind = "sliding_mode" }\nbaseline = { model = "none" }\n',
+            EX1
+            + '[variants.bad]\ncontroller = { kind = "sliding_mode" }\n'
+            + 'baseline = { model = "none" }\n',
             "variants.bad.baseline.model",
             ["only the model-based baseline"],
         ),

@@ -39,9 +39,9 @@ def test_interval_that_contains_zero_claims_nothing() -> None:
 
 @settings(max_examples=40, deadline=None)
 @given(
-    st.lists(
-        st.tuples(st.floats(0.1, 10.0), st.floats(0.1, 10.0)), min_size=2, max_size=30
-    ).filter(lambda xs: len({round(b / a, 12) for a, b in xs}) > 1)
+    st.lists(st.tuples(st.floats(0.1, 10.0), st.floats(0.1, 10.0)), min_size=2, max_size=30).filter(
+        lambda xs: len({round(b / a, 12) for a, b in xs}) > 1
+    )
 )
 def test_matches_scipy(pairs: list[tuple[float, float]]) -> None:
     a = np.array([p[0] for p in pairs])
