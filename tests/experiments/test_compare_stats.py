@@ -29,6 +29,8 @@ def test_hand_computed_case() -> None:
     assert s.p_sign == pytest.approx(2 * 0.5**4)  # two-sided, 4 of 4
     assert s.verdict == "B better"
     assert s.mean_a == pytest.approx(3.0) and s.mean_b == pytest.approx(2.71)
+    assert s.ratio == pytest.approx((0.9 * 0.88 * 0.92 * 0.9) ** 0.25, rel=1e-12)
+    assert paired_stats([1.0, 4.0], [0.02, 0.08]).ratio == pytest.approx(0.02)  # 50 times
 
 
 def test_interval_that_contains_zero_claims_nothing() -> None:

@@ -97,6 +97,7 @@ EXTRA_COLUMNS = (
     "window",
     "mean_a",
     "mean_b",
+    "ratio",
     "ties",
     "p_sign",
     "n_excluded",
@@ -411,6 +412,7 @@ def _statistics(
                         "window": window,
                         "mean_a": st.mean_a,
                         "mean_b": st.mean_b,
+                        "ratio": st.ratio,
                         "ties": st.ties,
                         "p_sign": st.p_sign,
                         "n_excluded": st.n_excluded,
@@ -501,10 +503,12 @@ def _variant_rows(
             )
         if scored:
             means = {r["metric"]: r["mean"] for r in out if r["variant"] == v}
-            vals = [float(means[m]) for m in scored]
+            score_vals = [float(means[m]) for m in scored]
             # a score needs positive means (errors, effort); anything else has none
             total = (
-                float(sum(math.log10(x) for x in vals)) if all(x > 0 for x in vals) else math.nan
+                float(sum(math.log10(x) for x in score_vals))
+                if all(x > 0 for x in score_vals)
+                else math.nan
             )
             failed = len(ok) < len(recs)
             out.append(
@@ -586,6 +590,7 @@ def _markdown(
             "mean A": f"{r['mean_a']:.4g}",
             "mean B": f"{r['mean_b']:.4g}",
             "d [%] (95% CI)": _pct(r),
+            "B/A": f"{r['ratio']:.3g}",
             "wins A/B": f"{r['wins_a']}/{r['wins_b']}",
             "sign p": f"{r['p_sign']:.3g}",
             "verdict": r["verdict"] + (f" ({r['winner']})" if r["winner"] else ""),

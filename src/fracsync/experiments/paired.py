@@ -61,6 +61,9 @@ class PairedStats:
         One of :data:`VERDICTS`.
     mean_a, mean_b
         Means of the metric over the pairs used.
+    ratio
+        The geometric mean of ``m_B / m_A`` over the pairs used where both are positive (the
+        typical factor: 0.02 is "B 50 times smaller"); ``nan`` without such a pair.
     n_excluded
         Pairs left out (a value not finite, or ``m_A = 0 != m_B``).
     level
@@ -80,6 +83,7 @@ class PairedStats:
     verdict: str
     mean_a: float
     mean_b: float
+    ratio: float
     n_excluded: int
     level: float
     higher_is_better: bool
@@ -163,6 +167,8 @@ def paired_stats(
     decided = wins_a + wins_b
     p_sign = float(stats.binomtest(wins_b, decided, 0.5).pvalue) if decided else 1.0
     mean = float(np.mean(d)) if n else math.nan
+    pos = (av > 0) & (bv > 0)
+    ratio = float(np.exp(np.mean(np.log(bv[pos] / av[pos])))) if np.any(pos) else math.nan
     lo = hi = math.nan
     if n >= 2:
         half = float(stats.t.ppf(0.5 + level / 2.0, n - 1) * np.std(d, ddof=1) / math.sqrt(n))
@@ -179,6 +185,7 @@ def paired_stats(
         verdict=verdict(lo, hi, higher_is_better=higher_is_better),
         mean_a=float(np.mean(av)) if n else math.nan,
         mean_b=float(np.mean(bv)) if n else math.nan,
+        ratio=ratio,
         n_excluded=int(used.size - n),
         level=float(level),
         higher_is_better=bool(higher_is_better),
