@@ -236,3 +236,21 @@ def test_unreadable_files_and_the_base_file(write_spec: Any, tmp_path: Path) -> 
     spec = load_compare_spec(write_spec(EX1.replace('"example1"', '"loop.toml"')))
     assert spec.closed_loop and spec.run_config("t2", 0, {})["config"]["run"]["t_final"] == 0.05
     _refused(write_spec, EX1.replace('"example1"', '"nothere.toml"'), "base", "file not found")
+
+
+def test_the_shipped_specs_load(monkeypatch: pytest.MonkeyPatch) -> None:
+    from importlib import resources
+
+    root = Path(__file__).resolve().parents[2]
+    monkeypatch.syspath_prepend(str(root / "docs" / "examples"))
+    folder = resources.files("fracsync.experiments").joinpath("data", "compare")
+    paths = [Path(str(p)) for p in folder.iterdir() if p.name.endswith(".toml")]
+    paths.append(root / "docs" / "examples" / "compare_tutorial_compensator.toml")
+    assert len(paths) >= 7
+    for path in paths:
+        spec = load_compare_spec(path)
+        assert spec.closed_loop and spec.window is not None and spec.n >= 6, path
+        text = path.read_text()
+        assert "fracsync compare" in text.split("\n\n")[0], f"{path}: no command in its header"
+        # held-out and tuning populations are different draws of the same kind
+        assert spec.root_seed == (101 if "tuning" in path.name else 2), path
