@@ -83,7 +83,8 @@ def plot_compare(
     ax.set_xlabel(r"paired relative difference $(m_B - m_A)/m_A$ [%]  (< 0: B smaller)")
     title = spec.name or "paired comparison"
     fig.suptitle(f"{title}\n{spec.describe_population()}", fontsize=9)
-    fig.tight_layout()
+    # leave the two title lines their own band (about 0.5 inch) above the panels
+    fig.tight_layout(rect=(0.0, 0.0, 1.0, 1.0 - 0.55 / fig.get_figheight()))
     save_figure(fig, path)
     plt.close(fig)
 
@@ -131,6 +132,6 @@ def plot_pareto(spec: Any, runs: Sequence[Mapping[str, Any]], path: Path) -> Non
     axes[0, 0].legend(fontsize=7)
     window = f"[{spec.window[0]:g}, {spec.window[1]:g}] s" if spec.window else ""
     fig.suptitle(f"{spec.name or 'comparison'}: steady error vs effort {window}", fontsize=9)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0.0, 0.0, 1.0, 1.0 - 0.3 / fig.get_figheight()))
     save_figure(fig, path)
     plt.close(fig)
