@@ -54,7 +54,8 @@ def test_matches_scipy(pairs: list[tuple[float, float]]) -> None:
     assert s.mean_rel_diff == pytest.approx(float(np.mean(d)), rel=1e-10, abs=1e-14)
     assert s.ci_low == pytest.approx(ci.low, rel=1e-8, abs=1e-12)
     assert s.ci_high == pytest.approx(ci.high, rel=1e-8, abs=1e-12)
-    wins_b, wins_a = int(np.sum(b < a)), int(np.sum(a < b))
+    decided = np.abs(b - a) > 1e-12 * np.maximum(a, b)
+    wins_b, wins_a = int(np.sum(decided & (b < a))), int(np.sum(decided & (a < b)))
     assert (s.wins_a, s.wins_b) == (wins_a, wins_b)
     if wins_a + wins_b:
         assert s.p_sign == pytest.approx(stats.binomtest(wins_b, wins_a + wins_b).pvalue)
@@ -68,6 +69,13 @@ def test_a_variant_against_itself_is_exactly_no_difference() -> None:
     assert s.mean_rel_diff == 0.0 and s.ci_low == 0.0 and s.ci_high == 0.0
     assert (s.wins_a, s.wins_b, s.ties) == (0, 0, 4) and s.p_sign == 1.0
     assert s.verdict == "no difference shown"
+
+
+def test_round_off_is_a_tie_not_a_win() -> None:
+    a = [1.0, 2.0, 3.0, 4.0]
+    b = [1.0 + 1e-15, 2.0 - 4e-16, 3.0, 4.0 * (1 + 1e-9)]
+    s = paired_stats(a, b)
+    assert (s.wins_a, s.wins_b, s.ties) == (1, 0, 3)  # only the 1e-9 difference counts
 
 
 def test_higher_is_better_turns_the_verdict_and_the_wins_around() -> None:

@@ -9,7 +9,8 @@ both variants ``A`` (the reference) and ``B`` are run on the same draw and give 
 (``d_i = -0.1``: B's metric is 10 % smaller than A's on that draw). Reported: the mean of
 ``d_i``, its 95 % Student-t interval ``mean ± t_{0.975, n-1} s / sqrt(n)``, how many draws
 each variant wins (the other ties), and the two-sided sign test ``binomtest(wins_B,
-wins_A + wins_B, 1/2)`` (ties dropped). The **verdict** claims a winner only where the interval
+wins_A + wins_B, 1/2)`` (ties dropped; values within a relative ``1e-12`` of each other, i.e.
+round-off, are ties). The **verdict** claims a winner only where the interval
 excludes 0: for a metric where lower is better (errors, effort) ``"B better"`` if the
 interval lies below 0, ``"A better"`` if above, else ``"no difference shown"``; the other way
 round for a metric where higher is better.
@@ -28,6 +29,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 __all__ = [
+    "TIE_RTOL",
     "VERDICTS",
     "PairedStats",
     "paired_stats",
@@ -37,6 +39,9 @@ __all__ = [
 
 #: The possible verdicts.
 VERDICTS = ("A better", "B better", "no difference shown")
+
+#: Pairs whose values differ by at most this relative amount are ties in the sign count.
+TIE_RTOL = 1e-12
 
 Array = NDArray[np.float64]
 
@@ -159,10 +164,18 @@ def paired_stats(
     av = np.asarray(a, dtype=np.float64).reshape(-1)[used]
     bv = np.asarray(b, dtype=np.float64).reshape(-1)[used]
     n = int(d.size)
+    # round-off is no win: a relative 1e-12 (two runs of the same law in another order)
+    decided_mask = np.abs(bv - av) > TIE_RTOL * np.maximum(np.abs(av), np.abs(bv))
     if higher_is_better:
-        wins_a, wins_b = int(np.sum(av > bv)), int(np.sum(bv > av))
+        wins_a, wins_b = (
+            int(np.sum(decided_mask & (av > bv))),
+            int(np.sum(decided_mask & (bv > av))),
+        )
     else:
-        wins_a, wins_b = int(np.sum(av < bv)), int(np.sum(bv < av))
+        wins_a, wins_b = (
+            int(np.sum(decided_mask & (av < bv))),
+            int(np.sum(decided_mask & (bv < av))),
+        )
     ties = n - wins_a - wins_b
     decided = wins_a + wins_b
     p_sign = float(stats.binomtest(wins_b, decided, 0.5).pvalue) if decided else 1.0
