@@ -13,8 +13,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from .._errors import ConfigError
-from .sweep_cli import _positive_int
+from .sweep_cli import add_executor_arguments, guarded
 
 __all__ = ["add_compare_parser", "compare_command", "main"]
 
@@ -32,29 +31,10 @@ def add_compare_parser(subparsers: Any) -> argparse.ArgumentParser:
         ),
     )
     p.add_argument("spec", type=Path, help="the compare spec (TOML)")
-    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output directory")
-    where = p.add_mutually_exclusive_group()
-    where.add_argument(
-        "--workers",
-        type=_positive_int,
-        metavar="N",
-        help="local worker processes (default: the usable CPUs; 1 runs serially in-process)",
+    add_executor_arguments(
+        p,
+        force_help="resume into DIR even if the runs its spec defines differ (keeps the same)",
     )
-    where.add_argument(
-        "--scheduler",
-        metavar="ADDRESS",
-        help="run on the Dask scheduler at ADDRESS, e.g. tcp://host:8786 (fracsync[dask])",
-    )
-    p.add_argument(
-        "--chunk-size", type=_positive_int, metavar="K", help="runs per task (default: automatic)"
-    )
-    p.add_argument("--quiet", action="store_true", help="no progress bar, no table")
-    p.add_argument(
-        "--force",
-        action="store_true",
-        help="resume into DIR even if the runs its spec defines differ (unchanged runs are kept)",
-    )
-    p.add_argument("--retry-failed", action="store_true", help="run failed and diverged runs again")
     p.add_argument("--no-figures", action="store_true", help="skip fig_compare.png, fig_pareto.png")
     return p
 
@@ -66,10 +46,11 @@ def compare_command(args: argparse.Namespace) -> int:
     spec, 1 if the executor failed, 130 if interrupted.
     """
     from .compare import run_compare
-    from .sweep import SweepError
 
-    try:
-        result = run_compare(
+    result, status = guarded(
+        "compare",
+        args.out,
+        lambda: run_compare(
             args.spec,
             args.out,
             workers=args.workers,
@@ -79,19 +60,10 @@ def compare_command(args: argparse.Namespace) -> int:
             force=args.force,
             retry_failed=args.retry_failed,
             figures=not args.no_figures,
-        )
-    except ConfigError as exc:
-        print(f"fracsync compare: error: {exc}", file=sys.stderr)
-        return 2
-    except (SweepError, ImportError) as exc:
-        print(f"fracsync compare: error: {exc}", file=sys.stderr)
-        return 1
-    except KeyboardInterrupt:
-        print(
-            f"fracsync compare: interrupted; rerun the same command to resume in {args.out}",
-            file=sys.stderr,
-        )
-        return 130
+        ),
+    )
+    if status is not None:
+        return status
     if not args.quiet:
         print((result.out_dir / "compare.md").read_text(encoding="utf-8"))
         c = result.counts

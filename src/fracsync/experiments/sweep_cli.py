@@ -9,13 +9,13 @@ from __future__ import annotations
 
 import argparse
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
 from .._errors import ConfigError
 
-__all__ = ["add_sweep_parser", "main", "sweep_command"]
+__all__ = ["add_executor_arguments", "add_sweep_parser", "guarded", "main", "sweep_command"]
 
 
 def _positive_int(text: str) -> int:
@@ -39,6 +39,13 @@ def add_sweep_parser(subparsers: Any) -> argparse.ArgumentParser:
         ),
     )
     p.add_argument("spec", type=Path, help="the sweep spec (TOML)")
+    add_executor_arguments(p, force_help="resume into DIR even if its saved spec differs")
+    return p
+
+
+def add_executor_arguments(p: argparse.ArgumentParser, *, force_help: str) -> None:
+    """``--out``, ``--workers`` / ``--scheduler``, ``--chunk-size``, ``--quiet``, ``--force``,
+    ``--retry-failed``: the flags of every command that runs on the sweep engine."""
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output directory")
     where = p.add_mutually_exclusive_group()
     where.add_argument(
@@ -56,11 +63,32 @@ def add_sweep_parser(subparsers: Any) -> argparse.ArgumentParser:
         "--chunk-size", type=_positive_int, metavar="K", help="runs per task (default: automatic)"
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar, no summary line")
-    p.add_argument(
-        "--force", action="store_true", help="resume into DIR even if its saved spec differs"
-    )
+    p.add_argument("--force", action="store_true", help=force_help)
     p.add_argument("--retry-failed", action="store_true", help="run failed and diverged runs again")
-    return p
+
+
+def guarded(prog: str, out: Path, run: Callable[[], Any]) -> tuple[Any, int | None]:
+    """``(run(), None)``, or ``(None, status)`` after printing why it stopped.
+
+    Statuses: 2 for a malformed spec (:class:`~fracsync.ConfigError`), 1 if the executor
+    failed or an optional dependency is missing, 130 if interrupted (the finished runs are kept).
+    """
+    from .sweep import SweepError
+
+    try:
+        return run(), None
+    except ConfigError as exc:
+        print(f"fracsync {prog}: error: {exc}", file=sys.stderr)
+        return None, 2
+    except (SweepError, ImportError) as exc:
+        print(f"fracsync {prog}: error: {exc}", file=sys.stderr)
+        return None, 1
+    except KeyboardInterrupt:
+        print(
+            f"fracsync {prog}: interrupted; rerun the same command to resume in {out}",
+            file=sys.stderr,
+        )
+        return None, 130
 
 
 def sweep_command(args: argparse.Namespace) -> int:
@@ -69,10 +97,12 @@ def sweep_command(args: argparse.Namespace) -> int:
     0 when every run is finished (failed or diverged runs are results, not errors), 2 for a
     malformed spec, 1 if the executor failed, 130 if interrupted.
     """
-    from .sweep import SweepError, run_sweep
+    from .sweep import run_sweep
 
-    try:
-        result = run_sweep(
+    result, status = guarded(
+        "sweep",
+        args.out,
+        lambda: run_sweep(
             args.spec,
             args.out,
             workers=args.workers,
@@ -81,19 +111,10 @@ def sweep_command(args: argparse.Namespace) -> int:
             progress=not args.quiet,
             force=args.force,
             retry_failed=args.retry_failed,
-        )
-    except ConfigError as exc:
-        print(f"fracsync sweep: error: {exc}", file=sys.stderr)
-        return 2
-    except (SweepError, ImportError) as exc:
-        print(f"fracsync sweep: error: {exc}", file=sys.stderr)
-        return 1
-    except KeyboardInterrupt:
-        print(
-            f"fracsync sweep: interrupted; rerun the same command to resume in {args.out}",
-            file=sys.stderr,
-        )
-        return 130
+        ),
+    )
+    if status is not None:
+        return status
     if not args.quiet:
         c = result.counts
         print(
