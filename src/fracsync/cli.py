@@ -11,6 +11,7 @@ from collections.abc import Iterator, Sequence
 from pathlib import Path
 
 from ._errors import ConfigError, SimulationDiverged
+from .experiments.compare_cli import add_compare_parser, compare_command
 from .experiments.sweep_cli import _positive_int, add_sweep_parser, sweep_command
 
 __all__ = ["main"]
@@ -122,6 +123,7 @@ def _build_parser() -> argparse.ArgumentParser:
     lst.set_defaults(func=_cmd_list)
 
     add_sweep_parser(sub)
+    add_compare_parser(sub)
     return parser
 
 
@@ -159,6 +161,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         try:
             if args.command == "sweep":
                 return sweep_command(args)
+            if args.command == "compare":
+                return compare_command(args)
             return int(args.func(args))
         except (ConfigError, ValueError) as exc:
             print(f"fracsync: error: {exc}", file=sys.stderr)

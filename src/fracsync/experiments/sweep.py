@@ -787,9 +787,11 @@ def _summary_rows(
     for p in points:
         if p.run_id in records:
             metric_names.update(dict.fromkeys(records[p.run_id]["metrics"]))
-    taken = {*_FIXED_COLUMNS, *spec.parameters, *_RESULT_COLUMNS}
+    # The spec's parameters, then any others the points carry (runs built by another driver).
+    params = list(dict.fromkeys([*spec.parameters, *(k for p in points for k in p.params)]))
+    taken = {*_FIXED_COLUMNS, *params, *_RESULT_COLUMNS}
     metric_cols = {m: (f"metric.{m}" if m in taken else m) for m in metric_names}
-    header = [*_FIXED_COLUMNS, *spec.parameters, *_RESULT_COLUMNS, *metric_cols.values()]
+    header = [*_FIXED_COLUMNS, *params, *_RESULT_COLUMNS, *metric_cols.values()]
     rows = []
     for p in points:
         rec = records.get(p.run_id)
@@ -878,6 +880,7 @@ def run_sweep(
     retry_failed: bool = False,
     on_run: Callable[[int, int], None] | None = None,
     timeout: float | None = None,
+    points: Sequence[RunPoint] | None = None,
 ) -> SweepResult:
     """Run every point of a sweep that is not finished yet, and write the summary.
 
@@ -910,6 +913,11 @@ def run_sweep(
     timeout
         Seconds a run may take; a longer one stops and is recorded ``timed_out`` (enforced in
         the local pool and in serial runs, not on Dask workers, which run tasks in threads).
+    points
+        The runs to make instead of ``spec.points()``, for a driver that builds its own runs
+        on this engine (:func:`fracsync.experiments.compare.run_compare`: variants paired by
+        draw). Each needs a unique ``run_id``; ``spec`` then only names the experiment, is
+        copied to ``spec.toml`` and is compared on resume.
 
     Returns
     -------
@@ -932,7 +940,9 @@ def run_sweep(
         raise ValueError(f"chunk_size must be an integer >= 1, got {chunk_size!r}")
     if timeout is not None and not (_is_real(timeout) and timeout > 0):
         raise ValueError(f"timeout must be a positive number of seconds, got {timeout!r}")
-    points = spec.points()
+    points = spec.points() if points is None else list(points)
+    if len({p.run_id for p in points}) != len(points):
+        raise ValueError("points must have distinct run_ids")
     exp = get_experiment(spec.experiment)
     out = Path(out_dir)
     if out.exists() and not out.is_dir():

@@ -9,13 +9,13 @@ from __future__ import annotations
 
 import argparse
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
 from .._errors import ConfigError
 
-__all__ = ["add_sweep_parser", "main", "sweep_command"]
+__all__ = ["add_executor_arguments", "add_sweep_parser", "guarded", "main", "sweep_command"]
 
 
 def _positive_int(text: str) -> int:
@@ -49,6 +49,13 @@ def add_sweep_parser(subparsers: Any) -> argparse.ArgumentParser:
         ),
     )
     p.add_argument("spec", type=Path, help="the sweep spec (TOML)")
+    add_executor_arguments(p, force_help="resume into DIR even if its saved spec differs")
+    return p
+
+
+def add_executor_arguments(p: argparse.ArgumentParser, *, force_help: str) -> None:
+    """``--out``, ``--workers`` / ``--scheduler``, ``--chunk-size``, ``--quiet``, ``--force``,
+    ``--retry-failed``, ``--timeout``: the flags of every command on the sweep engine."""
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output directory")
     where = p.add_mutually_exclusive_group()
     where.add_argument(
@@ -66,9 +73,7 @@ def add_sweep_parser(subparsers: Any) -> argparse.ArgumentParser:
         "--chunk-size", type=_positive_int, metavar="K", help="runs per task (default: automatic)"
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar, no summary line")
-    p.add_argument(
-        "--force", action="store_true", help="resume into DIR even if its saved spec differs"
-    )
+    p.add_argument("--force", action="store_true", help=force_help)
     p.add_argument(
         "--retry-failed",
         action="store_true",
@@ -80,19 +85,49 @@ def add_sweep_parser(subparsers: Any) -> argparse.ArgumentParser:
         metavar="S",
         help="seconds a run may take; a longer one is recorded as timed_out",
     )
-    return p
+
+
+def guarded(prog: str, out: Path, run: Callable[[], Any]) -> tuple[Any, int | None]:
+    """``(run(), None)``, or ``(None, status)`` after printing why it stopped.
+
+    Statuses: 2 for a malformed spec (:class:`~fracsync.ConfigError`), 1 if the executor
+    failed or an optional dependency is missing, 130 if interrupted and 143 if terminated
+    (SIGTERM arrives as a ``KeyboardInterrupt`` subclass, ``fracsync.cli.Terminated``); the
+    finished runs are kept.
+    """
+    from .sweep import SweepError
+
+    try:
+        return run(), None
+    except ConfigError as exc:
+        print(f"fracsync {prog}: error: {exc}", file=sys.stderr)
+        return None, 2
+    except (SweepError, ImportError) as exc:
+        print(f"fracsync {prog}: error: {exc}", file=sys.stderr)
+        return None, 1
+    except KeyboardInterrupt as exc:
+        interrupted = type(exc) is KeyboardInterrupt
+        what = "interrupted" if interrupted else "terminated"
+        print(
+            f"fracsync {prog}: {what}; rerun the same command to resume in {out}",
+            file=sys.stderr,
+        )
+        return None, 130 if interrupted else 143
 
 
 def sweep_command(args: argparse.Namespace) -> int:
     """Run the sweep described by parsed ``args``; return the exit status.
 
-    0 when every run is finished (failed or diverged runs are results, not errors), 2 for a
-    malformed spec, 1 if the executor failed, 130 if interrupted.
+    0 when every run is finished (failed, diverged, timed-out or flagged runs are results, not
+    errors), 2 for a malformed spec, 1 if the executor failed, 130 if interrupted, 143 if
+    terminated.
     """
-    from .sweep import SweepError, run_sweep
+    from .sweep import run_sweep
 
-    try:
-        result = run_sweep(
+    result, status = guarded(
+        "sweep",
+        args.out,
+        lambda: run_sweep(
             args.spec,
             args.out,
             workers=args.workers,
@@ -102,21 +137,10 @@ def sweep_command(args: argparse.Namespace) -> int:
             force=args.force,
             retry_failed=args.retry_failed,
             timeout=args.timeout,
-        )
-    except ConfigError as exc:
-        print(f"fracsync sweep: error: {exc}", file=sys.stderr)
-        return 2
-    except (SweepError, ImportError) as exc:
-        print(f"fracsync sweep: error: {exc}", file=sys.stderr)
-        return 1
-    except KeyboardInterrupt as exc:
-        # SIGTERM arrives as a KeyboardInterrupt subclass (fracsync.cli.Terminated): 143
-        what = "interrupted" if type(exc) is KeyboardInterrupt else "terminated"
-        print(
-            f"fracsync sweep: {what}; rerun the same command to resume in {args.out}",
-            file=sys.stderr,
-        )
-        return 130 if type(exc) is KeyboardInterrupt else 143
+        ),
+    )
+    if status is not None:
+        return status
     if not args.quiet:
         c = result.counts
         others = "".join(f", {c[s]} {s.replace('_', ' ')}" for s in c if s != "ok" and c[s])

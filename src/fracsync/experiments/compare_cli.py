@@ -1,0 +1,88 @@
+"""``fracsync compare SPEC.toml --out DIR``: the command-line face of :func:`run_compare`.
+
+:func:`add_compare_parser` adds the ``compare`` sub-command to the main parser and
+:func:`compare_command` runs it. ``python -m fracsync.experiments.compare_cli compare ...``
+works on its own too. Heavy modules are imported inside :func:`compare_command`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from .sweep_cli import add_executor_arguments, guarded
+
+__all__ = ["add_compare_parser", "compare_command", "main"]
+
+
+def add_compare_parser(subparsers: Any) -> argparse.ArgumentParser:
+    """Add the ``compare`` sub-command to ``subparsers`` and return it."""
+    p = subparsers.add_parser(
+        "compare",
+        help="compare variants of an experiment over a population, paired by draw",
+        description=(
+            "Run every variant of SPEC (a TOML file, see docs/compare.md) on every draw of its "
+            "population and write DIR/compare.csv: per metric the mean paired relative "
+            "difference, its 95 %% t-interval, the sign counts and a verdict. Rerunning the "
+            "same command resumes: finished runs are skipped."
+        ),
+    )
+    p.add_argument("spec", type=Path, help="the compare spec (TOML)")
+    add_executor_arguments(
+        p,
+        force_help="resume into DIR even if the runs its spec defines differ (keeps the same)",
+    )
+    p.add_argument("--no-figures", action="store_true", help="skip fig_compare.png, fig_pareto.png")
+    return p
+
+
+def compare_command(args: argparse.Namespace) -> int:
+    """Run the comparison of parsed ``args``; return the exit status.
+
+    0 when every run is finished (failed or diverged runs are results), 2 for a malformed
+    spec, 1 if the executor failed, 130 if interrupted, 143 if terminated.
+    """
+    from .compare import run_compare
+
+    result, status = guarded(
+        "compare",
+        args.out,
+        lambda: run_compare(
+            args.spec,
+            args.out,
+            workers=args.workers,
+            scheduler=args.scheduler,
+            chunk_size=args.chunk_size,
+            progress=not args.quiet,
+            force=args.force,
+            retry_failed=args.retry_failed,
+            figures=not args.no_figures,
+            timeout=args.timeout,
+        ),
+    )
+    if status is not None:
+        return status
+    if not args.quiet:
+        print((result.out_dir / "compare.md").read_text(encoding="utf-8"))
+        c = result.counts
+        others = "".join(f", {c[s]} {s.replace('_', ' ')}" for s in c if s != "ok" and c[s])
+        print(
+            f"{result.n_runs} runs: {c['ok']} ok{others} "
+            f"({result.n_executed} computed now) -> {result.out_dir / 'compare.csv'}"
+        )
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m fracsync.experiments.compare_cli compare SPEC --out DIR``."""
+    parser = argparse.ArgumentParser(prog="fracsync")
+    sub = parser.add_subparsers(dest="command", required=True)
+    add_compare_parser(sub)
+    return compare_command(parser.parse_args(argv))
+
+
+if __name__ == "__main__":
+    sys.exit(main())
