@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 from fracsync import ConfigError
+from fracsync.cli import main as compare_main
 from fracsync.experiments.compare import CLAIM_COLUMNS, load_compare_spec, run_compare
-from fracsync.experiments.compare_cli import main as compare_main
 
 # lam = 3 relaxes faster than lam = 1 from the same y0: its RMS is smaller on every draw; the
 # noise (drawn from each draw's seed) makes the pairs differ, so the interval has a width.

@@ -32,9 +32,9 @@ def _spec(write_spec, log: Path, sleep: float) -> Path:
     )
 
 
-def _cli(spec: Path, out: Path, *extra: str, module: str = "fracsync") -> list[str]:
-    """``python -m fracsync sweep ...`` (or the sweep module's own entry point)."""
-    return [sys.executable, "-m", module, "sweep", str(spec), "--out", str(out), *extra]
+def _cli(spec: Path, out: Path, *extra: str) -> list[str]:
+    """``python -m fracsync sweep ...``."""
+    return [sys.executable, "-m", "fracsync", "sweep", str(spec), "--out", str(out), *extra]
 
 
 def _wait_for_records(proc: subprocess.Popen[bytes], runs: Path, n: int) -> None:
@@ -96,7 +96,7 @@ def test_ctrl_c_writes_the_summary_of_finished_runs(write_spec, tmp_path: Path) 
     log, out = tmp_path / "exec.log", tmp_path / "out"
     spec = _spec(write_spec, log, sleep=0.2)
     proc = subprocess.Popen(
-        _cli(spec, out, "--workers", "1", module="fracsync.experiments.sweep_cli"),
+        _cli(spec, out, "--workers", "1"),
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         # a shell's background job starts with SIGINT ignored, and children inherit that

@@ -8,8 +8,8 @@ from pathlib import Path
 import pytest
 
 from fracsync import ConfigError
+from fracsync.cli import main as sweep_main
 from fracsync.experiments.sweep import SweepError, load_spec, provenance, run_sweep
-from fracsync.experiments.sweep_cli import main as sweep_main
 
 SPEC = """
 experiment = "toy_relaxation"

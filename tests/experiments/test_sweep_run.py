@@ -15,9 +15,9 @@ import numpy as np
 import pytest
 
 from fracsync import ConfigError
+from fracsync.cli import main as cli_main
 from fracsync.experiments import get_experiment
 from fracsync.experiments.sweep import SweepError, load_spec, run_sweep
-from fracsync.experiments.sweep_cli import main as cli_main
 
 SPEC = """
 experiment = "toy_relaxation"

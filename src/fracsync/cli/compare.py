@@ -1,21 +1,19 @@
 """``fracsync compare SPEC.toml --out DIR``: the command-line face of :func:`run_compare`.
 
 :func:`add_compare_parser` adds the ``compare`` sub-command to the main parser and
-:func:`compare_command` runs it. ``python -m fracsync.experiments.compare_cli compare ...``
-works on its own too. Heavy modules are imported inside :func:`compare_command`.
+:func:`compare_command` runs it. Heavy modules are imported inside
+:func:`compare_command`.
 """
 
 from __future__ import annotations
 
 import argparse
-import sys
-from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from .sweep_cli import add_executor_arguments, guarded
+from ._common import add_executor_arguments, guarded
 
-__all__ = ["add_compare_parser", "compare_command", "main"]
+__all__ = ["add_compare_parser", "compare_command"]
 
 
 def add_compare_parser(subparsers: Any) -> argparse.ArgumentParser:
@@ -36,6 +34,7 @@ def add_compare_parser(subparsers: Any) -> argparse.ArgumentParser:
         force_help="resume into DIR even if the runs its spec defines differ (keeps the same)",
     )
     p.add_argument("--no-figures", action="store_true", help="skip fig_compare.png, fig_pareto.png")
+    p.set_defaults(func=compare_command)
     return p
 
 
@@ -45,7 +44,7 @@ def compare_command(args: argparse.Namespace) -> int:
     0 when every run is finished (failed or diverged runs are results), 2 for a malformed
     spec, 1 if the executor failed, 130 if interrupted, 143 if terminated.
     """
-    from .compare import run_compare
+    from ..experiments.compare import run_compare
 
     result, status = guarded(
         "compare",
@@ -74,15 +73,3 @@ def compare_command(args: argparse.Namespace) -> int:
             f"({result.n_executed} computed now) -> {result.out_dir / 'compare.csv'}"
         )
     return 0
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m fracsync.experiments.compare_cli compare SPEC --out DIR``."""
-    parser = argparse.ArgumentParser(prog="fracsync")
-    sub = parser.add_subparsers(dest="command", required=True)
-    add_compare_parser(sub)
-    return compare_command(parser.parse_args(argv))
-
-
-if __name__ == "__main__":
-    sys.exit(main())
