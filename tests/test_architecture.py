@@ -53,6 +53,12 @@ def _imports(path: Path) -> list[tuple[int, tuple[str, ...]]]:
     return out
 
 
+def _exists(target: tuple[str, ...]) -> bool:
+    """Whether ``fracsync.<target>`` is a module or package of the source tree."""
+    path = SRC.joinpath(*target)
+    return path.with_suffix(".py").exists() or (path / "__init__.py").exists()
+
+
 def _modules() -> list[Path]:
     return sorted(SRC.rglob("*.py"))
 
@@ -61,6 +67,11 @@ def _modules() -> list[Path]:
 def test_no_module_imports_upward(path: Path) -> None:
     own = LAYERS.index(_layer(path.relative_to(SRC).parts))
     for line, target in _imports(path):
+        # the imported module exists (a relative import that lost a dot in a move does not)
+        assert not target or target[0] == "__version__" or _exists(target), (
+            f"{path.relative_to(SRC)}:{line} imports fracsync.{'.'.join(target)}, which "
+            "is not a module of the package"
+        )
         layer = _layer(target)
         if target and target[0] == "__version__":
             continue

@@ -76,18 +76,18 @@ def test_mean_ci() -> None:
 
 
 def test_table2_config_sets_every_delay() -> None:
-    cfg = table2_config({**studies._TABLE2_DEFAULTS, "example": "example2", "kappa": 5000})
+    cfg = table2_config({**studies.table2._TABLE2_DEFAULTS, "example": "example2", "kappa": 5000})
     assert cfg["master"]["params"]["tau"] == pytest.approx(5.0)
     assert cfg["plant"]["params"]["tau"] == pytest.approx(5.0)
     assert cfg["run"]["tau_random"] is False
-    rnd = table2_config({**studies._TABLE2_DEFAULTS, "kappa": 0})
+    rnd = table2_config({**studies.table2._TABLE2_DEFAULTS, "kappa": 0})
     assert rnd["run"]["tau_random"] is True and rnd["run"]["tau_kappa"] == [1, 199]
 
 
 def test_master_alone_bounded_or_not() -> None:
     # Example 2's master is unbounded with tau = 1 s (kappa = 1000): it leaves the solver's
     # bound at t = 6.24 s; with its own tau = 0.01 s it stays on the attractor.
-    base = {**studies._TABLE2_DEFAULTS, "example": "example2", "t_final": 6.5}
+    base = {**studies.table2._TABLE2_DEFAULTS, "example": "example2", "t_final": 6.5}
     seed = np.random.SeedSequence(0)
     long = run_table2_master({**base, "kappa": 1000}, seed)
     assert 6.0 < long.metrics["diverged_at"] < 6.5 and long.metrics["max_abs_y"] > 1e100
@@ -158,13 +158,13 @@ def test_random_delay_row_is_reproducible_from_its_seed(
     (rec,) = [r for r in recs if r["params"] == {"kappa": 0, "example": "example1"}]
     seed = np.random.SeedSequence(rec["seed"]["entropy"], spawn_key=rec["seed"]["spawn_key"])
     cfg = table2_config(
-        {**studies._TABLE2_DEFAULTS, "kappa": 0, "t_final": 0.2, "settle_time": 0.1}
+        {**studies.table2._TABLE2_DEFAULTS, "kappa": 0, "t_final": 0.2, "settle_time": 0.1}
     )
     expected = random_delay(cfg["run"], seed)[1]
     assert summary["random_kappa_schedules"]["example1"] == expected.tolist()
     assert summary["random_kappa_schedules"]["example2"] != expected.tolist()  # its own seed
     # the run itself, recomputed from the recorded seed, gives the recorded metrics
-    params = {**studies._TABLE2_DEFAULTS, "kappa": 0, "t_final": 0.2, "settle_time": 0.1}
+    params = {**studies.table2._TABLE2_DEFAULTS, "kappa": 0, "t_final": 0.2, "settle_time": 0.1}
     again = run_table2(params, seed)
     assert again.metrics == pytest.approx(rec["metrics"], rel=1e-12)
     np.testing.assert_array_equal(again.trajectories["kappa_schedule"], expected)
@@ -232,9 +232,9 @@ def test_noise_differences_are_paired_over_seeds(noise: tuple[Path, dict[str, An
 def test_cli_reproduce_table2_and_noise(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     from fracsync.cli import main
 
-    monkeypatch.setattr(studies, "TABLE2_KAPPAS", (0,))
-    monkeypatch.setattr(studies, "NOISE_LEVELS", (0.03,))
-    monkeypatch.setattr(studies, "NOISE_SEEDS", 2)
+    monkeypatch.setattr(studies.table2, "TABLE2_KAPPAS", (0,))
+    monkeypatch.setattr(studies.noise, "NOISE_LEVELS", (0.03,))
+    monkeypatch.setattr(studies.noise, "NOISE_SEEDS", 2)
     argv = ["--out", str(tmp_path), "--t-final", "0.1", "--workers", "1", "--quiet"]
     assert main(["reproduce", "table2", *argv]) == 0
     assert main(["reproduce", "noise", *argv]) == 0

@@ -309,7 +309,7 @@ def run_compare(
     write_csv(out / "variants.csv", per_variant, list(_VARIANT_COLUMNS))
     _write_text(out / "compare.md", _markdown(spec, rows, per_variant, md_table) + "\n")
     if figures and rows:
-        from .compare_figures import plot_compare, plot_pareto
+        from ..viz.compare import plot_compare, plot_pareto
 
         plot_compare(spec, rows, pairs, out / "fig_compare.png")
         if spec.closed_loop:

@@ -1,74 +1,13 @@
-"""``OUT/report.md``: every reproduced table and figure beside the paper's, with the choices
-made where the paper is silent and the known errata."""
+"""The report's sections of Examples 1 and 2, Table 1 and the baselines."""
 
 from __future__ import annotations
 
-import datetime as _dt
-import os
-import platform
-from collections.abc import Mapping, Sequence
-from pathlib import Path
+from collections.abc import Mapping
 from typing import Any
 
-from .. import __version__
-from ._files import md_table as _table
-from ._files import write_text_atomic
-from .example3 import example3_section
-from .studies import noise_section, table2_section
+from ._md import choices, md_table
 
-__all__ = ["write_report"]
-
-ERRATA = (
-    (
-        "Eq. (32)",
-        "drops a sign: the minimiser of (30) is dU = -(G^T Q G + R)^-1 G^T Q E_free "
-        "(used); the printed sign increases the cost.",
-    ),
-    (
-        "Remark 2 / eq. (35)",
-        "bounds u_p from above only; the stability proof (43) needs "
-        "|u_p| <= Max_up, so u_p is saturated on both sides.",
-    ),
-    (
-        "Eq. (27)",
-        "the last row of G repeats g_{Np-1}; G is lower-triangular Toeplitz, G[k, j] = g_{k-j}.",
-    ),
-    (
-        "Eqs. (11)-(12)",
-        "keep only the antecedent factor at x_bar; the exact sup-product of a "
-        "Gaussian input and a Gaussian MF is exp(-(x-m)^2 / (2 (sigma_x^2 + sigma^2))) (default, "
-        "fuzzification='exact'; 'paper' reproduces the print, with lower/upper kept in order).",
-    ),
-    (
-        "Eq. (12) recurrence",
-        "mu(t) = lambda mu(t-1) + g(t) is bounded only by 1/(1-lambda); "
-        "the default is the convex form (1-lambda) g(t) + lambda mu(t-1) "
-        "('paper' keeps the print).",
-    ),
-    (
-        "Eqs. (15)-(17)",
-        "give a regressor that sums to 1/2; standard Nie-Tan (sums to 1) is "
-        "used: it only rescales theta.",
-    ),
-    ("Example 1 centres", "printed m = [10, 0, 10] has lost a minus sign: [-10, 0, 10]."),
-    (
-        "Table 1 vs Table 2",
-        "Table 2's sqrt(sum e^2) is not consistent with Table 1's MSE over "
-        "10^4 samples (it matches about 10^3); both metrics are reported, each named.",
-    ),
-    (
-        "Table 1, sliding mode",
-        "2500 / 1900 cannot be mean square errors of a synchronizing "
-        "controller of this system (the uncontrolled error is of order 10^1-10^2); our "
-        "reconstruction of Lin & Lee (2011) is reported beside them.",
-    ),
-)
-
-
-def _choices(config: Mapping[str, Any], keys: Sequence[str]) -> str:
-    c = config.get("controller", {})
-    lines = [f"- `{k}` = `{c.get(k)!r}`" for k in keys if k in c]
-    return "\n".join(lines)
+__all__ = ["baselines_section", "example1_section", "example2_section", "table1_section"]
 
 
 _T2_T1_KEYS = ("mse_e1", "mse_e2", "max_e1", "steady_rms_e1", "steady_rms_e2")
@@ -104,14 +43,14 @@ def _type2_vs_type1(m: Mapping[str, Mapping[str, float]]) -> str:
     )
 
 
-def _example1(s: Mapping[str, Any]) -> list[str]:
+def example1_section(s: Mapping[str, Any]) -> list[str]:
     out = ["## Example 1 (Duffing-Holmes, eqs. 46-51)", ""]
     t_end = s["config"]["run"]["t_final"]
     out += [
         f"Table 1, proposed columns (MSE over all samples of {t_end:g} s, initial error included):",
         "",
     ]
-    out += [_table(s["table1"], ["method", "mse_e1", "mse_e2", "paper_mse_e1", "paper_mse_e2"])]
+    out += [md_table(s["table1"], ["method", "mse_e1", "mse_e2", "paper_mse_e1", "paper_mse_e2"])]
     m = s["metrics"]
     ratio = m["fhat_zero"]["max_e1"] / max(m["rnt2fnn"]["max_e1"], 1e-300)
     out += [
@@ -121,7 +60,7 @@ def _example1(s: Mapping[str, Any]) -> list[str]:
         "",
     ]
     out += [
-        _table(
+        md_table(
             s["ablation"],
             ["variant", "mse_e1", "mse_e2", "max_e1", "steady_rms_e1", "steady_rms_e2", "peak_u1"],
         )
@@ -137,7 +76,7 @@ def _example1(s: Mapping[str, Any]) -> list[str]:
         "",
     ]
     out += [
-        _table(
+        md_table(
             s["tracking"], ["reference", "mse_e1", "rss_e1", "iae_e1", "steady_rms_e1", "peak_u1"]
         )
     ]
@@ -150,7 +89,7 @@ def _example1(s: Mapping[str, Any]) -> list[str]:
         "",
     ]
     out += [
-        _choices(
+        choices(
             s["config"],
             [
                 "H",
@@ -170,9 +109,9 @@ def _example1(s: Mapping[str, Any]) -> list[str]:
     return out
 
 
-def _table1(s: Mapping[str, Any]) -> list[str]:
+def table1_section(s: Mapping[str, Any]) -> list[str]:
     out = ["## Table 1 (Example 1, MSE) and Fig. 8", ""]
-    out += [_table(s["rows"], ["method", "mse_e1", "mse_e2", "paper_mse_e1", "paper_mse_e2"])]
+    out += [md_table(s["rows"], ["method", "mse_e1", "mse_e2", "paper_mse_e1", "paper_mse_e2"])]
     m = s["metrics"]
     out += [
         "",
@@ -192,10 +131,10 @@ def _table1(s: Mapping[str, Any]) -> list[str]:
     return out
 
 
-def _example2(s: Mapping[str, Any]) -> list[str]:
+def example2_section(s: Mapping[str, Any]) -> list[str]:
     out = ["## Example 2 (eqs. 52-53, per-channel control)", ""]
     out += [
-        _table(
+        md_table(
             s["rows"],
             [
                 "channel",
@@ -228,7 +167,7 @@ def _example2(s: Mapping[str, Any]) -> list[str]:
         "",
     ]
     out += [
-        _choices(
+        choices(
             s["config"], ["K", "H", "gamma", "f_recurrent_weight", "f_centers", "f_sigma", "memory"]
         )
     ]
@@ -244,11 +183,11 @@ def _verdict(pairs: Mapping[str, tuple[float, float]], metric: str, other: str) 
     return f"Smaller {metric}, ours vs {other}: " + "; ".join(parts) + "."
 
 
-def _baselines(summaries: Mapping[str, Mapping[str, Any]]) -> list[str]:
+def baselines_section(summaries: Mapping[str, Mapping[str, Any]]) -> list[str]:
     """The parameters every baseline ran with (its tuned defaults and any config override)."""
     import dataclasses
 
-    from ..control import baselines as bl
+    from ...control import baselines as bl
 
     used: list[tuple[str, str, Any, dict[str, Any]]] = []
     if "table1" in summaries:
@@ -275,53 +214,3 @@ def _baselines(summaries: Mapping[str, Mapping[str, Any]]) -> list[str]:
         vals = ", ".join(f"`{f.name}` = {getattr(par, f.name)!r}" for f in dataclasses.fields(par))
         out.append(f"- **{kind}** ({title}): {vals}")
     return out
-
-
-_SECTIONS = {
-    "example1": _example1,
-    "table1": _table1,
-    "example2": _example2,
-    "example3": example3_section,
-    "table2": table2_section,
-    "noise": noise_section,
-}
-
-
-def write_report(
-    out: str | os.PathLike[str],
-    summaries: Mapping[str, Mapping[str, Any]],
-    *,
-    t_final: float | None = None,
-) -> Path:
-    """Write ``out/report.md`` from the summaries of :func:`fracsync.experiments.reproduce`."""
-    outp = Path(out)
-    lines = [
-        "# fracsync: reproduction of the paper",
-        "",
-        f"fracsync {__version__}, Python {platform.python_version()}, "
-        f"{_dt.datetime.now(_dt.UTC).strftime('%Y-%m-%d %H:%M UTC')}.",
-        "Horizon: "
-        + (
-            "as in the paper (10 s)"
-            if t_final is None
-            else f"shortened to {t_final:g} s (numbers are not comparable to the paper's)"
-        )
-        + ".",
-        "",
-        "Numbers are ours; the paper's are in the `paper_*` columns. Every choice the paper "
-        "leaves open is listed under its example and stored in that example's `config.toml`.",
-        "",
-    ]
-    for name, section in _SECTIONS.items():
-        if name in summaries:
-            lines += section(summaries[name])
-            lines.append("")
-    baseline_lines = _baselines(summaries)
-    if baseline_lines:
-        lines += [*baseline_lines, ""]
-    lines += ["## Known errata of the paper and what fracsync does", ""]
-    lines += [f"- **{where}**: {what}" for where, what in ERRATA]
-    lines.append("")
-    path = outp / "report.md"
-    write_text_atomic(path, "\n".join(lines))
-    return path

@@ -9,20 +9,9 @@ from typing import Any
 
 import numpy as np
 
+from .figures import _plt
+
 __all__ = ["plot_compare", "plot_pareto"]
-
-
-def _pyplot() -> Any:
-    try:
-        import matplotlib
-    except ImportError as exc:  # pragma: no cover - depends on the environment
-        raise ImportError(
-            "the compare figures need matplotlib: pip install 'fracsync[plot]'"
-        ) from exc
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
 
 
 def plot_compare(
@@ -37,8 +26,8 @@ def plot_compare(
     where the verdict is B, red where it is A, grey where no difference is shown. The x-axis is
     shared by every panel (symmetric-log beyond ±100 %).
     """
-    plt = _pyplot()
-    from ..viz import save_figure
+    plt = _plt()
+    from .figures import save_figure
 
     comps = list(dict.fromkeys((r["claim"], r["a"], r["b"]) for r in rows))
     metrics_of = {
@@ -96,8 +85,8 @@ def plot_pareto(spec: Any, runs: Sequence[Mapping[str, Any]], path: Path) -> Non
     same channel, or ``peak_u1`` for a single-input plant); large markers are the means.
     Log-log axes shared by every panel row.
     """
-    plt = _pyplot()
-    from ..viz import save_figure
+    plt = _plt()
+    from .figures import save_figure
 
     ok = [r for r in runs if r.get("status") == "ok"]
     errs = sorted(

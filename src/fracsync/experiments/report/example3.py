@@ -1,0 +1,70 @@
+"""The report's section of Example 3 (the hydrostatic actuator)."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+from ..example3 import EXAMPLE3_TABLE_COLUMNS as _COLS
+from ._md import choices, md_table
+
+__all__ = ["example3_section"]
+
+
+def example3_section(s: Mapping[str, Any]) -> list[str]:
+    """The report's section: ours beside the PID, per reference."""
+    out = ["## Example 3 (hydrostatic actuator, eqs. 54-55, Figs. 13-16)", ""]
+    out += [
+        "The paper prints no numbers for Example 3 (only Figs. 15-16), so there is nothing to "
+        "compare with; ours (eq. 55) is shown beside the PID baseline of `docs/baselines.md`, "
+        "run through the same config on the same references and in the same units. Errors in "
+        "mm, `max_after_settle_mm` after 1 s, `peak_u_V` the largest commanded |u|, "
+        "`saturated_fraction` the share of samples at the +-200 V limit "
+        "(`example3/tracking.csv`):",
+        "",
+    ]
+    out += [md_table(s["rows"], _COLS)]
+    m = s["metrics"]
+    verdict = []
+    for ref in m:
+        o, p = m[ref]["ours"]["rms_mm"], m[ref]["pid"]["rms_mm"]
+        if o == p:
+            verdict.append(f"{ref}: ours and the PID tie ({o:.3g} mm RMS)")
+        else:
+            who = "ours" if o < p else "the PID"
+            verdict.append(f"{ref}: {who} has the lower RMS (ours {o:.3g}, PID {p:.3g} mm)")
+    out += ["", "; ".join(verdict) + "."]
+    scale = s["config"]["plant"]["params"].get("scale")
+    out += [
+        "",
+        f"Units: the controller sees the position in 1/{scale:g} m about mid-stroke; the "
+        "paper gives none, and the 1000 of eq. 55 multiplies e, so the unit is the loop gain. "
+        "It is chosen by the PID's own rule (gain margin >= 2, phase margin >= 30 deg on the "
+        "frictionless linearised loop); centimetres would fail it (docs/example3.md).",
+        "Figures: `example3/fig13.png` (the implemented loop; the paper's Fig. 13 is a "
+        "photograph), `fig14.png` (the simulated plant's structure; the paper's is a "
+        "mechanical drawing), `fig15.png`, `fig16.png`.",
+        "",
+        "Choices where the paper is silent (`example3/config.toml`):",
+        "",
+    ]
+    out += [
+        choices(
+            s["config"],
+            [
+                "K",
+                "H",
+                "gamma",
+                "theta_radius",
+                "f_recurrent_weight",
+                "f_centers",
+                "f_sigma",
+                "uc_gain",
+                "uc_width",
+                "use_up",
+                "max_up",
+                "psi_e_scale",
+            ],
+        )
+    ]
+    return out

@@ -1,0 +1,99 @@
+"""What the studies share: their sweeps, resumed and stamped, and a mean with its interval."""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..._atomic import write_text_atomic
+from ..progress import Progress
+from ..sweep import SweepResult, load_spec, run_sweep
+
+__all__ = ["mean_ci", "run_sweeps"]
+
+
+def mean_ci(values: Sequence[float], level: float = 0.95) -> tuple[float, float, float]:
+    """Mean and the half-width of its Student-t confidence interval: ``(mean, half, std)``.
+
+    One value gives a half-width of 0 (a deterministic run, e.g. without noise).
+    """
+    from scipy import stats
+
+    x = np.asarray(values, dtype=float)
+    n = x.size
+    if n == 0:
+        return math.nan, math.nan, math.nan
+    mean = float(np.mean(x))
+    if n == 1:
+        return mean, 0.0, 0.0
+    sd = float(np.std(x, ddof=1))
+    half = float(stats.t.ppf(0.5 + level / 2, n - 1) * sd / math.sqrt(n))
+    return mean, half, sd
+
+
+#: The stamp of a study's folder: which fracsync and arithmetic path computed its runs.
+_STAMP = ".fracsync-stamp.json"
+
+
+def run_sweeps(
+    study: str,
+    target: Path,
+    specs: Sequence[tuple[str, Mapping[str, Any], int | None]],
+    *,
+    workers: int | None,
+    progress: Progress | None,
+    force: bool,
+) -> tuple[dict[str, SweepResult], int, int]:
+    """Run a study's sweeps into ``target/<name>``, resuming, with one progress total.
+
+    The finished runs of a folder are kept only if the same fracsync version and arithmetic
+    path computed them (a stamp records both) and ``force`` is off; otherwise they are
+    discarded first, so a study never mixes releases or paths.
+    """
+    import shutil
+
+    from ... import __version__
+    from ..._jit import jit_default
+
+    target.mkdir(parents=True, exist_ok=True)
+    stamp = {"fracsync": __version__, "path": "compiled" if jit_default() else "numpy"}
+    stamp_file = target / _STAMP
+    try:
+        old = json.loads(stamp_file.read_text())
+    except (OSError, ValueError):
+        old = None
+    if force or old != stamp:
+        for name, _, _ in specs:
+            shutil.rmtree(target / name, ignore_errors=True)
+        write_text_atomic(stamp_file, json.dumps(stamp, indent=2) + "\n")
+    loaded = [(name, load_spec(dict(spec)), chunk) for name, spec, chunk in specs]
+    total = sum(len(sp.points()) for _, sp, _ in loaded)
+    if progress is not None:
+        progress.start(study, total)
+    results: dict[str, SweepResult] = {}
+    n_runs = n_exec = 0
+    for name, spec, chunk in loaded:
+        seen = [0]
+
+        def on_run(done: int, _total: int, seen: list[int] = seen) -> None:
+            if progress is not None and done > seen[0]:
+                progress.advance(study, done - seen[0])
+            seen[0] = max(seen[0], done)
+
+        res = run_sweep(
+            spec,
+            target / name,
+            workers=workers,
+            progress=False,
+            force=True,
+            chunk_size=chunk,
+            on_run=on_run,
+        )
+        results[name] = res
+        n_runs, n_exec = n_runs + res.n_runs, n_exec + res.n_executed
+    return results, n_runs, n_exec
