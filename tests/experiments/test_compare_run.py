@@ -17,7 +17,7 @@ from fracsync.experiments.compare import CLAIM_COLUMNS, load_compare_spec, run_c
 # lam = 3 relaxes faster than lam = 1 from the same y0: its RMS is smaller on every draw; the
 # noise (drawn from each draw's seed) makes the pairs differ, so the interval has a width.
 TOY = """
-base = "toy_relaxation"
+base = "_sweep_helpers:toy_hooks"
 root_seed = 5
 name = "toy"
 [common]

@@ -11,13 +11,15 @@ import sys
 import time
 from pathlib import Path
 
+from _sweep_helpers import subprocess_env
+
 N_RUNS = 16
 
 
 def _spec(write_spec, log: Path, sleep: float) -> Path:
     return write_spec(
         f"""
-        experiment = "toy_relaxation"
+        experiment = "_sweep_helpers:toy_hooks"
         root_seed = 5
         [base]
         t_final = 0.1
@@ -59,6 +61,7 @@ def test_sigkill_midway_then_resume(write_spec, tmp_path: Path) -> None:
         start_new_session=True,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
+        env=subprocess_env(),
     )
     try:
         _wait_for_records(proc, out / "runs", 4)
@@ -76,7 +79,9 @@ def test_sigkill_midway_then_resume(write_spec, tmp_path: Path) -> None:
     # lost work (finished but not recorded): at most the chunks in flight, 2 per worker
     assert len(set(before) - done) <= 2 * 2 * 2
 
-    rerun = subprocess.run(_cli(spec, out, "--workers", "2"), capture_output=True, timeout=120)
+    rerun = subprocess.run(
+        _cli(spec, out, "--workers", "2"), capture_output=True, timeout=120, env=subprocess_env()
+    )
     assert rerun.returncode == 0, rerun.stderr.decode()
     assert f"{N_RUNS} runs: {N_RUNS} ok" in rerun.stdout.decode()
     with open(out / "summary.csv", newline="") as fh:
@@ -99,6 +104,7 @@ def test_ctrl_c_writes_the_summary_of_finished_runs(write_spec, tmp_path: Path) 
         _cli(spec, out, "--workers", "1"),
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
+        env=subprocess_env(),
         # a shell's background job starts with SIGINT ignored, and children inherit that
         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )

@@ -12,7 +12,7 @@ from fracsync.cli import main as sweep_main
 from fracsync.experiments.sweep import SweepError, load_spec, provenance, run_sweep
 
 SPEC = """
-experiment = "toy_relaxation"
+experiment = "_sweep_helpers:toy_hooks"
 root_seed = 3
 save_trajectories = {save}
 {extra}

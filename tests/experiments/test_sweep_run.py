@@ -20,7 +20,7 @@ from fracsync.experiments import get_experiment
 from fracsync.experiments.sweep import SweepError, load_spec, run_sweep
 
 SPEC = """
-experiment = "toy_relaxation"
+experiment = "_sweep_helpers:toy_hooks"
 root_seed = 7
 [base]
 t_final = 0.3

@@ -10,11 +10,13 @@ import sys
 import time
 from pathlib import Path
 
+from _sweep_helpers import subprocess_env
+
 
 def _spec(write_spec, sleep: float) -> Path:
     return write_spec(
         f"""
-        experiment = "toy_relaxation"
+        experiment = "_sweep_helpers:toy_hooks"
         root_seed = 5
         [base]
         t_final = 0.1
@@ -60,6 +62,7 @@ def _start(spec: Path, out: Path) -> subprocess.Popen[bytes]:
         [*cmd, "--workers", "2", "--chunk-size", "1"],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
+        env=subprocess_env(),
         # a shell's background job starts with SIGINT ignored, and children inherit that
         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )

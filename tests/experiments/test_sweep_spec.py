@@ -148,7 +148,9 @@ def test_malformed_spec_names_file_key_and_expectation(
 
 def test_a_late_error_stops_the_sweep_before_any_run(write_spec, tmp_path: Path) -> None:
     log = tmp_path / "runs.log"
-    good_part = f'experiment = "toy_relaxation"\nroot_seed = 1\n[base]\nlog_path = "{log}"\n'
+    good_part = (
+        f'experiment = "_sweep_helpers:toy_hooks"\nroot_seed = 1\n[base]\nlog_path = "{log}"\n'
+    )
     res = run_sweep(write_spec(good_part, "good.toml"), tmp_path / "ok", progress=False, workers=1)
     assert res.counts["ok"] == 1, res.rows
     assert len(log.read_text().splitlines()) == 1  # the hook works...

@@ -11,8 +11,6 @@ It imports nothing above :mod:`fracsync.fde`.
 
 from __future__ import annotations
 
-import os
-import time
 from typing import Any
 
 import numpy as np
@@ -31,10 +29,6 @@ TOY_DEFAULTS: dict[str, Any] = {
     "dt": 0.01,
     "t_final": 1.0,
     "memory": "exact",
-    # Test hooks: wall-clock seconds to sleep per run (to interrupt a sweep midway), and a file
-    # to which each finished execution appends "<pid> <spawn key>" (to count executions).
-    "sleep": 0.0,
-    "log_path": "",
 }
 
 
@@ -84,11 +78,6 @@ def toy_relaxation(config: dict[str, Any], seed: np.random.SeedSequence) -> RunO
     sol = stepper.trajectory
     y = sol.y[:, 0]
 
-    if config["sleep"] > 0:
-        time.sleep(config["sleep"])
-    if config["log_path"]:
-        key = ",".join(map(str, seed.spawn_key))
-        _append_line(config["log_path"], f"{os.getpid()} {key}\n")
     return RunOutput(
         metrics={
             "y_final": y[-1],
@@ -98,12 +87,3 @@ def toy_relaxation(config: dict[str, Any], seed: np.random.SeedSequence) -> RunO
         },
         trajectories={"t": sol.t, "y": y},
     )
-
-
-def _append_line(path: str, line: str) -> None:
-    # One write on an O_APPEND descriptor: lines from concurrent processes do not interleave.
-    fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
-    try:
-        os.write(fd, line.encode())
-    finally:
-        os.close(fd)
