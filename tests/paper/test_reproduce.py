@@ -48,3 +48,30 @@ def test_report_holds_every_table(reproduced: Path) -> None:
         assert heading in text
     assert "| sliding_mode |" in text and "| rnt2fnn |" in text and "| e3 |" in text
     assert "shortened to 0.3 s" in text
+
+
+def test_claims_csv_holds_every_comparison_of_the_report(reproduced: Path) -> None:
+    from fracsync.experiments.claims import CLAIM_SPECS, CLAIMS_COLUMNS
+
+    with (reproduced / "claims" / "claims.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    assert list(rows[0]) == list(CLAIMS_COLUMNS)
+    assert {r["spec"] for r in rows} == set(CLAIM_SPECS)
+    for r in rows:
+        lo, hi = float(r["ci_low"]), float(r["ci_high"])
+        mean = float(r["mean_rel_diff"])
+        assert lo <= mean <= hi or not (lo == lo)  # the interval holds the mean (or is nan)
+        # a winner only where the interval excludes 0
+        assert (r["winner"] != "") == (lo > 0 or hi < 0), r
+    text = (reproduced / "report.md").read_text()
+    first = text.index("## ")
+    assert text[first:].startswith("## What reproduces and what does not")
+    for claim in ("RNT2FNN is more effective", "sliding mode of Lin & Lee", "u_p"):
+        assert claim in text.split("## Example 1", 1)[0]
+
+
+def test_the_report_ranks_nothing_from_single_runs(reproduced: Path) -> None:
+    text = (reproduced / "report.md").read_text()
+    for phrase in ("Smaller MSE", "has the lower RMS", "are no worse on", "are better on"):
+        assert phrase not in text, phrase
+    assert "table2_windows.csv" in text  # Table 2's e2 under scrutiny

@@ -40,7 +40,7 @@ import fnmatch
 import json
 import math
 import os
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -230,6 +230,7 @@ def run_compare(
     retry_failed: bool = False,
     figures: bool = True,
     timeout: float | None = None,
+    on_run: Callable[[int, int], None] | None = None,
 ) -> CompareResult:
     """Run every variant on every draw (what is not finished yet) and compare them.
 
@@ -239,7 +240,7 @@ def run_compare(
         A compare spec: a TOML file, a dict with its content, or a :class:`CompareSpec`.
     out_dir
         Output directory; rerunning into it resumes (finished runs are not recomputed).
-    executor, workers, scheduler, chunk_size, progress, retry_failed, timeout
+    executor, workers, scheduler, chunk_size, progress, retry_failed, timeout, on_run
         As for :func:`fracsync.experiments.sweep.run_sweep`.
     force
         Continue in a directory whose saved ``spec.toml`` (the part of the spec that defines
@@ -296,6 +297,7 @@ def run_compare(
         retry_failed=retry_failed,
         points=points,
         timeout=timeout,
+        on_run=on_run,
     )
     _write_text(out / "compare.toml", spec.text)
     records = _records(out / "runs", spec.run_ids().values())

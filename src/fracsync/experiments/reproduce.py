@@ -15,8 +15,11 @@ import tempfile
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from concurrent.futures import Executor, as_completed
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from .._errors import ConfigError
 from .._json import dumps
@@ -248,6 +251,12 @@ def _write_example1(
         for v in EXAMPLE1_VARIANTS
     ]
     _write_csv(target / "ablation.csv", ablation, _ABLATION_COLS)
+    windows = table2_windows(results["example1/rnt2fnn"])
+    _write_csv(
+        target / "table2_windows.csv",
+        windows,
+        ["samples", "rss_e1", "rss_e2", "paper_rss_e1", "paper_rss_e2"],
+    )
     sq = metrics[EXAMPLE1_SQUARE.name]
     tracking = [{"reference": "square_pulse", "description": EXAMPLE1_SQUARE.description, **sq}]
     _write_csv(
@@ -289,8 +298,48 @@ def _write_example1(
         "table1": table1,
         "ablation": ablation,
         "tracking": tracking,
+        "table2_windows": windows,
         "config": base,
     }
+
+
+#: Table 2 of the paper at kappa = 1 (Example 1's own delay, the same run as Table 1's).
+PAPER_TABLE2_EXAMPLE1 = (1.7049, 7.6933)
+
+#: Start times of the windows over which Table 2's ``sqrt(sum e^2)`` is recomputed.
+_WINDOW_STARTS = (0.0, 0.01, 0.05, 0.1, 0.2, 0.5, 1.0, 2.0)
+
+
+def table2_windows(result: Result) -> list[dict[str, Any]]:
+    """Table 2's ``sqrt(sum e_i^2)`` of Example 1 over ``t >= t0`` and on every 10th sample.
+
+    The hypothesis to test: that the paper left out the initial transient, or summed over
+    10^3 samples (the ``dt = 0.01`` grid) rather than 10^4.
+    """
+    e, t = result.e, result.t
+    rows = []
+    for t0 in _WINDOW_STARTS:
+        m = t >= t0
+        rows.append(
+            {
+                "samples": f"t >= {t0:g} s",
+                "rss_e1": float(np.sqrt(np.sum(e[m, 0] ** 2))),
+                "rss_e2": float(np.sqrt(np.sum(e[m, 1] ** 2))),
+            }
+        )
+    for t0 in (0.0, 0.1):
+        m = t[::10] >= t0
+        rows.append(
+            {
+                "samples": f"every 10th sample, t >= {t0:g} s",
+                "rss_e1": float(np.sqrt(np.sum(e[::10, 0][m] ** 2))),
+                "rss_e2": float(np.sqrt(np.sum(e[::10, 1][m] ** 2))),
+            }
+        )
+    pe1, pe2 = PAPER_TABLE2_EXAMPLE1
+    for row in rows:
+        row["paper_rss_e1"], row["paper_rss_e2"] = pe1, pe2
+    return rows
 
 
 def _plan_table1(t_final: float | None) -> dict[str, dict[str, Any]]:
@@ -359,7 +408,13 @@ def _write_example2(
     results: Mapping[str, Result], out: Path, t_final: float | None
 ) -> dict[str, Any]:
     """Example 2: per-channel metrics beside the HPS baseline; Figs. 9-12."""
-    from ..viz import plot_control, plot_errors, plot_synchronization, save_figure
+    from ..viz import (
+        error_limits,
+        plot_control,
+        plot_errors,
+        plot_synchronization,
+        save_figure,
+    )
 
     target, base, settle = _prepare(out, "example2", "example2", t_final)
     ours = results["example2/rnt2fnn"]
@@ -380,7 +435,6 @@ def _write_example2(
             }
         )
     _write_csv(target / "channels.csv", rows, list(rows[0]))
-    end = float(ours.t[-1])
     save_figure(
         plot_synchronization(ours, title="Fig. 9: synchronization, Example 2"), target / "fig09.png"
     )
@@ -388,17 +442,23 @@ def _write_example2(
         plot_control(ours, parts=[], title="Fig. 10: control signals u1..u3, Example 2"),
         target / "fig10.png",
     )
+    # Figs. 11 and 12 are read side by side: one y-scale per component for both
+    limits = error_limits([hps, ours], settle)
     save_figure(
         plot_errors(
             hps,
             title="Fig. 11: errors, hybrid projective synchronization "
-            "(Wang et al. 2014, reconstructed), Example 2",
-            zoom=(settle, end),
+            "(Wang et al. 2014, reconstructed), Example 2 (same scale as Fig. 12)",
+            limits=limits,
         ),
         target / "fig11.png",
     )
     save_figure(
-        plot_errors(ours, title="Fig. 12: errors, proposed method, Example 2", zoom=(settle, end)),
+        plot_errors(
+            ours,
+            title="Fig. 12: errors, proposed method, Example 2 (same scale as Fig. 11)",
+            limits=limits,
+        ),
         target / "fig12.png",
     )
     metrics = {"rnt2fnn": mo, "hps": mh}
@@ -460,9 +520,14 @@ def plan_reproduction(target: str, t_final: float | None = None) -> Plan:
         build_closed_loop(cfg, source=f"reproduce {target}: run {name}")
     studies = tuple(name for name in names if name in STUDY_TARGETS)
     for name in studies:
-        from .studies import check_study
+        if name == "claims":
+            from .claims import check_claims
 
-        check_study(name, t_final)
+            check_claims(t_final)
+        else:
+            from .studies import check_study
+
+            check_study(name, t_final)
     return Plan(target, parts, runs, part_runs, studies)
 
 
@@ -584,10 +649,12 @@ def reproduce(
                     write_ready()
         n_runs, n_computed = len(plan.runs), len(computed)
         for name in plan.studies:
+            from .claims import run_claims
             from .studies import run_study
 
-            summaries[name] = run_study(
-                name, outp, t_final=t_final, workers=workers, progress=progress, force=force
+            run = run_claims if name == "claims" else partial(run_study, name)
+            summaries[name] = run(
+                outp, t_final=t_final, workers=workers, progress=progress, force=force
             )
             n_runs += int(summaries[name].get("n_runs", 0))
             n_computed += int(summaries[name].get("n_executed", 0))

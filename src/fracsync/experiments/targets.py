@@ -2,7 +2,8 @@
 
 A target is a sequence of *parts*: ``example1``, ``table1``, ``example2`` and ``example3``
 are closed-loop runs and the files written from them (:mod:`.reproduce`); ``table2`` and
-``noise`` are studies run through the sweep engine (:mod:`.studies`).
+``noise`` are studies run through the sweep engine (:mod:`.studies`); ``claims`` runs the
+comparisons behind every comparative sentence of the report (:mod:`.claims`).
 """
 
 from __future__ import annotations
@@ -29,8 +30,10 @@ TARGETS: dict[str, tuple[str, ...]] = {
     "example3": ("example3",),
     "table2": ("table2",),
     "noise": ("noise",),
-    "all": ("example1", "table1", "example2", "example3", "table2"),
+    "claims": ("claims",),
+    "all": ("example1", "table1", "example2", "example3", "claims", "table2"),
 }
 
-#: Parts that are studies run through the sweep engine (:mod:`.studies`).
-STUDY_TARGETS: tuple[str, ...] = ("table2", "noise")
+#: Parts run through the sweep engine rather than the run pool: the studies
+#: (:mod:`.studies`) and the report's comparative claims (:mod:`.claims`).
+STUDY_TARGETS: tuple[str, ...] = ("table2", "noise", "claims")

@@ -5,6 +5,7 @@ fracsync starts faster without it) and raises an ImportError that says how to in
 """
 
 from .figures import (
+    error_limits,
     plot_comparison,
     plot_control,
     plot_errors,
@@ -16,6 +17,7 @@ from .figures import (
 from .fuzzy import plot_footprint
 
 __all__ = [
+    "error_limits",
     "plot_comparison",
     "plot_control",
     "plot_errors",

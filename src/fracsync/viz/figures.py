@@ -12,6 +12,7 @@ import numpy as np
 from .._atomic import atomic_write
 
 __all__ = [
+    "error_limits",
     "plot_comparison",
     "plot_control",
     "plot_errors",
@@ -67,10 +68,32 @@ def plot_synchronization(
     return fig
 
 
+def error_limits(results: Sequence[Any], t0: float) -> list[float]:
+    """Per error component, 1.2 times the largest ``|e_i|`` at ``t >= t0`` over ``results``.
+
+    Pass it as ``plot_errors(..., limits=...)`` to figures that are to be read side by side
+    (the paper's Figs. 11 and 12): they then share their y-scale.
+    """
+    d = results[0].x.shape[1]
+    out = []
+    for i in range(d):
+        peaks = [float(np.max(np.abs(r.e[r.t >= t0, i]))) for r in results if np.any(r.t >= t0)]
+        out.append(1.2 * max(peaks, default=0.0) or 1.0)
+    return out
+
+
 def plot_errors(
-    result: Any, *, title: str | None = None, zoom: tuple[float, float] | None = None
+    result: Any,
+    *,
+    title: str | None = None,
+    zoom: tuple[float, float] | None = None,
+    limits: Sequence[float] | None = None,
 ) -> Any:
-    """Tracking errors ``e_i = x_i - y_i`` against time (with an optional zoomed inset range)."""
+    """Tracking errors ``e_i = x_i - y_i`` against time.
+
+    ``zoom = (t0, t1)`` scales each panel to the error after ``t0``; ``limits`` (one per
+    component, e.g. from :func:`error_limits`) sets the y-range ``[-l, l]`` instead.
+    """
     plt = _plt()
     d = result.x.shape[1]
     fig, axes = plt.subplots(d, 1, figsize=(8, 2.0 * d + 0.6), sharex=True, squeeze=False)
@@ -79,7 +102,9 @@ def plot_errors(
         ax.plot(result.t, e[:, i], lw=0.9)
         ax.set_ylabel(f"$e_{{{i + 1}}}$")
         ax.grid(alpha=0.3)
-        if zoom is not None:
+        if limits is not None:
+            ax.set_ylim(-limits[i], limits[i])
+        elif zoom is not None:
             mask = result.t >= zoom[0]
             if mask.any():
                 lim = 1.2 * float(np.max(np.abs(e[mask, i]))) or 1.0
@@ -168,7 +193,10 @@ def plot_metric_vs(
 def plot_comparison(
     results: Mapping[str, Any], *, components: Sequence[int] | None = None, title: str | None = None
 ) -> Any:
-    """Errors of several runs side by side: one column per run, one row per error component."""
+    """Errors of several runs side by side: one column per run, one row per error component.
+
+    The panels of a row share their y-axis, so the runs are read on one scale.
+    """
     plt = _plt()
     names = list(results)
     first = results[names[0]]
@@ -178,6 +206,7 @@ def plot_comparison(
         len(names),
         figsize=(4.2 * len(names), 2.2 * len(comps) + 0.8),
         sharex=True,
+        sharey="row",
         squeeze=False,
     )
     for j, name in enumerate(names):

@@ -16,6 +16,7 @@ from typing import Any
 
 from ... import __version__
 from ..._atomic import write_text_atomic
+from .claims import claims_section, headline_lines
 from .errata import ERRATA, errata_section
 from .example3 import example3_section
 from .examples import baselines_section, example1_section, example2_section, table1_section
@@ -29,6 +30,7 @@ _SECTIONS = {
     "table1": table1_section,
     "example2": example2_section,
     "example3": example3_section,
+    "claims": claims_section,
     "table2": table2_section,
     "noise": noise_section,
 }
@@ -56,9 +58,14 @@ def write_report(
         + ".",
         "",
         "Numbers are ours; the paper's are in the `paper_*` columns. Every choice the paper "
-        "leaves open is listed under its example and stored in that example's `config.toml`.",
+        "leaves open is listed under its example and stored in that example's `config.toml`. "
+        "A statement that one method is better than another is made only from a comparison "
+        "over a held-out population (section 'What reproduces and what does not'); the tables "
+        "of single runs below are measurements, not rankings.",
         "",
     ]
+    if "claims" in summaries:
+        lines += headline_lines(summaries["claims"])
     for name, section in _SECTIONS.items():
         if name in summaries:
             lines += section(summaries[name])

@@ -24,16 +24,11 @@ def example3_section(s: Mapping[str, Any]) -> list[str]:
         "",
     ]
     out += [md_table(s["rows"], _COLS)]
-    m = s["metrics"]
-    verdict = []
-    for ref in m:
-        o, p = m[ref]["ours"]["rms_mm"], m[ref]["pid"]["rms_mm"]
-        if o == p:
-            verdict.append(f"{ref}: ours and the PID tie ({o:.3g} mm RMS)")
-        else:
-            who = "ours" if o < p else "the PID"
-            verdict.append(f"{ref}: {who} has the lower RMS (ours {o:.3g}, PID {p:.3g} mm)")
-    out += ["", "; ".join(verdict) + "."]
+    out += [
+        "",
+        "One run per reference (the plant starts at rest; no population is drawn), so these "
+        "are measurements of the two loops on these two signals, not a ranking.",
+    ]
     scale = s["config"]["plant"]["params"].get("scale")
     out += [
         "",

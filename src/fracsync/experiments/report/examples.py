@@ -10,44 +10,66 @@ from ._md import choices, md_table
 __all__ = ["baselines_section", "example1_section", "example2_section", "table1_section"]
 
 
-_T2_T1_KEYS = ("mse_e1", "mse_e2", "max_e1", "steady_rms_e1", "steady_rms_e2")
-
-
-def _type2_vs_type1(m: Mapping[str, Mapping[str, float]]) -> str:
-    """Which network wins on which metric (lower is better), from the measured numbers."""
-    t2, t1 = m.get("rnt2fnn"), m.get("rnt1fnn")
-    if t2 is None or t1 is None:
-        return ""
-    keys = [k for k in _T2_T1_KEYS if k in t2 and k in t1]
-    won = [f"`{k}` ({t2[k]:.4g} vs {t1[k]:.4g})" for k in keys if t2[k] <= t1[k]]
-    lost = [f"`{k}` ({t2[k]:.4g} vs {t1[k]:.4g})" for k in keys if t2[k] > t1[k]]
-    text = "RNT2FNN against RNT1FNN (lower is better): the type-2 networks are no worse on " + (
-        ", ".join(won) or "none of them"
+def _what_the_mse_measures(m: Mapping[str, Mapping[str, float]]) -> str:
+    """What the whole-run MSE is made of (measured on these runs), and where rankings are."""
+    text = (
+        "The whole-run MSEs are set by the first tenth of a second, the transient of the "
+        'linear error dynamics (docs/method.md, "What Table 1\'s MSEs measure"): they do not '
+        "rank estimators"
     )
-    if lost:
-        text += "; the type-1 networks are better on " + ", ".join(lost)
     ideal = m.get("ideal_f")
     if ideal is not None and "mse_e2" in ideal:
         text += (
-            f". With the exact f (`ideal_f`) MSE(e2) is {ideal['mse_e2']:.4g} and max |e1| "
-            f"after the settling time {ideal.get('max_e1', float('nan')):.3g}: a lower "
-            "whole-run MSE(e2) does not mean a better estimate"
+            f" (the loop with the exact f, `ideal_f`, has MSE(e2) = {ideal['mse_e2']:.4g} and "
+            f"max |e1| after the settling time {ideal.get('max_e1', float('nan')):.3g})"
         )
     return (
-        text + ". The whole-run MSEs are dominated by the first 0.1 s, the transient of the linear "
-        'error dynamics (docs/method.md, "What Table 1\'s MSEs measure"); `max_e1` and '
-        "`steady_rms` measure "
-        "the estimator after it. With theta(0) = 0 and MFs symmetric about u_p = 0, the "
-        "type-1 psi cannot learn u_p's effect (its step response is exactly zero, "
-        "docs/method.md, start-up), so its u_p stays 0."
+        text + ". `max_e1` and `steady_rms` measure the loop after it. These rows are single "
+        "runs; which variant is better is answered over held-out populations in 'What "
+        "reproduces and what does not'."
     )
+
+
+def _table2_windows(s: Mapping[str, Any]) -> list[str]:
+    """Table 2's Example 1 columns against ours over several windows: which one matches?"""
+    rows = s.get("table2_windows")
+    if not rows:
+        return []
+    pe1, pe2 = rows[0]["paper_rss_e1"], rows[0]["paper_rss_e2"]
+    near1 = min(rows, key=lambda r: abs(r["rss_e1"] / pe1 - 1))
+    near2 = min(rows, key=lambda r: abs(r["rss_e2"] / pe2 - 1))
+    out = [
+        "Table 2's Example 1 columns (kappa = 1, this run) are `sqrt(sum e_i^2)`; the paper "
+        f"gives {pe1:g} and {pe2:g}. Ours over every sample and over later windows "
+        "(`example1/table2_windows.csv`), to test whether the paper left out the initial "
+        "transient or summed on a coarser grid:",
+        "",
+        md_table(rows, ["samples", "rss_e1", "rss_e2", "paper_rss_e1", "paper_rss_e2"]),
+        "",
+    ]
+    if near1["samples"] == near2["samples"]:
+        out.append(
+            f"Both columns come closest over {near1['samples']} ({near1['rss_e1']:.4g}, "
+            f"{near1['rss_e2']:.4g})."
+        )
+    else:
+        out.append(
+            f"No one window reproduces both columns: e1 comes closest over {near1['samples']} "
+            f"({near1['rss_e1']:.4g}), e2 over {near2['samples']} ({near2['rss_e2']:.4g}). Over "
+            f"every sample ours is {rows[0]['rss_e1']:.4g} and {rows[0]['rss_e2']:.4g}: the "
+            "paper's e2 is not this metric of this loop, whatever transient it left out."
+        )
+    return [*out, ""]
 
 
 def example1_section(s: Mapping[str, Any]) -> list[str]:
     out = ["## Example 1 (Duffing-Holmes, eqs. 46-51)", ""]
     t_end = s["config"]["run"]["t_final"]
     out += [
-        f"Table 1, proposed columns (MSE over all samples of {t_end:g} s, initial error included):",
+        f"Table 1, proposed columns: the MSE over all samples of {t_end:g} s, the initial "
+        "error included, a metric dominated by the transient (single runs at the paper's initial "
+        "state; `rnt2fnn` has u_p, `rnt1fnn` has u_p = 0 since a symmetric type-1 psi has no "
+        "step response):",
         "",
     ]
     out += [md_table(s["table1"], ["method", "mse_e1", "mse_e2", "paper_mse_e1", "paper_mse_e2"])]
@@ -70,8 +92,9 @@ def example1_section(s: Mapping[str, Any]) -> list[str]:
         f"max |e1| after the settling time: {m['rnt2fnn']['max_e1']:.4g} with the "
         f"estimator, {m['fhat_zero']['max_e1']:.4g} with f_hat = 0 ({ratio:.1f}x).",
         "",
-        _type2_vs_type1(m),
+        _what_the_mse_measures(m),
         "",
+        *_table2_windows(s),
         "Fig. 7, square-pulse tracking (set-point sequence, `example1/tracking.csv`):",
         "",
     ]
@@ -119,11 +142,8 @@ def table1_section(s: Mapping[str, Any]) -> list[str]:
         f"{m['sliding_mode']['max_e1']:.3g} (sliding mode) vs {m['rnt2fnn']['max_e1']:.3g} "
         "(proposed); peak |u| "
         f"{m['sliding_mode']['peak_u1']:.4g} vs {m['rnt2fnn']['peak_u1']:.4g}.",
-        _verdict(
-            {k: (m["rnt2fnn"][f"mse_{k}"], m["sliding_mode"][f"mse_{k}"]) for k in ("e1", "e2")},
-            "MSE",
-            "the sliding-mode baseline",
-        ),
+        "Single runs at the paper's initial state; the comparison over a held-out population "
+        "at an equal control budget is in 'What reproduces and what does not'.",
         "The sliding-mode baseline is our reconstruction of Lin & Lee (2011) "
         "(`docs/baselines.md`: what is from the source and what was reconstructed, and its "
         "tuned parameters). Fig. 8: `table1/fig08.png`.",
@@ -155,13 +175,10 @@ def example2_section(s: Mapping[str, Any]) -> list[str]:
         "reconstructed) cancels the slave's nominal dynamics, which it is given exactly; the "
         "proposed controller learns them. Figures: `example2/fig09.png` .. `fig12.png`.",
         "",
-        _verdict(
-            {r["channel"]: (r["rss_rnt2fnn"], r["rss_hps"]) for r in s["rows"]},
-            "sqrt(sum e^2)",
-            "HPS",
-        )
-        + " Where HPS wins it is because it is given the slave's equations exactly and cancels "
-        "them, while the proposed controller must learn them online.",
+        "Single runs at the paper's initial state, and at different control budgets (ours "
+        "is not limited here, the HPS has |u| <= 1000). The comparison over a held-out "
+        "population at an equal budget, with each given the same knowledge, is in 'What "
+        "reproduces and what does not' and 'Comparisons over held-out populations'.",
         "",
         "Choices where the paper is silent (`example2/config.toml`):",
         "",
@@ -172,15 +189,6 @@ def example2_section(s: Mapping[str, Any]) -> list[str]:
         )
     ]
     return out
-
-
-def _verdict(pairs: Mapping[str, tuple[float, float]], metric: str, other: str) -> str:
-    """One sentence per metric: which of ours and ``other`` is smaller (honestly, either way)."""
-    parts = []
-    for name, (ours, theirs) in pairs.items():
-        who = "ours" if ours < theirs else (other if theirs < ours else "neither (a tie)")
-        parts.append(f"{name}: {who} ({ours:.4g} vs {theirs:.4g})")
-    return f"Smaller {metric}, ours vs {other}: " + "; ".join(parts) + "."
 
 
 def baselines_section(summaries: Mapping[str, Mapping[str, Any]]) -> list[str]:

@@ -1,0 +1,171 @@
+"""The report's comparative claims, each measured over a held-out population (``claims.csv``).
+
+Every sentence of ``report.md`` that says one method is better than another comes from here:
+the shipped compare specs (``fracsync/experiments/data/compare/``, held-out populations of
+seeded initial states, every loop at the same control budget) are run through
+:func:`fracsync.experiments.compare.run_compare` into ``OUT/claims/<spec>/`` (resumable like
+every sweep), and each comparison's rows are collected into ``OUT/claims/claims.csv``: the
+claim, the metric, the population, ``n``, the mean paired relative difference, its 95 %
+t-interval, the sign counts and the verdict, which names a winner only where the interval
+excludes 0.
+
+A shortened reproduction (``--t-final``) runs the same specs on that horizon with the steady
+window scaled to ``[t_final / 5, t_final]`` and at most :data:`SHORT_DRAWS` draws: a smoke
+run of the machinery whose numbers say nothing.
+"""
+
+from __future__ import annotations
+
+import copy
+import shutil
+import tomllib
+from collections.abc import Mapping, Sequence
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from ._files import write_csv
+from .progress import Progress
+
+__all__ = [
+    "CLAIMS_COLUMNS",
+    "CLAIM_SPECS",
+    "SHORT_DRAWS",
+    "check_claims",
+    "claim_spec",
+    "run_claims",
+]
+
+#: The shipped compare specs behind the report's claims, in the report's order.
+CLAIM_SPECS: tuple[str, ...] = ("ex1_types", "ex1_baselines", "ex1_compensator", "ex2_baselines")
+
+#: The columns of ``claims.csv`` (the first ten are the claims row of ``compare.csv``).
+CLAIMS_COLUMNS: tuple[str, ...] = (
+    "claim",
+    "metric",
+    "population",
+    "n",
+    "mean_rel_diff",
+    "ci_low",
+    "ci_high",
+    "wins_a",
+    "wins_b",
+    "verdict",
+    "winner",
+    "ratio",
+    "spec",
+    "a",
+    "b",
+    "knows_a",
+    "knows_b",
+    "window",
+    "failed_a",
+    "failed_b",
+)
+
+#: Draws per spec in a shortened reproduction (a smoke run).
+SHORT_DRAWS = 2
+
+
+def claim_spec(name: str, t_final: float | None = None) -> dict[str, Any]:
+    """The shipped compare spec ``name`` as a dict, shortened to ``t_final`` if given."""
+    if name not in CLAIM_SPECS:
+        raise ValueError(f"unknown claim spec {name!r}; available: {', '.join(CLAIM_SPECS)}")
+    text = (
+        resources.files("fracsync.experiments")
+        .joinpath("data", "compare", f"{name}.toml")
+        .read_text(encoding="utf-8")
+    )
+    spec = tomllib.loads(text)
+    if t_final is not None:
+        spec = copy.deepcopy(spec)
+        spec.setdefault("common", {}).setdefault("run", {})["t_final"] = float(t_final)
+        spec["window"] = [float(t_final) / 5.0, float(t_final)]
+        pop = spec.setdefault("population", {})
+        pop["n"] = min(int(pop.get("n", SHORT_DRAWS)), SHORT_DRAWS)
+    return spec
+
+
+def check_claims(t_final: float | None = None) -> None:
+    """Load every claim spec: keys, populations, and every variant's loop built (no run)."""
+    from .compare_spec import load_compare_spec
+
+    for name in CLAIM_SPECS:
+        load_compare_spec(claim_spec(name, t_final))
+
+
+def run_claims(
+    out: str | Path,
+    *,
+    t_final: float | None = None,
+    workers: int | None = None,
+    progress: Progress | None = None,
+    force: bool = False,
+) -> dict[str, Any]:
+    """Run every claim spec into ``out/claims/<spec>`` and write ``out/claims/claims.csv``.
+
+    Returns
+    -------
+    dict
+        ``target`` (the folder), ``rows`` (every claims row, every stratum), ``by_spec``
+        (the rows of each spec), ``n_runs`` and ``n_executed``, and ``t_final``.
+    """
+    from .compare import run_compare
+    from .compare_spec import load_compare_spec
+
+    target = Path(out) / "claims"
+    specs = {name: load_compare_spec(claim_spec(name, t_final)) for name in CLAIM_SPECS}
+    total = sum(len(spec.points()) for spec in specs.values())
+    if progress is not None:
+        progress.start("claims", total)
+    rows: list[dict[str, Any]] = []
+    by_spec: dict[str, list[dict[str, Any]]] = {}
+    n_runs = n_exec = 0
+    for name, spec in specs.items():
+        if force:  # compute everything again
+            shutil.rmtree(target / name, ignore_errors=True)
+        seen = [0]
+
+        def on_run(done: int, _total: int, seen: list[int] = seen) -> None:
+            if progress is not None and done > seen[0]:
+                progress.advance("claims", done - seen[0])
+            seen[0] = max(seen[0], done)
+
+        res = run_compare(
+            spec,
+            target / name,
+            workers=workers,
+            progress=False,
+            # reproduce owns this folder: a changed spec or another fracsync computes anew
+            # what differs (the sweep engine keeps what is unchanged)
+            force=True,
+            on_run=on_run,
+        )
+        n_runs, n_exec = n_runs + res.n_runs, n_exec + res.n_executed
+        mine = [{**row, "spec": name} for row in res.rows]
+        by_spec[name] = mine
+        rows += mine
+    write_csv(target / "claims.csv", rows, CLAIMS_COLUMNS)
+    summary = {
+        "target": str(target),
+        "rows": rows,
+        "by_spec": by_spec,
+        "n_runs": n_runs,
+        "n_executed": n_exec,
+        "t_final": t_final,
+    }
+    if progress is not None:
+        progress.finish("claims", str(target), "" if n_exec else "reused")
+    return summary
+
+
+def find(
+    rows: Sequence[Mapping[str, Any]], spec: str, a: str, b: str, metric: str
+) -> Mapping[str, Any] | None:
+    """The row of comparison ``a`` vs ``b`` of ``spec`` on ``metric`` over the whole population."""
+    for row in rows:
+        if (row["spec"], row["a"], row["b"], row["metric"]) == (spec, a, b, metric) and row.get(
+            "stratum", "all"
+        ) == "all":
+            return row
+    return None

@@ -1,0 +1,208 @@
+"""The report's first lines and its claims section, generated from ``claims/claims.csv``.
+
+Every comparative sentence here is a row of a comparison over a held-out population of seeded
+initial states (paired by draw, every loop at the same control budget): the mean paired
+relative difference, its 95 % t-interval and the sign counts, and a verdict that names a
+winner only where the interval excludes 0. Where the paper's claim does not reproduce, the
+first lines say so.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+from ..claims import find
+from ._md import md_table
+
+__all__ = ["HEADLINES", "Headline", "claims_section", "headline_lines"]
+
+#: Readable names of the compare specs' variants.
+LABELS: dict[str, str] = {
+    "t2_noup": "the type-2 loop (RNT2FNN) without u_p",
+    "t1_noup": "the type-1 loop (RNT1FNN) without u_p",
+    "t2_shipped": "the type-2 loop with u_p (as shipped)",
+    "t1_shipped": "the type-1 loop as shipped",
+    "ours": "ours (RNT2FNN, as shipped)",
+    "smc_tuned": "the sliding mode of Lin & Lee (reconstructed, tuned)",
+    "smc_default": "the sliding mode (default gains)",
+    "ideal": "ours with the exact f (ideal estimator)",
+    "sign": "the sign compensator (eq. 44)",
+    "tanh": "a tanh compensator (boundary layer by rule)",
+    "ours_shipped": "ours (as shipped)",
+    "ours_tuned": "ours (tuned on the tuning population)",
+    "hps_tuned": "the HPS of Wang et al. (exact equations, tuned)",
+    "hps_shipped": "the HPS (as shipped)",
+    "ideal_tuned": "ours with the exact F (tuned)",
+}
+
+
+def _label(name: str) -> str:
+    return LABELS.get(name, f"`{name}`")
+
+
+@dataclass(frozen=True)
+class Headline:
+    """A claim of the paper and the comparison that tests it.
+
+    ``paper_side`` is the variant (``a`` or ``b`` of the comparison) the paper says is better.
+    """
+
+    claim: str
+    spec: str
+    a: str
+    b: str
+    paper_side: str
+    metrics: tuple[str, ...] = ("win_rms_e1", "win_rms_e2")
+
+
+#: The paper's claims tested on the held-out populations, in the order the report states them.
+HEADLINES: tuple[Headline, ...] = (
+    Headline(
+        "The RNT2FNN is more effective than the RNT1FNN (Section 6, Table 1).",
+        "ex1_types",
+        "t2_noup",
+        "t1_noup",
+        "t2_noup",
+    ),
+    Headline(
+        "The proposed method gives better results than the sliding mode of Lin & Lee "
+        "(Table 1, Fig. 8).",
+        "ex1_baselines",
+        "ours",
+        "smc_tuned",
+        "ours",
+    ),
+    Headline(
+        "The predictive term u_p, the paper's contribution, improves the synchronization "
+        "(Section 4).",
+        "ex1_types",
+        "t2_noup",
+        "t2_shipped",
+        "t2_shipped",
+    ),
+    Headline(
+        "The proposed controller synchronizes Example 2 well beside the hybrid projective "
+        "synchronization of Wang et al. (Figs. 11-12).",
+        "ex2_baselines",
+        "ours_shipped",
+        "hps_shipped",
+        "ours_shipped",
+        ("win_rms_e1", "win_rms_e2", "win_rms_e3"),
+    ),
+)
+
+
+def _pct(row: Mapping[str, Any]) -> str:
+    return (
+        f"{100 * row['mean_rel_diff']:+.1f} % [{100 * row['ci_low']:+.1f}, "
+        f"{100 * row['ci_high']:+.1f}] %"
+    )
+
+
+def _metric_name(metric: str) -> str:
+    for prefix, words in (
+        ("win_rms_e", "steady RMS of e"),
+        ("win_max_e", "steady max |e"),
+        ("win_rms_resid", "steady RMS of the estimator residual, channel "),
+        ("peak_u", "peak |u"),
+        ("rms_u", "RMS of u"),
+        ("win_tv_u", "steady total variation of u"),
+    ):
+        if metric.startswith(prefix):
+            i = metric[len(prefix) :]
+            return f"{words}{i}{'|' if '|' in words else ''}"
+    return f"`{metric}`"
+
+
+def _status(rows: Sequence[Mapping[str, Any]], side: str) -> str:
+    """``reproduced`` (every metric for the paper's side), ``not reproduced`` (any metric for
+    the other side), else ``not shown``."""
+    winners = [r.get("winner", "") for r in rows]
+    if any(w and w != side for w in winners):
+        return "Not reproduced"
+    if winners and all(w == side for w in winners):
+        return "Reproduced"
+    return "Not shown"
+
+
+def headline_lines(summary: Mapping[str, Any]) -> list[str]:
+    """The report's first lines: each of the paper's claims, reproduced or not, measured."""
+    rows = summary["rows"]
+    out = ["## What reproduces and what does not", ""]
+    if summary.get("t_final") is not None:
+        out += [
+            f"(Shortened to {summary['t_final']:g} s and a few draws: a smoke run of the "
+            "machinery; the verdicts below say nothing about the method.)",
+            "",
+        ]
+    for h in HEADLINES:
+        found = [r for m in h.metrics if (r := find(rows, h.spec, h.a, h.b, m)) is not None]
+        if not found:
+            continue
+        status = _status(found, h.paper_side)
+        first = found[0]
+        parts = []
+        for r in found:
+            what = f"lower for {_label(r['winner'])}" if r.get("winner") else "no difference shown"
+            parts.append(
+                f"{_metric_name(r['metric'])} {what} ({_label(h.b)} against {_label(h.a)}: "
+                f"{_pct(r)}; lower in {r['wins_b']} of {r['n']} draws)"
+            )
+        out.append(
+            f"- **{status}.** {h.claim} Over {first['n']} held-out draws "
+            f"({first['population']}; window {first['window']} s): " + "; ".join(parts) + "."
+        )
+    out += [
+        "",
+        "Relative differences are `(m_B - m_A) / m_A` per draw, paired (the same initial states, "
+        "noise and delay for both), with their 95 % t-interval; a winner is named only where "
+        "the interval excludes 0. Every comparison of the report is in `claims/claims.csv` "
+        "and below (section 'Comparisons over held-out populations').",
+        "",
+    ]
+    return out
+
+
+#: Metrics the claims section tabulates for every comparison.
+_SECTION_METRICS = ("win_rms_e", "win_max_e1", "peak_u", "win_tv_u")
+
+
+def claims_section(summary: Mapping[str, Any]) -> list[str]:
+    """Every comparison, per spec: steady errors and effort, with intervals and verdicts."""
+    out = ["## Comparisons over held-out populations", ""]
+    out += [
+        "Runs of the shipped compare specs (`fracsync/experiments/data/compare/`; gains chosen "
+        "on separate tuning populations, see each spec's header), `claims/<spec>/` for every "
+        "run and figure. B against A: mean paired relative difference with its 95 % interval, "
+        "draws where B is lower (`wins_b`) and higher (`wins_a`).",
+        "",
+    ]
+    for spec, rows in summary["by_spec"].items():
+        rows = [r for r in rows if r.get("stratum", "all") == "all"]
+        keep = [r for r in rows if str(r["metric"]).startswith(_SECTION_METRICS)]
+        if not keep:
+            continue
+        out += [f"### `{spec}`", "", f"Population: {keep[0]['population']}.", ""]
+        table = [
+            {
+                "claim": r["claim"],
+                "metric": r["metric"],
+                "B vs A": _pct(r),
+                "wins_b": r["wins_b"],
+                "wins_a": r["wins_a"],
+                "ratio": r["ratio"],
+                "verdict": r["winner"] or "no difference shown",
+            }
+            for r in keep
+        ]
+        cols = ["claim", "metric", "B vs A", "wins_b", "wins_a", "ratio", "verdict"]
+        out += [md_table(table, cols)]
+        knows = {(r["a"], r.get("knows_a", "")) for r in keep} | {
+            (r["b"], r.get("knows_b", "")) for r in keep
+        }
+        out += ["", "What each knows of the plant:", ""]
+        out += [f"- `{name}`: {what}" for name, what in sorted(knows) if what]
+        out.append("")
+    return out
