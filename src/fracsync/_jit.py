@@ -16,27 +16,42 @@ The kernels agree with the numpy path to round-off, not bit for bit: their reduc
 plain left-to-right sums (numpy's are BLAS's) and their ``exp`` is the C library's (numpy's
 is its own SIMD one, which differs in the last bit for about 5 % of arguments), and the
 predictive controller amplifies one ulp to about 1e-10 in ``u_p`` (``tests/jit`` bounds the
-difference by the measured one-ulp spread). The numpy path is the reference; its bitwise
+difference by fixed tolerances that hold on any CPU). The stepper's kernels, including a
+compiled right-hand side (:mod:`fracsync.fde.compiled`), and the EHA's RK4 are the
+exception: they do the numpy path's element-wise operations in its order and leave the
+reductions to it, and give its numbers bit for bit. The numpy path is the reference; its bitwise
 guarantees (the NMPC's fast path equals its general path; RLS equals the textbook update)
 hold for ``use_jit=False`` or ``FRACSYNC_JIT=0``.
 
 ``fastmath`` is off so that the kernels keep IEEE semantics (no reassociation, no FMA
 contraction, NaN and infinities as numpy's).
+
+**First run.** numba compiles a kernel on its first call and caches the machine code (in
+``__pycache__`` next to the module, or under ``NUMBA_CACHE_DIR``); later processes load it in
+milliseconds. When it starts compiling one of fracsync's kernels (the cache is cold or
+stale), ``fracsync: compiling kernels, about N s, cached afterwards`` is printed once to
+standard error, so that a first run does not look like a hang (``FRACSYNC_QUIET_JIT=1``
+silences it).
 """
 
 from __future__ import annotations
 
 import os
+import sys
 import warnings
 from collections.abc import Callable
-from typing import Any, TypeVar
+from typing import Any, TypeVar, overload
 
-__all__ = ["jit_available", "jit_default", "njit", "resolve_use_jit"]
+__all__ = ["jit_available", "jit_default", "jitable", "njit", "py_func", "resolve_use_jit"]
 
 F = TypeVar("F", bound=Callable[..., Any])
 
 _NUMBA: Any = None
 _CHECKED = False
+_ANNOUNCED = False  # the first-run message was printed
+#: Cold-cache compile time of the kernels a closed loop uses, as measured on the development
+#: machine (benchmarks/bench_compile.py); printed as an order of magnitude.
+COMPILE_SECONDS = 25
 
 
 def _flag(name: str) -> bool:
@@ -62,7 +77,33 @@ def _numba() -> Any:
                     RuntimeWarning,
                     stacklevel=3,
                 )
+            else:
+                _listen_for_compiles(numba)
     return _NUMBA
+
+
+def _listen_for_compiles(numba: Any) -> None:
+    """Have numba call :func:`announce_compile` when it starts compiling one of our kernels.
+
+    numba signals a compilation (a cache miss) with its ``numba:compile`` event; a kernel
+    loaded from the cache signals nothing.
+    """
+    try:
+        from numba.core import event
+    except ImportError:  # pragma: no cover - another numba: no message
+        return
+
+    class _Listener(event.Listener):
+        def on_start(self, ev: Any) -> None:
+            disp = ev.data.get("dispatcher") if isinstance(ev.data, dict) else None
+            module = getattr(getattr(disp, "py_func", None), "__module__", "") or ""
+            if module.startswith("fracsync"):
+                announce_compile()
+
+        def on_end(self, ev: Any) -> None:
+            pass
+
+    event.register("numba:compile", _Listener())
 
 
 def jit_available() -> bool:
@@ -76,16 +117,67 @@ def jit_default() -> bool:
     return not off and jit_available()
 
 
-def njit(func: F) -> F:
+@overload
+def njit(func: F, *, inline: bool = False) -> F: ...
+@overload
+def njit(func: None = None, *, inline: bool = False) -> Callable[[F], F]: ...
+def njit(func: F | None = None, *, inline: bool = False) -> F | Callable[[F], F]:
     """``numba.njit(cache=True, fastmath=False)(func)`` if :func:`jit_available`, else ``func``.
 
     The undecorated function is ``.py_func`` either way (numba sets it; here it is set too).
+    ``inline=True`` (as ``@njit(inline=True)``) inlines a small helper into its compiled
+    callers: numba then compiles it with each caller instead of once per distinct literal
+    argument (a helper called with constant integers is otherwise compiled once per constant).
     """
+    if func is None:
+        return lambda f: njit(f, inline=inline)
     nb = _numba()
     if nb is None:
         func.py_func = func  # type: ignore[attr-defined]
         return func
-    return nb.njit(cache=True, fastmath=False)(func)
+    options: dict[str, Any] = {"cache": True, "fastmath": False}
+    if inline:
+        options["inline"] = "always"
+    return nb.njit(**options)(func)
+
+
+def announce_compile() -> None:
+    """Print once per process, to stderr, that the kernels are being compiled.
+
+    Called when numba starts compiling a kernel of fracsync (a cold cache); silenced by
+    ``FRACSYNC_QUIET_JIT=1``.
+    """
+    global _ANNOUNCED
+    if _ANNOUNCED:
+        return
+    _ANNOUNCED = True
+    if not _flag("FRACSYNC_QUIET_JIT"):
+        print(
+            f"fracsync: compiling kernels, about {COMPILE_SECONDS} s, cached afterwards",
+            file=sys.stderr,
+            flush=True,
+        )
+
+
+def jitable(func: F) -> F:
+    """A plain Python function that compiled kernels can call (and inline).
+
+    The interpreter runs it as written (it stays the same function object); a kernel that
+    calls it compiles it in, as ``numba.extending.register_jitable(inline="always")``. So an
+    equation written once serves the numpy path and the kernels.
+    """
+    if _numba() is None:
+        return func
+    from numba.extending import register_jitable
+
+    out: F = register_jitable(inline="always")(func)
+    return out
+
+
+def py_func(func: F) -> F:
+    """The undecorated Python function of a kernel made by :func:`njit` (the interpreter's)."""
+    out: F = getattr(func, "py_func", func)
+    return out
 
 
 def resolve_use_jit(use_jit: bool | None) -> bool:

@@ -248,7 +248,10 @@ def test_fast_memory_appended_up_to_n_equals_append() -> None:
     rng = np.random.default_rng(5)
     a = FastMemory(np.array([q, q]), dt, window=w, horizon=50)
     b = FastMemory(np.array([q, q]), dt, window=w, horizon=50)
-    _, state = b.single_group()
+    view = b.kernel_view()
+    state = view.state
+    assert view.ring == 2 * w and view.window == w and view.horizon == 50
+    assert np.array_equal(view.flat, state.reshape(-1, 2)) and view.flat.base is not None
     caught = []
     with warnings.catch_warnings(record=True) as rec:
         warnings.simplefilter("always")
@@ -262,7 +265,7 @@ def test_fast_memory_appended_up_to_n_equals_append() -> None:
                 b.appended(n + 1)
             caught.append(len(rec))
     assert caught[48] == 0 and caught[49] == 2  # both warn when interval 50 is counted
-    assert FastMemory(np.array([q, 0.5]), dt).single_group() is None
+    assert FastMemory(np.array([q, 0.5]), dt).kernel_view() is None
 
 
 def test_fast_memory_move_state_keeps_working_in_the_new_buffer() -> None:
@@ -273,11 +276,12 @@ def test_fast_memory_move_state_keeps_working_in_the_new_buffer() -> None:
         f = rng.normal(size=3)
         a.append(f, -f)
         b.append(f, -f)
-    _, state = b.single_group()
+    state = b.kernel_view().state
     work = np.full((5 + state.shape[0] * state.shape[1], 3), np.nan)
     dst = work[5:].reshape(state.shape)
     b.move_state(dst)
-    assert b.single_group()[1] is dst
+    view = b.kernel_view()
+    assert view.state is dst and np.shares_memory(view.flat, dst)
     for n in range(10, 40):  # folds happen in the new buffer
         assert np.array_equal(a.history(n)[1], b.history(n)[1])
         f = rng.normal(size=3)

@@ -12,7 +12,9 @@ work. Here the work between two rhs calls is one kernel call:
 * :func:`correct` -- ``y_{n+1} = base + R1 f``;
 * :func:`finish` -- the divergence check and, if it passes, the commit: ``fm`` and
   ``y_{n+1}`` stored, the fast memory's ring slot written, the sample pushed into the delay
-  ring, ``n`` advanced.
+  ring, ``n`` advanced;
+* :func:`step` -- for a :class:`~fracsync.fde.CompiledRhs`, the whole step in one call: the
+  three above with the rhs called between them through its C address (see below).
 
 The kernels do the numpy path's element-wise operations in its order (no FMA contraction,
 ``fastmath`` is off), and the lag sums themselves stay with the memory backends (BLAS), so
@@ -24,16 +26,55 @@ so everything a step touches lives in one C-contiguous ``(rows, d)`` array ``V``
 rows below, then a few rows of integers stored as floats (exact below 2^53; read with
 :func:`_meta`), the two alternating blocks of delayed states, the delay ring and the fast
 memory's state ``(2, J, d)`` (:meth:`~fracsync.fde.fastmemory.FastMemory.move_state`).
+
+**The fused step** (:func:`step`) does, for a compiled rhs, every operation of the numpy
+path in its order: the left-end value ``fp`` (or the last step's ``fm`` if the input is
+held), the predictor, the rhs at the predictor, the corrector (``corrector_iterations + 1``
+times), the rhs at the corrected state, the check and the commit. The lag sums are not
+computed here: the stepper puts them in rows ``HP``, ``HC`` first, with numpy's BLAS, as the
+numpy path does; so the trajectory is the numpy path's bit for bit whenever the compiled
+rhs computes what its Python reference computes. Its arguments (few: dispatch costs per
+argument):
+
+``V``
+    The work array, with the rows at ``K[2]``: ``FT`` (rhs values), ``FN`` (the candidate
+    ``fm``), then ``n_delays`` rows of scratch for a block's delayed states.
+``K``
+    Integers: ``K[0]`` blocks, ``K[1]`` corrector iterations, ``K[2]`` the first of those
+    rows, then eight per block from ``K[4]`` (:meth:`~fracsync.fde.CompiledRhs.tables`).
+``P``
+    ``P[0] = dt``, then the blocks' parameters.
+``U``
+    ``(2, n_inputs)``: row 0 the input of this step (written by the stepper), row 1 that of
+    the last step.
+``YD``
+    ``(2, n_delays, d)``, rows of ``V``: the delayed states at ``t_n`` (block ``n mod 2``)
+    and at ``t_{n+1}`` (block ``(n + 1) mod 2``, filled here from the delay ring when every
+    delay is a whole number of samples with a constant history, else by the stepper
+    beforehand).
+
+Everything a compiled kernel calls lives in this one file: numba's cache is invalidated by
+the file of the kernel only, so a helper edited in another module would leave stale machine
+code behind.
 """
 
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from .._jit import njit
+
+intrinsic: Any
+try:  # only the fused step needs numba's extension API, and only when it is compiled
+    from llvmlite import ir
+    from numba import types
+    from numba.extending import intrinsic
+except ImportError:  # pragma: no cover - the optional extra is not installed
+    intrinsic = None
 
 __all__ = [
     "correct",
@@ -43,6 +84,7 @@ __all__ = [
     "predict_held",
     "predict_rows",
     "set_meta",
+    "step",
 ]
 
 Array = NDArray[np.float64]
@@ -58,26 +100,31 @@ M_LAGS = 9  # then one lag (in samples) per delay
 _BLOWUP2 = 1e300
 
 
-def layout(d: int, n_delays: int, ring: int, mem_rows: int) -> tuple[int, int, int, int]:
-    """Row offsets ``(yd, ring, mem, total)`` of ``V`` for ``d`` states.
+def layout(
+    d: int, n_delays: int, ring: int, mem_rows: int, extra: int = 0
+) -> tuple[int, int, int, int, int]:
+    """Row offsets ``(yd, ring, extra, mem, total)`` of ``V`` for ``d`` states.
 
-    ``ring`` rows of delay ring (0 if the kernels do not read the delays) and ``mem_rows``
-    rows of fast-memory state (``2 J``, or 0).
+    ``ring`` rows of delay ring (0 if the kernels do not read the delays), ``extra`` rows of
+    scratch (the fused step's, :mod:`fracsync.fde._fused`) and ``mem_rows`` rows of
+    fast-memory state (``2 J``, or 0), which come last.
     """
     meta_rows = -(-(M_LAGS + n_delays) // d)
     yd = META + meta_rows
     ring_at = yd + 2 * n_delays
-    mem = ring_at + ring
-    return yd, ring_at, mem, mem + mem_rows
+    extra_at = ring_at + ring
+    mem = extra_at + extra
+    return yd, ring_at, extra_at, mem, mem + mem_rows
 
 
-@njit
+# Inlined: called with constant k, a separate function would be compiled once per constant.
+@njit(inline=True)
 def _meta(V: Array, k: int) -> int:
     d = V.shape[1]
     return int(V[META + k // d, k % d])
 
 
-@njit
+@njit(inline=True)
 def _set_meta(V: Array, k: int, value: int) -> None:
     d = V.shape[1]
     V[META + k // d, k % d] = value
@@ -171,5 +218,103 @@ def finish(V: Array, fm: Array) -> bool:
     return True
 
 
-#: Write integer ``k`` of ``V`` (from Python, at set-up).
-set_meta = _set_meta
+# -- the fused step's call of a compiled rhs ---------------------------------------------------
+def _call_typing(
+    typingctx: Any, addr: Any, t: Any, x: Any, xd: Any, u: Any, p: Any, dx: Any
+) -> Any:
+    """``_call(addr, t, x, x_delayed, u, params, dx)``: the C function at ``addr`` called with
+    ``t`` and the data pointers of the five arrays (a numba intrinsic: typing and code)."""
+    arrays = (x, xd, u, p, dx)
+    if not isinstance(addr, types.Integer) or not all(
+        isinstance(a, types.Array) and a.dtype == types.float64 for a in arrays
+    ):
+        return None
+    sig = types.void(addr, t, *arrays)
+
+    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+        dbl = ir.DoubleType()
+        fnty = ir.FunctionType(ir.VoidType(), [dbl] + [dbl.as_pointer()] * 5)
+        fn = builder.inttoptr(args[0], fnty.as_pointer())
+        tv = context.cast(builder, args[1], signature.args[1], types.float64)
+        ptrs = [
+            context.make_array(ty)(context, builder, val).data
+            for ty, val in zip(signature.args[2:], args[2:], strict=True)
+        ]
+        builder.call(fn, [tv, *ptrs])
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
+_call: Any = intrinsic(_call_typing) if intrinsic is not None else None
+
+
+@njit(inline=True)
+def _eval(V: Array, K: Any, P: Array, u: Array, t: float, src: int, xd: Array, dst: int) -> None:
+    """``V[dst] = rhs(t, V[src], xd, u)``, block by block."""
+    d = V.shape[1]
+    flat = V.reshape(V.size)
+    scratch = (K[2] + 2) * d  # the rows after FT and FN
+    for b in range(K[0]):
+        row = 4 + 8 * b
+        off, dim, r0, nd = K[row + 1], K[row + 2], K[row + 3], K[row + 4]
+        p0 = K[row + 6]
+        if off == 0 and dim == d and r0 == 0 and nd == xd.shape[0]:
+            bxd = xd.reshape(xd.size)  # the block reads every delayed state: no copy
+        else:  # its rows and columns, contiguous
+            k = scratch
+            for r in range(nd):
+                for i in range(dim):
+                    flat[k] = xd[r0 + r, off + i]
+                    k += 1
+            bxd = flat[scratch:k]
+        _call(
+            K[row], t, V[src, off : off + dim], bxd, u, P[p0 : p0 + K[row + 7]],
+            V[dst, off : off + dim],
+        )  # fmt: skip
+
+
+# -- the fused step -------------------------------------------------------------------------------
+@njit
+def step(V: Array, K: Any, P: Array, U: Array, YD: Array) -> bool:
+    """One step; ``False`` (nothing committed) if the new state or its rhs is not finite."""
+    d = V.shape[1]
+    n = _meta(V, M_N)
+    dt = P[0]
+    t0 = n * dt
+    t1 = (n + 1) * dt
+    ft = K[2]
+    fn = ft + 1
+    u = U[0]
+    # The left end: the last right end if the input did not change (the numpy path's
+    # _same_input: equal values; a NaN is never equal), else the rhs with the new input.
+    held = n > 0
+    if held:
+        for j in range(U.shape[1]):
+            if not U[0, j] == U[1, j]:
+                held = False
+                break
+    if held:
+        for i in range(d):
+            V[FP, i] = V[FM, i]
+    else:
+        _eval(V, K, P, u, t0, Y, YD[n & 1], FP)
+    yd1 = YD[(n + 1) & 1]
+    predict(V, V[FP], V[HP], V[HC])  # also reads the new delayed states
+    _eval(V, K, P, u, t1, PRED, yd1, ft)
+    correct(V, V[ft])
+    for _ in range(K[1]):
+        _eval(V, K, P, u, t1, YNEW, yd1, ft)
+        correct(V, V[ft])
+    _eval(V, K, P, u, t1, YNEW, yd1, fn)
+    if not finish(V, V[fn]):
+        return False
+    for j in range(U.shape[1]):
+        U[1, j] = U[0, j]
+    return True
+
+
+def set_meta(V: Array, k: int, value: int) -> None:
+    """Write integer ``k`` of ``V`` (from Python, at set-up)."""
+    d = V.shape[1]
+    V[META + k // d, k % d] = value

@@ -82,7 +82,7 @@ from scipy.special import gammaln, loggamma
 
 from .weights import abm_weights
 
-__all__ = ["FastMemory", "KernelSOE", "kernel_soe"]
+__all__ = ["FastMemory", "FastMemoryView", "KernelSOE", "kernel_soe"]
 
 Array = NDArray[np.float64]
 
@@ -418,6 +418,42 @@ class _Group:
             np.add(mode, self.tmp, out=mode)
 
 
+@dataclass(frozen=True)
+class FastMemoryView:
+    r"""What a compiled step reads and writes of a :class:`FastMemory` whose orders all agree.
+
+    The lag sums of :meth:`FastMemory.history` at step ``n`` are
+    ``tables[n % ring] @ flat`` (row 0 ``pred``, row 1 ``corr``), and interval ``n`` goes to
+    ring slot ``s = n % ring``: ``state[0, s]`` holds its ``fp``, ``state[1, s]`` its
+    ``fm``. A caller that writes the slots itself must then call
+    :meth:`FastMemory.appended` with the new count at every multiple of ``window`` (the
+    folds) and when the count reaches ``horizon`` (the warning).
+
+    Attributes
+    ----------
+    tables
+        The ``ring`` read-only weight tables, each of shape ``(2, 2 J)``.
+    state
+        The memory's state, C-contiguous ``(2, J, d)``: ``J = ring + K`` rows per channel
+        (the ring slots, then the ``K`` exponential modes).
+    flat
+        ``state`` as ``(2 J, d)`` (a view), the right operand of the product.
+    ring
+        ``2 W``: the number of ring slots and of tables.
+    window
+        ``W``.
+    horizon
+        The horizon in steps.
+    """
+
+    tables: tuple[Array, ...]
+    state: Array
+    flat: Array
+    ring: int
+    window: int
+    horizon: float
+
+
 class FastMemory:
     r"""Lag sums in O(1) work and memory per step: exact window plus exponential modes.
 
@@ -568,24 +604,23 @@ class FastMemory:
             np.take(self._cat, self._inv, axis=1, out=self._res[flip])
         return self._views[flip]
 
-    def single_group(self) -> tuple[tuple[Array, ...], Array] | None:
-        """``(tables, state)`` of the one group if all orders agree, else ``None``.
+    def kernel_view(self) -> FastMemoryView | None:
+        """The :class:`FastMemoryView` of the memory if all orders agree, else ``None``.
 
-        ``tables[n mod 2W] @ state.reshape(2 J, d)`` is what :meth:`history` returns, and ring
-        slot ``s`` of interval ``n`` (``s = n mod 2W``) is ``state[0, s]`` (``fp``) and
-        ``state[1, s]`` (``fm``). The stepper's compiled path writes the slot itself and then
-        calls :meth:`appended`.
+        The view holds the current state array: take it again after :meth:`move_state` (or
+        after a copy of the memory, whose state is a new array).
         """
         if not self._single:
             return None
         g = self._groups[0]
-        return g.tables, g.state
+        return FastMemoryView(g.tables, g.state, g.flat, self._R, self._W, self._horizon)
 
     def move_state(self, dst: Array) -> None:
         """Keep the one group's state in ``dst`` from now on (its current values copied).
 
         ``dst`` must be a C-contiguous array of the state's shape ``(2, J, d)``, e.g. rows of
-        the stepper's work array. Only for a single group (all orders equal).
+        the stepper's work array, so that a compiled step reads and writes the memory in its
+        own array. Only for a single group (all orders equal).
         """
         g = self._groups[0]
         if not (self._single and dst.shape == g.state.shape and dst.flags.c_contiguous):

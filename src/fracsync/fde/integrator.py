@@ -29,6 +29,7 @@ from numpy.typing import NDArray
 from .._jit import resolve_use_jit
 from .._validation import as_finite_vector, check_order, check_positive_finite
 from . import _kernels
+from .fastmemory import FastMemory, FastMemoryView
 from .weights import abm_weights
 
 __all__ = ["HeldInputIntegrator"]
@@ -99,22 +100,35 @@ class HeldInputIntegrator:
         self._n = 0
         self._y = self._y0.copy()
         self._u = np.empty(d)
-        self._fast: Any = None
-        self._jit_group: Any = None
+        self._fast: FastMemory | None = None
+        self._view: FastMemoryView | None = None
+        self._compiled = False
         if memory == "fast":
-            from .fastmemory import FastMemory
-
             self._fast = FastMemory(self._orders, self._dt, tol=1e-10 if tol is None else tol)
             _, self._L1, self._R1 = self._fast.local_weights()
             self._cap = 0
-            # The kernel reads the memory's one group (tables and state) and leaves the
-            # bookkeeping (ring slot, folds) to FastMemory.append.
-            if resolve_use_jit(use_jit) and len(self._fast._groups) == 1:
-                self._jit_group = self._fast._groups[0]
+            # The kernel reads the memory's tables and state through its kernel view and
+            # leaves the bookkeeping (ring slot, folds) to FastMemory.append.
+            self._compiled = resolve_use_jit(use_jit) and self._fast.kernel_view() is not None
+            self._bind_view()
         else:
             self._cap = 0
             self._U = np.empty((0, d))
             self._grow(max(int(capacity), 16))
+
+    def _bind_view(self) -> None:
+        if self._compiled:
+            assert self._fast is not None
+            self._view = self._fast.kernel_view()
+
+    def __getstate__(self) -> dict[str, Any]:
+        # The view's arrays are the memory's: a copy must take them from the copied memory.
+        return {k: v for k, v in self.__dict__.items() if k != "_view"}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._view = None
+        self._bind_view()
 
     def _grow(self, cap: int) -> None:
         # Reversed weights: Brev[cap - m] holds distance m (1 .. cap), so the sum over
@@ -167,18 +181,20 @@ class HeldInputIntegrator:
         input; the returned array is overwritten by the next step.
         """
         n = self._n
-        fast = self._fast is not None
-        if fast and self._jit_group is not None:
-            g, mem = self._jit_group, self._fast
+        mem = self._fast
+        view = self._view
+        if view is not None:
+            assert mem is not None
             ok = _kernels.held_fast_step(
-                u, c, self._u, self._y0, g.tables[n % mem._R], g.flat, self._L1, self._R1, self._y
-            )
+                u, c, self._u, self._y0, view.tables[n % view.ring], view.flat, self._L1,
+                self._R1, self._y,
+            )  # fmt: skip
             if not ok:
                 raise ValueError(f"the held input must be finite, got {self._u!r}")
             mem.append(self._u, self._u)
             self._n = n + 1
             return self._y
-        if fast:
+        if mem is not None:
             uu = self._u
         else:
             if n >= self._cap:
@@ -189,14 +205,14 @@ class HeldInputIntegrator:
         if not math.isfinite(float(uu.sum())) and not np.all(np.isfinite(uu)):
             raise ValueError(f"the held input must be finite, got {uu!r}")
         y = self._y
-        if fast:
+        if mem is not None:
             # Exactly the stepper's corrector for rhs = u (fp = fm = u):
             # y0 + corr + L1 fp + R1 f(t_{n+1}), corr = sum of L fp + R fm over past intervals.
-            _, corr = self._fast.history(n)
+            _, corr = mem.history(n)
             np.add(self._y0, corr, out=y)
             y += self._L1 * uu
             y += self._R1 * uu
-            self._fast.append(uu, uu)
+            mem.append(uu, uu)
         else:
             W = self._Brev[self._cap - n - 1 : self._cap]
             if self._uniform:

@@ -14,7 +14,9 @@ from .._errors import SimulationDiverged
 from .._jit import resolve_use_jit
 from .._validation import as_finite_vector, check_order, check_positive_finite
 from . import _step_kernels as _sk
+from .compiled import CompiledRhs
 from .delay import DelayBuffer, DelaySpec
+from .fastmemory import FastMemory
 from .memory import ExactMemory, Memory
 
 __all__ = ["FractionalStepper", "Solution", "make_memory"]
@@ -27,11 +29,15 @@ BLOWUP = 1e150
 _BLOWUP2 = BLOWUP * BLOWUP
 _F64 = np.dtype(np.float64)
 _NDARRAY = np.ndarray
-# Attributes of the compiled step that are views of its work array (remade after a copy).
-_VIEWS = ("_yd_blocks", "_flat", "_H", "_v_y", "_v_fp", "_v_pred", "_v_ynew", "_v_fm", "_y")
+# Attributes of the compiled step that are views of its work array (remade after a copy),
+# and the fused step's tables (they hold this process's kernel addresses).
+_VIEWS = (
+    "_yd_blocks", "_flat", "_H", "_v_y", "_v_fp", "_v_pred", "_v_ynew", "_v_fm", "_y", "_YD",
+    "_K", "_P", "_u_now",
+)  # fmt: skip
 # The kernels as globals: one look-up fewer per call than _sk.<name>.
 _predict, _predict_rows, _predict_held = _sk.predict, _sk.predict_rows, _sk.predict_held
-_correct, _finish = _sk.correct, _sk.finish
+_correct, _finish, _step = _sk.correct, _sk.finish, _sk.step
 
 
 @dataclass(frozen=True)
@@ -60,10 +66,6 @@ def make_memory(
     if kind == "exact":
         return ExactMemory(orders, dt, capacity=capacity)
     if kind == "fast":
-        try:
-            from .fastmemory import FastMemory
-        except ImportError as exc:  # pragma: no cover - until the backend lands
-            raise ValueError("memory='fast' is not available in this build") from exc
         return FastMemory(orders, dt, tol=1e-10 if tol is None else tol)
     raise ValueError(f"memory must be 'exact' or 'fast', got {kind!r}")
 
@@ -111,7 +113,11 @@ class FractionalStepper:
         ``rhs(t, y, y_delayed, u) -> dy`` with ``y`` of shape ``(d,)``, ``y_delayed`` of shape
         ``(len(delays), d)`` (row ``k`` is ``y(t - tau_k)``) and ``u`` whatever was passed to
         :meth:`step`. The arrays passed in are only valid during the call; ``rhs`` must not
-        modify them and must be a pure function of its arguments.
+        modify them and must be a pure function of its arguments. A
+        :class:`~fracsync.fde.CompiledRhs` (a system's ``compiled_rhs()``, or
+        :func:`~fracsync.fde.compile_rhs`) makes the whole step one compiled call when
+        ``use_jit`` is on; its input ``u`` is then ``None`` (zeros), a number or an array of
+        its ``n_inputs`` values.
     order
         Caputo order, a float or one per state, each in (0, 1].
     y0
@@ -137,8 +143,9 @@ class FractionalStepper:
     use_jit
         Run the bookkeeping of a step as compiled kernels (``None``: whenever numba is
         installed, unless ``FRACSYNC_JIT=0``; see :mod:`fracsync._jit`). The trajectory is
-        the numpy path's bit for bit: the kernels only fuse element-wise work, the lag sums
-        stay with the memory.
+        the numpy path's bit for bit: the kernels only fuse element-wise work (and, for a
+        :class:`~fracsync.fde.CompiledRhs`, call the compiled rhs), the lag sums stay with
+        the memory.
 
     Examples
     --------
@@ -169,6 +176,7 @@ class FractionalStepper:
     ) -> None:
         if not callable(rhs):
             raise ValueError(f"rhs must be callable, got {rhs!r}")
+        compiled = rhs if isinstance(rhs, CompiledRhs) else None
         self._dt = check_positive_finite("dt", dt)
         y0a = as_finite_vector("y0", y0)
         if y0a.size == 0:
@@ -198,11 +206,21 @@ class FractionalStepper:
         capacity = _count("capacity", capacity)
         if tol is not None:
             check_positive_finite("tol", tol)
+        if compiled is not None:
+            if compiled.dim != self._d or compiled.n_delays != len(delays):
+                raise ValueError(
+                    f"rhs is compiled for {compiled.dim} states and {compiled.n_delays} "
+                    f"delays, but y0 has {self._d} and delays {len(delays)}"
+                )
+            rhs = compiled.python  # the reference, for the numpy path and derivative()
         self._rhs = rhs
+        self._compiled_rhs = compiled
         self._y0 = y0a
         self._iters = n_iters
         self._delay = DelayBuffer(list(delays), self._dt, y0a, history)
         self._memory = make_memory(memory, self._orders, self._dt, tol=tol, capacity=capacity)
+        # The fast memory by its own type: the compiled step uses its kernel view.
+        self._fast_memory = self._memory if isinstance(self._memory, FastMemory) else None
         self.memory_kind = memory
         self._B1, self._L1, self._R1 = self._memory.local_weights()
         self._rec = _Recorder(self._d, every, capacity + 1)
@@ -214,6 +232,7 @@ class FractionalStepper:
         self._u_prev: Any = _NO_INPUT
         self._rec.add(0, 0.0, y0a)
         self.use_jit = resolve_use_jit(use_jit)
+        self._fused = self.use_jit and compiled is not None
         if self.use_jit:
             self._setup_compiled()
 
@@ -222,11 +241,12 @@ class FractionalStepper:
         d, nd = self._d, self._delay.n_delays
         grid = self._delay.grid_lags() if nd else None
         cap = self._delay.capacity if grid is not None else 0
-        single = None
-        if self.memory_kind == "fast":
-            single = self._memory.single_group()  # type: ignore[attr-defined]
-        mem_shape = single[1].shape if single is not None else (2, 0, d)
-        yd_at, ring_at, mem_at, rows = _sk.layout(d, nd, cap, mem_shape[0] * mem_shape[1])
+        view = self._fast_memory.kernel_view() if self._fast_memory is not None else None
+        mem_shape = view.state.shape if view is not None else (2, 0, d)
+        extra = 2 + nd if self._fused else 0  # the fused step's FT, FN and scratch rows
+        yd_at, ring_at, extra_at, mem_at, rows = _sk.layout(
+            d, nd, cap, mem_shape[0] * mem_shape[1], extra
+        )
         V = np.zeros((rows, d))
         V[_sk.Y0], V[_sk.B1], V[_sk.L1], V[_sk.R1] = self._y0, self._B1, self._L1, self._R1
         V[_sk.Y] = self._y0
@@ -239,24 +259,27 @@ class FractionalStepper:
             _sk.set_meta(V, _sk.M_FUSED, 1)
             for k, lag in enumerate(lags):
                 _sk.set_meta(V, _sk.M_LAGS + k, lag)
-            V[yd_at : yd_at + nd] = self._yd
             V[ring_at] = self._y0  # sample 0 in ring slot 0
+        V[yd_at : yd_at + nd] = self._yd
         self._fused_delay = grid is not None
         self._push = self._has_delays and not self._fused_delay
-        self._single_fast = single is not None
-        if single is not None:
-            self._tables = single[0]
-            self._ring_len = len(self._tables)
+        self._single_fast = view is not None
+        if view is not None:
+            self._tables = view.tables
+            self._ring_len = view.ring
             _sk.set_meta(V, _sk.M_SLOTS, self._ring_len)
             _sk.set_meta(V, _sk.M_MEM, mem_at)
             _sk.set_meta(V, _sk.M_J, mem_shape[1])
-            self._fold_every = self._memory.window  # type: ignore[attr-defined]
-            self._horizon_n = math.ceil(self._memory.horizon)  # type: ignore[attr-defined]
+            self._fold_every = view.window
+            self._horizon_n = math.ceil(view.horizon)
             self._sync_at = self._fold_every
         else:
             self._tables = ()
+        if self._fused:
+            assert self._compiled_rhs is not None
+            self._U = np.zeros((2, self._compiled_rhs.n_inputs))
         self._V = V
-        self._layout = (yd_at, nd, mem_at, mem_shape)
+        self._layout = (yd_at, nd, mem_at, mem_shape, extra_at)
         self._shape = (d,)
         self._keep = self._rec.every
         self._bind_views()
@@ -268,14 +291,21 @@ class FractionalStepper:
         :meth:`__getstate__` and made here; the fast memory's state moves back into ``V``.
         """
         V = self._V
-        yd_at, nd, mem_at, mem_shape = self._layout
-        if self._fused_delay:
+        yd_at, nd, mem_at, mem_shape, extra_at = self._layout
+        if self._fused_delay or self._fused:
             self._yd_blocks = (V[yd_at : yd_at + nd], V[yd_at + nd : yd_at + 2 * nd])
             self._yd = self._yd_blocks[self._n & 1]
         if self._single_fast:
+            assert self._fast_memory is not None
             self._flat = V[mem_at:]  # C-contiguous (2 J, d): the product's right operand
-            self._memory.move_state(self._flat.reshape(mem_shape))  # type: ignore[attr-defined]
-            self._H = V[_sk.HP : _sk.HC + 1]  # C-contiguous (2, d): the product's out
+            self._fast_memory.move_state(self._flat.reshape(mem_shape))
+        self._H = V[_sk.HP : _sk.HC + 1]  # C-contiguous (2, d): the lag sums' rows
+        if self._fused:
+            assert self._compiled_rhs is not None
+            self._K, self._P = self._compiled_rhs.tables()
+            self._K[1], self._K[2], self._P[0] = self._iters, extra_at, self._dt
+            self._YD = V[yd_at : yd_at + 2 * nd].reshape(2, nd, self._d)
+            self._u_now = self._U[0]
         named = {k: V[getattr(_sk, k)] for k in ("Y", "FP", "PRED", "YNEW", "FM")}
         self._v_y, self._v_fp, self._v_pred = named["Y"], named["FP"], named["PRED"]
         self._v_ynew, self._v_fm = named["YNEW"], named["FM"]
@@ -288,7 +318,8 @@ class FractionalStepper:
     def __getstate__(self) -> dict[str, Any]:
         state = self.__dict__.copy()
         if self.use_jit:
-            for key in (*_VIEWS, "_consts", "_yd" if self._fused_delay else ""):
+            fused_yd = self._fused_delay or self._fused
+            for key in (*_VIEWS, "_consts", "_yd" if fused_yd else ""):
                 state.pop(key, None)
         return state
 
@@ -342,6 +373,14 @@ class FractionalStepper:
             return self._fm.copy()
         return self._eval(self.t, self._y, self._yd, u)
 
+    def current(self) -> tuple[Array, Array | None]:
+        """``(y_n, f_n)`` without copies: the current state and :attr:`last_derivative`.
+
+        For loops that read the state at every sample: the arrays are the stepper's own
+        buffers, to be read (copied) before the next step, and not modified.
+        """
+        return self._y, self._fm
+
     @property
     def last_derivative(self) -> Array | None:
         """``rhs(t_n, y_n, y_delayed_n, u_{n-1})`` as the last step computed it (a copy).
@@ -378,6 +417,13 @@ class FractionalStepper:
         prev = self._u_prev
         if prev is _NO_INPUT or prev is _UNCOMPARABLE:
             return False
+        if prev is _FUSED_INPUT:  # the fused step keeps the last input itself
+            probe = np.zeros(self._U.shape[1])
+            try:
+                self._write_input(probe, u)
+            except ValueError:
+                return False
+            return bool(np.array_equal(probe, self._U[1]))
         if u is None or prev is None:
             return u is prev
         if type(u) is float and type(prev) is float:
@@ -403,6 +449,9 @@ class FractionalStepper:
         """
         if not self.use_jit:
             return self._step_numpy(u)
+        if self._fused:
+            self._advance_fused(u)
+            return self._y.copy()
         # The compiled step: the element-wise work in three kernel calls, the same result.
         # Written for few attribute look-ups: at 4 states the Python around the kernels, not
         # the arithmetic, is what a step costs.
@@ -461,6 +510,60 @@ class FractionalStepper:
         if self._keep:
             self._rec.add(n1, t_next, self._y)
         return self._y.copy()
+
+    def advance(self, u: Any = None) -> None:
+        """:meth:`step` without returning the new state (read :attr:`y` when it is needed).
+
+        A loop that needs the state only now and then saves the copy :meth:`step` returns.
+        """
+        if self._fused:
+            self._advance_fused(u)
+        else:
+            self.step(u)
+
+    def _write_input(self, out: Array, u: Any) -> None:
+        """``u`` into ``out`` (the compiled rhs's input): ``None`` is zeros, a number fills."""
+        if u is None:
+            out.fill(0.0)
+            return
+        try:
+            out[...] = u
+        except (TypeError, ValueError):
+            raise ValueError(
+                f"u must be None, a number or {out.shape[0]} numbers for this compiled rhs, "
+                f"got {u!r}"
+            ) from None
+
+    def _advance_fused(self, u: Any) -> None:
+        """The step with a compiled rhs: the lag sums (BLAS), then one kernel call."""
+        n = self._n
+        n1 = n + 1
+        if self._single_fast:
+            self._tables[n % self._ring_len].dot(self._flat, self._H)
+        else:
+            H = self._H
+            H[0], H[1] = self._memory.history(n)
+        if type(u) is float and self._U.shape[1] == 1:
+            self._u_now[0] = u
+        else:
+            self._write_input(self._u_now, u)
+        if self._push:  # delays the kernel does not read from its ring
+            self._YD[n1 & 1] = self._delay.lookup(n1)
+        if not _step(self._V, self._K, self._P, self._U, self._YD):
+            self._diverged(self._v_ynew.copy(), n1, n1 * self._dt)
+        if self._single_fast:
+            if n1 == self._sync_at:
+                self._sync_memory(n1)
+        else:
+            self._memory.append(self._v_fp, self._v_fm)
+        if self._push:
+            self._delay.push(self._v_y)
+        self._n = n1
+        self._yd = self._yd_blocks[n1 & 1]
+        self._fm = self._v_fm
+        self._u_prev = _FUSED_INPUT
+        if self._keep:
+            self._rec.add(n1, n1 * self._dt, self._y)
 
     def _step_numpy(self, u: Any) -> Array:
         """:meth:`step` with numpy (the reference)."""
@@ -526,7 +629,8 @@ class FractionalStepper:
 
     def _sync_memory(self, n1: int) -> None:
         """Bring the fast memory's count to ``n1`` (it folds) and set the next sync point."""
-        self._memory.appended(n1)  # type: ignore[attr-defined]
+        assert self._fast_memory is not None
+        self._fast_memory.appended(n1)
         w = self._fold_every
         self._sync_at = (n1 // w + 1) * w
         if self._sync_at > self._horizon_n > n1:
@@ -569,3 +673,4 @@ class _NoInput:
 
 _NO_INPUT: Any = _NoInput()
 _UNCOMPARABLE: Any = _NoInput()
+_FUSED_INPUT: Any = _NoInput()  # the last input is row 1 of the fused step's U

@@ -1,7 +1,16 @@
-"""The closed loop: a fractional plant, a master or reference, and a sampled controller."""
+"""The closed loop: a fractional plant, a master or reference, and a sampled controller.
+
+The loop itself is lean: everything it logs goes into arrays allocated once, the state is
+read from the stepper without copies (:meth:`~fracsync.fde.FractionalStepper.current`), a
+scalar input is checked with :func:`math.isfinite`, and plant and master advance in one
+stepper. When both have a compiled right-hand side (``compiled_rhs()``, as the shipped
+systems do) that stepper runs each step as one compiled call
+(:mod:`fracsync.fde.compiled`); otherwise their Python ``rhs`` are called as written.
+"""
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any, Protocol, cast
@@ -12,6 +21,7 @@ from numpy.typing import NDArray
 from .._errors import SimulationDiverged
 from .._validation import check_positive_finite
 from ..fde import FractionalStepper
+from ..fde.compiled import CompiledRhs, stack_rhs
 from .references import Reference
 from .result import Result
 
@@ -94,29 +104,46 @@ def _couple(
     return rhs, orders, delays, history
 
 
+def _compiled(system: Any, name: str, dim: int) -> CompiledRhs | None:
+    """``system.compiled_rhs()`` if it has one (checked against its sizes), else ``None``."""
+    make = getattr(system, "compiled_rhs", None)
+    c = make() if callable(make) else None
+    if c is None:
+        return None
+    if not isinstance(c, CompiledRhs):
+        raise ValueError(f"{name}.compiled_rhs() must return a CompiledRhs or None, got {c!r}")
+    n_delays = len(tuple(system.delays))
+    if c.dim != dim or c.n_delays != n_delays:
+        raise ValueError(
+            f"{name}.compiled_rhs() is for {c.dim} states and {c.n_delays} delays, but "
+            f"{name} has {dim} states and {n_delays} delays"
+        )
+    return c
+
+
 class _Sampled:
-    """A sampled plant seen through the stepper's interface (``y``, ``step``)."""
+    """A sampled plant seen through the stepper's interface (``current``, ``advance``)."""
 
     def __init__(self, plant: Any, y0: Array, dt: float) -> None:
         self._plant = plant
         self._y = y0
+        self._shape = y0.shape
         self._dt = dt
         self._n = 0
 
-    @property
-    def y(self) -> Array:
-        return self._y.copy()
+    def current(self) -> tuple[Array, None]:
+        return self._y, None
 
-    def step(self, u: Any) -> Array:
+    def advance(self, u: Any) -> None:
         y = np.asarray(self._plant.step(u), dtype=np.float64).reshape(-1)
-        if y.shape != self._y.shape:
-            raise ValueError(f"plant.step must return shape {self._y.shape}, got {y.shape}")
-        if not np.all(np.isfinite(y)):
+        if y.shape != self._shape:
+            raise ValueError(f"plant.step must return shape {self._shape}, got {y.shape}")
+        # One reduction; the exact test only if the sum is not finite (it may overflow).
+        if not math.isfinite(y.sum()) and not np.isfinite(y).all():
             raise SimulationDiverged(
                 "the sampled plant returned a non-finite output", step=-1, time=float("nan")
             )
         self._y = y
-        return y
 
 
 def simulate(
@@ -224,9 +251,15 @@ def simulate(
         rhs, orders, delays, history = _couple(plant_rhs, plant, master, d)
         n_pd = len(tuple(plant.delays))
         z0 = np.concatenate([x0, y0])
+        if disturbance is None:  # a disturbance= is Python: the Python rhs then
+            cp, cm = _compiled(plant, "plant", d), _compiled(master, "master", d)
+            if cp is not None and cm is not None:
+                rhs = stack_rhs(rhs, [cp, cm])
     elif not sampled:
         rhs, orders, delays, history = plant_rhs, plant.order, tuple(plant.delays), _history(plant)
         z0 = x0
+        if disturbance is None:
+            rhs = _compiled(plant, "plant", d) or rhs
     stepper: Any
     if sampled:
         stepper = _Sampled(plant, x0, h)
@@ -259,13 +292,21 @@ def simulate(
     if callable(reset):
         reset()
 
+    # Everything the loop logs, allocated once: no array is made per sample.
     X = np.empty((n_steps + 1, d))
-    Y = np.empty((n_steps + 1, d))
+    Y = np.empty((n_steps + 1, d)) if master is not None else y_tab
+    DQ = np.empty((n_steps + 1, d)) if master is not None else dy_tab
+    assert Y is not None and DQ is not None
     U: Array | None = None
     parts: dict[str, Array] = {}
     noisy = bool(np.any(sigma > 0))
+    if noisy:
+        # The stream of per-sample draws of d values, drawn at once (the same numbers).
+        M = sigma * rng.standard_normal((n_steps + 1, d))
+    scalar_u = False
     t_plant = t_ctrl = 0.0
     n = 0
+    perf = time.perf_counter
 
     def partial(upto: int) -> Result:
         return Result(
@@ -284,42 +325,54 @@ def simulate(
     try:
         for n in range(n_steps + 1):
             tn = n * h
-            z = stepper.y
-            x = z[:d]
+            z, f_last = stepper.current()
+            x = X[n]
             if master is not None:
-                y = z[d:]
+                x[:] = z[:d]
+                y = Y[n]
+                y[:] = z[d:]
+                dqy = DQ[n]
                 # The master's part of the last right-end value is its D^q y(t_n): the
                 # master's equations take no input, so no evaluation is needed after step 0.
-                f_last = stepper.last_derivative
                 if f_last is None:
-                    dqy = master.rhs(tn, y, stepper.y_delayed[n_pd:, d:], None)
+                    dqy[:] = master.rhs(tn, y, stepper.y_delayed[n_pd:, d:], None)
                 else:
-                    dqy = f_last[d:]
+                    dqy[:] = f_last[d:]
             else:
-                assert y_tab is not None and dy_tab is not None
-                y, dqy = y_tab[n], dy_tab[n]
-            X[n], Y[n] = x, y
-            meas = x + sigma * rng.standard_normal(d) if noisy else x
-            c0 = time.perf_counter()
+                x[:] = z
+                y, dqy = Y[n], DQ[n]
+            if noisy:
+                meas = x + M[n]
+            else:
+                meas = x
+            c0 = perf()
             u, logged = controller(tn, meas, y, dqy)
-            t_ctrl += time.perf_counter() - c0
-            ua = np.atleast_1d(np.asarray(u, dtype=np.float64))
+            t_ctrl += perf() - c0
             if U is None:
+                ua = np.atleast_1d(np.asarray(u, dtype=np.float64))
                 U = np.zeros((n_steps + 1, ua.shape[0]))
+                scalar_u = ua.shape[0] == 1
                 for k, v in logged.items():
                     parts[k] = np.zeros((n_steps + 1, *np.shape(v)))
-            U[n] = ua
+            if scalar_u and isinstance(u, (float, int)):
+                U[n, 0] = u
+                finite = math.isfinite(u)
+            else:
+                row = U[n]
+                row[...] = np.asarray(u, dtype=np.float64)
+                finite = math.isfinite(row.sum()) or bool(np.isfinite(row).all())
             for k, v in logged.items():
                 parts[k][n] = v
-            if not np.all(np.isfinite(ua)):
+            if not finite:
+                ua = np.atleast_1d(np.asarray(u, dtype=np.float64))
                 raise SimulationDiverged(
                     f"the controller returned a non-finite input {ua!r}", step=n, time=tn
                 )
             if n == n_steps:
                 break
-            p0 = time.perf_counter()
-            stepper.step(u)
-            t_plant += time.perf_counter() - p0
+            p0 = perf()
+            stepper.advance(u)
+            t_plant += perf() - p0
     except SimulationDiverged as exc:
         upto = n + 1 if n < n_steps + 1 and U is not None else n
         raise SimulationDiverged(
@@ -338,4 +391,4 @@ def simulate(
     ctrl_timing = getattr(controller, "timings", None)
     if isinstance(ctrl_timing, Mapping):
         meta["timing"]["controller_parts_s"] = dict(ctrl_timing)
-    return Result(t=t, x=X, y=Y, u=U, parts=parts, info=meta)
+    return Result(t=t, x=X, y=Y if master is not None else Y.copy(), u=U, parts=parts, info=meta)

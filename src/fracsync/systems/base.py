@@ -12,6 +12,13 @@ Two structures occur in the paper:
 All models are frozen dataclasses. ``rhs(t, x, x_delayed, u)`` follows the convention of
 :class:`fracsync.fde.FractionalStepper`: ``x`` has shape ``(dim,)`` and ``x_delayed`` shape
 ``(len(delays), dim)`` with row ``k`` equal to ``x(t - delays[k])``.
+
+``compiled_rhs()`` returns the model's right-hand side as a
+:class:`~fracsync.fde.CompiledRhs` that the stepper runs in one compiled call per step, or
+``None``. The generic forms have one when numba is installed and every function they were
+given (``f``/``g``/``F`` and the optional ``d`` and ``known_part``) is a ``numba.njit``
+function of the same arguments (``F`` and ``d`` of the channel forms returning arrays); it is
+compiled once per process (about a second), not cached on disk.
 """
 
 from __future__ import annotations
@@ -24,7 +31,9 @@ from typing import Any, ClassVar, Literal, Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import NDArray
 
+from .._jit import jit_available
 from ..fde import TimeVaryingDelay
+from ..fde.compiled import CompiledRhs, single_rhs
 
 __all__ = [
     "ChainMaster",
@@ -181,6 +190,11 @@ def _zero(t: float) -> float:
     return 0.0
 
 
+def _numba_parts(*fns: Any) -> bool:
+    """Whether every given function (``None`` for an absent part) is a numba function."""
+    return all(fn is None or (hasattr(fn, "py_func") and hasattr(fn, "signatures")) for fn in fns)
+
+
 # -- the helper the control law needs -------------------------------------------------------
 def master_derivative(
     master: Master, t: float, y: Array, y_delayed: Array, *, include_disturbance: bool = True
@@ -269,6 +283,15 @@ class ChainMaster:
             top += float(self.d(t))
         return _chain_rhs(x, top)
 
+    def compiled_rhs(self) -> CompiledRhs | None:
+        """:meth:`rhs` compiled, if ``g`` (and ``d``) are numba functions, else ``None``."""
+        if not (jit_available() and _numba_parts(self.g, self.d)):
+            return None
+        from ._equations import chain_kernel
+
+        k = chain_kernel(self.g, self.n, len(self.delays), takes_input=False, d=self.d)
+        return single_rhs(self.rhs, k, (), takes_input=False)
+
 
 @dataclass(frozen=True)
 class ChainSlave:
@@ -336,6 +359,17 @@ class ChainSlave:
             top += float(self.known_part(t, x, x_delayed))
         return _chain_rhs(x, top)
 
+    def compiled_rhs(self) -> CompiledRhs | None:
+        """:meth:`rhs` compiled, if ``f`` (``d``, ``known_part``) are numba functions."""
+        if not (jit_available() and _numba_parts(self.f, self.d, self.known_part)):
+            return None
+        from ._equations import chain_kernel
+
+        k = chain_kernel(
+            self.f, self.n, len(self.delays), takes_input=True, d=self.d, known=self.known_part
+        )
+        return single_rhs(self.rhs, k, ())
+
 
 @dataclass(frozen=True)
 class ChannelMaster:
@@ -381,6 +415,15 @@ class ChannelMaster:
         if self.d is not None:
             out = out + self.disturbance(t)
         return out
+
+    def compiled_rhs(self) -> CompiledRhs | None:
+        """:meth:`rhs` compiled, if ``F`` (and ``d``) are numba functions, else ``None``."""
+        if not (jit_available() and _numba_parts(self.F, self.d)):
+            return None
+        from ._equations import channel_kernel
+
+        k = channel_kernel(self.F, self.dim, len(self.delays), takes_input=False, d=self.d)
+        return single_rhs(self.rhs, k, (), takes_input=False)
 
 
 @dataclass(frozen=True)
@@ -443,3 +486,14 @@ class ChannelSlave:
         if self.known_part is not None:
             out = out + self.known(t, x, x_delayed)
         return out
+
+    def compiled_rhs(self) -> CompiledRhs | None:
+        """:meth:`rhs` compiled, if ``F`` (``d``, ``known_part``) are numba functions."""
+        if not (jit_available() and _numba_parts(self.F, self.d, self.known_part)):
+            return None
+        from ._equations import channel_kernel
+
+        k = channel_kernel(
+            self.F, self.dim, len(self.delays), takes_input=True, d=self.d, known=self.known_part
+        )
+        return single_rhs(self.rhs, k, ())

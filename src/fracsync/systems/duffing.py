@@ -1,4 +1,10 @@
-"""The fractional-order Duffing-Holmes time-delay pair of Example 1 (eqs. 46 and 47)."""
+"""The fractional-order Duffing-Holmes time-delay pair of Example 1 (eqs. 46 and 47).
+
+Both compute in numpy floats (a state that overflows becomes ``inf``, which the stepper
+reports as :class:`~fracsync.SimulationDiverged`) and have a compiled right-hand side
+(:meth:`DuffingMaster.compiled_rhs`), the same equation compiled
+(:mod:`fracsync.systems._equations`).
+"""
 
 from __future__ import annotations
 
@@ -8,7 +14,10 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from .._jit import jit_available
 from ..fde import TimeVaryingDelay
+from ..fde.compiled import CompiledRhs, single_rhs
+from . import _equations as eq
 from .base import (
     Array,
     Structure,
@@ -22,20 +31,17 @@ from .base import (
 
 __all__ = ["DuffingMaster", "DuffingSlave"]
 
+_second = eq.duffing_second  # the equation run by the interpreter
+_COEFFICIENTS = ("a3", "a1", "c", "b1", "b2", "b3", "F", "omega")
 
-def _duffing(p: Any, t: float, x: Array, x_delayed: Array) -> float:
-    """The second equation of (46)/(47) without ``d`` and ``u``, with ``p``'s coefficients."""
-    x1, x2 = float(x[0]), float(x[1])
-    x1d, x2d = float(x_delayed[0, 0]), float(x_delayed[0, 1])
-    return (
-        -p.a3 * x1**3
-        - p.a1 * x1
-        - p.c * x2
-        + p.b1 * x1d
-        + p.b2 * x1d**2
-        + p.b3 * x2d
-        + p.F * math.cos(p.omega * t)
-    )
+
+def _duffing(p: Any, t: float, x: Array, x_delayed: Array) -> Any:
+    """The second equation of (46)/(47) without ``d`` and ``u``, with ``p``'s coefficients.
+
+    In numpy floats (the entries of ``x``): no ``OverflowError`` on the way to divergence.
+    """
+    xd = x_delayed[0]
+    return _second(t, x[0], x[1], xd[0], xd[1], p.a3, p.a1, p.c, p.b1, p.b2, p.b3, p.F, p.omega)
 
 
 def _validate_coefficients(obj: Any, skip: tuple[str, ...]) -> None:
@@ -92,8 +98,8 @@ class DuffingMaster:
     def delays(self) -> tuple[Any, ...]:
         return (self.tau,)
 
-    def g(self, t: float, y: Array, y_delayed: Array) -> float:
-        """The right-hand side of the last equation (``D^q y_2``)."""
+    def g(self, t: float, y: Array, y_delayed: Array) -> Any:
+        """The right-hand side of the last equation (``D^q y_2``), a numpy float."""
         return _duffing(self, t, y, y_delayed)
 
     def disturbance(self, t: float) -> Array:
@@ -102,6 +108,16 @@ class DuffingMaster:
 
     def rhs(self, t: float, x: Array, x_delayed: Array, u: Any = None) -> Array:
         return _chain_rhs(x, self.g(t, x, x_delayed))
+
+    def params(self) -> tuple[float, ...]:
+        """The coefficients in the kernel's order: ``a3, a1, c, b1, b2, b3, F, omega``."""
+        return tuple(getattr(self, k) for k in _COEFFICIENTS)
+
+    def compiled_rhs(self) -> CompiledRhs | None:
+        """:meth:`rhs` as a :class:`~fracsync.fde.CompiledRhs` (``None`` without numba)."""
+        if not jit_available():
+            return None
+        return single_rhs(self.rhs, eq.DUFFING_MASTER, self.params(), takes_input=False)
 
 
 @dataclass(frozen=True)
@@ -159,8 +175,8 @@ class DuffingSlave:
     def delays(self) -> tuple[Any, ...]:
         return (self.tau,)
 
-    def f(self, t: float, x: Array, x_delayed: Array) -> float:
-        """The unknown function ``f`` of eq. (4) (without ``d``)."""
+    def f(self, t: float, x: Array, x_delayed: Array) -> Any:
+        """The unknown function ``f`` of eq. (4) (without ``d``), a numpy float."""
         return _duffing(self, t, x, x_delayed)
 
     def unknown(self, t: float, x: Array, x_delayed: Array) -> Array:
@@ -176,3 +192,14 @@ class DuffingSlave:
     def rhs(self, t: float, x: Array, x_delayed: Array, u: Any = None) -> Array:
         top = self.f(t, x, x_delayed) + self.d_amp * math.sin(self.d_freq * t) + _input_scalar(u)
         return _chain_rhs(x, top)
+
+    def params(self) -> tuple[float, ...]:
+        """The kernel's parameters: the coefficients of :class:`DuffingMaster`, then
+        ``d_amp, d_freq``."""
+        return (*(getattr(self, k) for k in _COEFFICIENTS), self.d_amp, self.d_freq)
+
+    def compiled_rhs(self) -> CompiledRhs | None:
+        """:meth:`rhs` as a :class:`~fracsync.fde.CompiledRhs` (``None`` without numba)."""
+        if not jit_available():
+            return None
+        return single_rhs(self.rhs, eq.DUFFING_SLAVE, self.params())

@@ -35,8 +35,10 @@ Nonlinearities (all in :class:`EHAParameters`):
 The plant is stiff for an explicit method at the control sample (hydraulic mode near 31 Hz,
 damping 0.1; the friction's ``tanh`` near zero velocity acts as a damper of
 ``F_s/eps = 4.5e6 N s/m``), so :class:`EHAPlant` integrates it between control samples, with the
-voltage held, either by fixed-step RK4 with enough substeps or by ``scipy.integrate.solve_ivp``.
-See ``docs/eha.md`` for the measured choice.
+voltage held: by default with fixed-step RK4 at 100 substeps per millisecond (inside RK4's
+stability limit for that damper), compiled when numba is installed, or, as the reference, by
+``scipy.integrate.solve_ivp``. See ``docs/eha.md`` for the measured choice. The equations
+themselves are written once, in :mod:`fracsync.systems._eha_equations`.
 """
 
 from __future__ import annotations
@@ -47,6 +49,9 @@ from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
+
+from .._jit import py_func, resolve_use_jit
+from . import _eha_equations as eq
 
 __all__ = [
     "EHAParameters",
@@ -183,64 +188,24 @@ class EHAParameters:
         """The same actuator with the Coulomb/Stribeck friction removed (viscous ``B`` kept)."""
         return replace(self, F_c=0.0, F_s=0.0)
 
+    def vector(self) -> tuple[float, ...]:
+        """The parameters in the order of the equations' vector ``p``
+        (:data:`fracsync.systems._eha_equations.PARAMETERS`)."""
+        return tuple(float(getattr(self, name)) for name in eq.PARAMETERS)
+
 
 def friction_force(v: float, p: EHAParameters) -> float:
     """Smoothed Coulomb + Stribeck friction ``F_f(v)`` [N], opposing the velocity ``v``."""
-    if p.F_c == 0.0 and p.F_s == 0.0:
-        return 0.0
-    r = v / p.v_s
-    return (p.F_c + (p.F_s - p.F_c) * math.exp(-r * r)) * math.tanh(v / p.eps)
+    return float(eq.friction(float(v), p.vector()))
 
 
-def _stop_force(x: float, v: float, p: EHAParameters) -> float:
-    """One-sided spring-damper contact at ``0`` and ``x_max``; it pushes, never pulls."""
-    if x > p.x_max:
-        return -max(p.k_stop * (x - p.x_max) + p.c_stop * v, 0.0)
-    if x < 0.0:
-        return max(-p.k_stop * x - p.c_stop * v, 0.0)
-    return 0.0
+def _rhs_reduced(x: Any, V: float, p: tuple[float, ...]) -> tuple[float, ...]:
+    return eq.reduced(float(x[0]), float(x[1]), float(x[2]), float(x[3]), float(x[4]), V, p)
 
 
-def _relief_flow(dp: float, p: EHAParameters) -> float:
-    """Flow across the cross-port relief valves (from the high- to the low-pressure side)."""
-    excess = abs(dp) - p.P_relief
-    if excess <= 0.0:
-        return 0.0
-    return math.copysign(p.K_relief * excess, dp)
-
-
-def _rhs_reduced(x: Any, V: float, p: EHAParameters) -> tuple[float, ...]:
-    pos, vel, dp, cur, om = float(x[0]), float(x[1]), float(x[2]), float(x[3]), float(x[4])
-    force = p.A * dp - p.B * vel - friction_force(vel, p) - p.F_load + _stop_force(pos, vel, p)
-    flow = p.D_p * om - p.A * vel - p.L * dp - _relief_flow(dp, p)
-    return (
-        vel,
-        force / p.M,
-        p.beta_e / p.V_0 * flow,
-        (V - p.R_c * cur - p.K_w * om) / p.L_c,
-        (p.K_c * cur - p.K_f * om - p.D_p * dp) / p.J_pm,
-    )
-
-
-def _rhs_two_chamber(x: Any, V: float, p: EHAParameters) -> tuple[float, ...]:
-    pos, vel = float(x[0]), float(x[1])
-    p1, p2, cur, om = float(x[2]), float(x[3]), float(x[4]), float(x[5])
-    dp = p1 - p2
-    force = p.A * dp - p.B * vel - friction_force(vel, p) - p.F_load + _stop_force(pos, vel, p)
-    # Chamber volumes (V_chamber at mid-stroke); kept positive if an end stop is overrun.
-    vc = p.V_chamber
-    shift = p.A * (pos - 0.5 * p.x_max)
-    v1 = max(vc + shift, 0.05 * vc)
-    v2 = max(vc - shift, 0.05 * vc)
-    cross = p.L * dp + _relief_flow(dp, p)
-    pump = p.D_p * om
-    return (
-        vel,
-        force / p.M,
-        p.beta_e / v1 * (pump - p.A * vel - cross),
-        p.beta_e / v2 * (-pump + p.A * vel + cross),
-        (V - p.R_c * cur - p.K_w * om) / p.L_c,
-        (p.K_c * cur - p.K_f * om - p.D_p * dp) / p.J_pm,
+def _rhs_two_chamber(x: Any, V: float, p: tuple[float, ...]) -> tuple[float, ...]:
+    return eq.two_chamber(
+        float(x[0]), float(x[1]), float(x[2]), float(x[3]), float(x[4]), float(x[5]), V, p
     )
 
 
@@ -267,9 +232,9 @@ def eha_rhs(
     """
     V = min(max(float(voltage), -params.V_max), params.V_max)
     if model == "reduced":
-        return np.array(_rhs_reduced(x, V, params))
+        return np.array(_rhs_reduced(x, V, params.vector()))
     if model == "two-chamber":
-        return np.array(_rhs_two_chamber(x, V, params))
+        return np.array(_rhs_two_chamber(x, V, params.vector()))
     raise ValueError(f"model must be 'reduced' or 'two-chamber', got {model!r}")
 
 
@@ -361,21 +326,28 @@ class EHAPlant:
     dt_control
         Control sample time [s]; each :meth:`step` advances by this much.
     substeps
-        RK4 substeps per control sample (``method="rk4"`` only). The default, 100 (a 10 us
-        step), keeps RK4 inside its stability region for the friction's ``tanh`` slope near
-        zero velocity (``F_s / (eps M) = 2.25e5 1/s`` needs a step below ``2.8 / 2.25e5``) and
-        is converged to about 1e-10 m and 2e-6 m/s (see docs/eha.md and the tests).
+        RK4 substeps per control sample (``method="rk4"`` only). The default, 100 per
+        millisecond (a 10 us step), keeps RK4 inside its stability region for the friction's
+        ``tanh`` slope near zero velocity (``F_s / (eps M) = 2.25e5 1/s`` needs a step below
+        ``2.79 / 2.25e5 = 12.4 us``) and is converged to about 4e-11 m and 2e-6 m/s (see
+        docs/eha.md and the tests).
     method
-        ``"LSODA"`` (default: :func:`scipy.integrate.solve_ivp` restarted at every sample,
-        because the held voltage jumps there; it switches to its stiff BDF mode only while the
-        friction is stiff, and was 2-3 times faster than RK4 at equal or better accuracy, see
-        docs/eha.md), ``"Radau"``, ``"BDF"``, or ``"rk4"`` (fixed-step, ``substeps`` per sample).
+        ``"rk4"`` (default: fixed-step classical RK4 with ``substeps`` per sample, one
+        compiled call per sample when numba is installed), or the reference
+        :func:`scipy.integrate.solve_ivp` restarted at every sample (the held voltage jumps
+        there) with ``"LSODA"``, ``"Radau"`` or ``"BDF"``. RK4 compiled costs about 1/40 of
+        LSODA per sample; without numba it runs in the interpreter and costs about as much
+        as LSODA.
     model
         ``"reduced"`` (5 states) or ``"two-chamber"`` (6 states).
     rtol, atol
         Tolerances for the ``solve_ivp`` methods; ``atol`` applies to positions [m] and
         velocities [m/s] and is scaled per state for the others (pressures by 1e7, currents by
         1e2, speeds by 1e3).
+    use_jit
+        Run RK4 compiled (``None``: whenever numba is installed, unless ``FRACSYNC_JIT=0``;
+        see :mod:`fracsync._jit`). Both paths do the same operations in the same order and
+        give the same states bit for bit.
 
     Examples
     --------
@@ -392,11 +364,12 @@ class EHAPlant:
         params: EHAParameters | None = None,
         dt_control: float = 1e-3,
         substeps: int | None = None,
-        method: Method = "LSODA",
+        method: Method = "rk4",
         *,
         model: Model = "reduced",
         rtol: float = 1e-7,
         atol: float = 1e-10,
+        use_jit: bool | None = None,
     ) -> None:
         self.params = EHAParameters() if params is None else params
         if not isinstance(self.params, EHAParameters):
@@ -424,7 +397,14 @@ class EHAPlant:
                 "two-chamber": np.array([1.0, 1.0, 1e7, 1e7, 1e2, 1e3]),
             }[model]
         )
+        self._p = self.params.vector()  # the equations' parameters: a tuple for the interpreter
+        self._p_array = np.array(self._p)  # and an array for the kernel
+        self._V_max = self.params.V_max
+        self._h = self.dt_control / self.substeps
         self._f = _rhs_reduced if model == "reduced" else _rhs_two_chamber
+        rk4 = eq.rk4_reduced if model == "reduced" else eq.rk4_two_chamber
+        self.use_jit = method == "rk4" and resolve_use_jit(use_jit)
+        self._rk4 = rk4 if self.use_jit else py_func(rk4)
         self.reset()
 
     # -- state ---------------------------------------------------------------------------------
@@ -479,40 +459,30 @@ class EHAPlant:
     # -- stepping ------------------------------------------------------------------------------
     def step(self, voltage: float) -> Array:
         """Hold ``voltage`` for one control sample; return the measured ``[position, velocity]``."""
-        v = float(voltage)
+        v = voltage if type(voltage) is float else float(voltage)
         if not math.isfinite(v):
             raise ValueError(f"voltage must be finite, got {voltage!r}")
-        p = self.params
-        V = min(max(v, -p.V_max), p.V_max)
-        if self.method == "rk4":
-            x = self._rk4(self._x, V)
-        else:
+        V = min(max(v, -self._V_max), self._V_max)
+        if self.method != "rk4":
             x = self._ivp(self._x, V)
-        if not np.all(np.isfinite(x)):
+        elif self.use_jit:
+            x = self._x.copy()  # the kernel works in place; a failed step keeps the old state
+            self._rk4(x, V, self._p_array, self._h, self.substeps)
+        else:
+            xs = self._x.tolist()  # Python floats: the interpreter's fastest numbers
+            self._rk4(xs, V, self._p, self._h, self.substeps)
+            x = np.array(xs)
+        if not math.isfinite(x.sum()) and not np.isfinite(x).all():
             raise FloatingPointError(f"EHA state became non-finite at t = {self.t:.6g} s")
         self._x = x
         self._n += 1
         self._v_applied = V
-        return self.measurement
-
-    def _rk4(self, x0: Array, V: float) -> Array:
-        f, p = self._f, self.params
-        h = self.dt_control / self.substeps
-        x = tuple(float(v) for v in x0)
-        n = len(x)
-        rng = range(n)
-        for _ in range(self.substeps):
-            k1 = f(x, V, p)
-            k2 = f(tuple(x[j] + 0.5 * h * k1[j] for j in rng), V, p)
-            k3 = f(tuple(x[j] + 0.5 * h * k2[j] for j in rng), V, p)
-            k4 = f(tuple(x[j] + h * k3[j] for j in rng), V, p)
-            x = tuple(x[j] + h / 6.0 * (k1[j] + 2.0 * (k2[j] + k3[j]) + k4[j]) for j in rng)
-        return np.array(x)
+        return x[:2].copy()
 
     def _ivp(self, x0: Array, V: float) -> Array:
         from scipy.integrate import solve_ivp
 
-        f, p = self._f, self.params
+        f, p = self._f, self._p
         sol = solve_ivp(
             lambda t, x: f(x, V, p),
             (0.0, self.dt_control),

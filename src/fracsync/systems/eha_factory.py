@@ -38,7 +38,7 @@ def eha_plant(**params: Any) -> ScaledSampledPlant:
     **params
         Any field of :class:`~fracsync.systems.eha.EHAParameters` (SI units: ``V_max``,
         ``F_c``, ``F_s``, ``v_s``, ``eps``, ``F_load``, ...); the integrator's ``dt_control``
-        (default 1e-3 s), ``substeps``, ``method`` (default ``"LSODA"``), ``model`` (default
+        (default 1e-3 s), ``substeps``, ``method`` (default ``"rk4"``), ``model`` (default
         ``"reduced"``), ``rtol``, ``atol``; and the adapter's
 
         ``scale``

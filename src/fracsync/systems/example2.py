@@ -1,7 +1,9 @@
 """The nonidentical pair of Example 2: the master (52) and the Liu time-delay slave (53).
 
 Both are ``"channels"`` systems: every state has its own input, so each channel is controlled
-as a chain of length one (``n = 1``) with its own controller.
+as a chain of length one (``n = 1``) with its own controller. Both compute in numpy floats and
+have a compiled right-hand side (``compiled_rhs()``), the same equations compiled
+(:mod:`fracsync.systems._equations`).
 """
 
 from __future__ import annotations
@@ -12,7 +14,10 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from .._jit import jit_available
 from ..fde import TimeVaryingDelay
+from ..fde.compiled import CompiledRhs, single_rhs
+from . import _equations as eq
 from .base import (
     Array,
     Structure,
@@ -24,6 +29,10 @@ from .base import (
 )
 
 __all__ = ["LiuSlave", "WangMaster"]
+
+_wang = eq.wang  # the equations run by the interpreter
+_liu = eq.liu
+_liu_disturbance = eq.liu_disturbance
 
 
 def _check_triple(name: str, value: Any) -> tuple[float, float, float]:
@@ -100,15 +109,18 @@ class WangMaster:
         return np.array([A1 * math.cos(w1 * t), A2 * math.cos(w2 * t), A3 * math.sin(w3 * t)])
 
     def rhs(self, t: float, x: Array, x_delayed: Array, u: Any = None) -> Array:
-        y1, y2, y3 = float(x[0]), float(x[1]), float(x[2])
-        y1d, y2d = float(x_delayed[0, 0]), float(x_delayed[0, 1])
-        return np.array(
-            [
-                y3 - self.a * y1 + y1 * y2d,
-                self.c - self.b * y2 - y1d**2,
-                -y1d - y3,
-            ]
-        ) + self.disturbance(t)
+        xd = x_delayed[0]
+        return np.array(_wang(t, x[0], x[1], x[2], xd[0], xd[1], *self.params()))
+
+    def params(self) -> tuple[float, ...]:
+        """The kernel's parameters: ``a, b, c``, then ``dist_amp`` and ``dist_freq``."""
+        return (self.a, self.b, self.c, *self.dist_amp, *self.dist_freq)
+
+    def compiled_rhs(self) -> CompiledRhs | None:
+        """:meth:`rhs` as a :class:`~fracsync.fde.CompiledRhs` (``None`` without numba)."""
+        if not jit_available():
+            return None
+        return single_rhs(self.rhs, eq.WANG_MASTER, self.params(), takes_input=False)
 
 
 @dataclass(frozen=True)
@@ -158,18 +170,24 @@ class LiuSlave:
 
     def unknown(self, t: float, x: Array, x_delayed: Array) -> Array:
         """The per-channel unknown functions ``F_i(x, x(t - tau))`` (without ``d^s``)."""
-        x1, x2, x3 = float(x[0]), float(x[1]), float(x[2])
-        x1d, x3d = float(x_delayed[0, 0]), float(x_delayed[0, 2])
-        return np.array(
-            [self.a * (x2 - x1), self.b * x1d - x1 * x3, -self.c * x3d + self.h * x1**2]
-        )
+        xd = x_delayed[0]
+        return np.array(_liu(x[0], x[1], x[2], xd[0], xd[2], self.a, self.b, self.c, self.h))
 
     def known(self, t: float, x: Array, x_delayed: Array) -> Array:
         return np.zeros(3)
 
     def disturbance(self, t: float) -> Array:
-        (A1, A2, A3), (w1, w2, w3) = self.dist_amp, self.dist_freq
-        return np.array([A1 * math.sin(w1 * t), A2 * math.sin(w2 * t), A3 * math.cos(w3 * t)])
+        return np.array(_liu_disturbance(t, *self.dist_amp, *self.dist_freq))
 
     def rhs(self, t: float, x: Array, x_delayed: Array, u: Any = None) -> Array:
         return self.unknown(t, x, x_delayed) + self.disturbance(t) + _input_vector(u, 3)
+
+    def params(self) -> tuple[float, ...]:
+        """The kernel's parameters: ``a, b, c, h``, then ``dist_amp`` and ``dist_freq``."""
+        return (self.a, self.b, self.c, self.h, *self.dist_amp, *self.dist_freq)
+
+    def compiled_rhs(self) -> CompiledRhs | None:
+        """:meth:`rhs` as a :class:`~fracsync.fde.CompiledRhs` (``None`` without numba)."""
+        if not jit_available():
+            return None
+        return single_rhs(self.rhs, eq.LIU_SLAVE, self.params())

@@ -1,0 +1,130 @@
+"""Example 3 with the EHA integrated by compiled RK4 against LSODA: metrics and time (issue 14).
+
+Run: ``python benchmarks/example3_integrator.py [--t-final 10] [--baseline SRC] [--workers 2]``.
+
+The four runs of ``fracsync reproduce example3`` (multi-sine and staircase references, ours
+and the PID) are run with the plant integrated by
+
+* ``rk4``: fixed-step RK4, 100 substeps per 1-ms sample, compiled (the default);
+* ``rk4-numpy``: the same RK4 in the interpreter (``FRACSYNC_JIT=0``, which also puts the
+  controller on its numpy path);
+* ``LSODA``: ``scipy.integrate.solve_ivp`` restarted at every sample, ``rtol = 1e-7`` (the
+  reference, and the integrator before issue 14);
+
+and, with ``--baseline SRC``, with the ``fracsync`` under ``SRC`` as it is (e.g. main's
+``src``, which integrates with LSODA). Each run is a fresh interpreter (a 20-sample warm-up
+first: imports, kernels from the cache); printed are the metrics of
+``example3/tracking.csv`` to 4 significant digits, the largest relative difference of each
+variant's metrics from LSODA's, and the CPU time per run split into the plant's share
+(``Result.info["timing"]["plant_s"]``) and the rest.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parents[1]
+KEYS = ("rms_mm", "max_after_settle_mm", "late_rms_mm", "peak_u_V", "saturated_fraction")
+
+
+def _worker(name: str, method: str, t_final: float) -> None:
+    import fracsync.sim.loop as loop
+    from fracsync.experiments.closedloop import run_closed_loop
+    from fracsync.experiments.example3 import example3_metrics, plan_example3
+
+    def config(tf: float) -> dict[str, Any]:
+        cfg = plan_example3(tf)[name]
+        if method != "as-is":
+            cfg["plant"]["params"]["method"] = method
+        return cfg
+
+    run_closed_loop(config(0.02))  # warm-up: imports, kernels from the cache
+    loop.time = type("clock", (), {"perf_counter": staticmethod(time.process_time)})  # type: ignore[assignment]
+    cfg = config(t_final)
+    c0 = time.process_time()
+    res = run_closed_loop(cfg)
+    cpu = time.process_time() - c0
+    m = example3_metrics(res, cfg)
+    out = {"cpu": cpu, "plant": res.info["timing"]["plant_s"], "metrics": {k: m[k] for k in KEYS}}
+    print(json.dumps(out))
+
+
+def _run(src: Path, name: str, method: str, jit: bool, t_final: float) -> dict[str, Any]:
+    env = {k: v for k, v in os.environ.items() if not k.startswith("FRACSYNC_")}
+    env.update(PYTHONPATH=str(src), FRACSYNC_JIT="1" if jit else "0", FRACSYNC_QUIET_JIT="1")
+    env.setdefault("OPENBLAS_NUM_THREADS", "1")
+    cmd = [sys.executable, str(Path(__file__).resolve()), "--worker", name, method, str(t_final)]
+    proc = subprocess.run(cmd, env=env, cwd=tempfile.gettempdir(), capture_output=True, text=True)
+    if proc.returncode != 0:
+        raise SystemExit(f"worker {name} {method} ({src}) failed:\n{proc.stderr}")
+    return dict(json.loads(proc.stdout.strip().splitlines()[-1]))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--worker", nargs=3, help=argparse.SUPPRESS)
+    ap.add_argument("--t-final", type=float, default=10.0)
+    ap.add_argument("--baseline", type=Path, default=None, help="another checkout's src/")
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--no-numpy", action="store_true", help="skip the rk4-numpy variant")
+    args = ap.parse_args()
+    if args.worker:
+        _worker(args.worker[0], args.worker[1], float(args.worker[2]))
+        return
+    here = ROOT / "src"
+    variants: dict[str, tuple[Path, str, bool]] = {
+        "LSODA": (here, "LSODA", True),
+        "rk4": (here, "rk4", True),
+    }
+    if not args.no_numpy:
+        variants["rk4-numpy"] = (here, "rk4", False)
+    if args.baseline is not None:
+        variants["baseline"] = (args.baseline.resolve(), "as-is", True)
+    sys.path.insert(0, str(here))
+    from fracsync.experiments.example3 import plan_example3
+
+    names = list(plan_example3(1.0))
+    jobs = [(n, v) for n in names for v in variants]
+
+    def one(job: tuple[str, str]) -> dict[str, Any]:
+        src, method, jit = variants[job[1]]
+        return _run(src, job[0], method, jit, args.t_final)
+
+    with ThreadPoolExecutor(args.workers) as pool:  # each job is its own process
+        results = dict(zip(jobs, pool.map(one, jobs), strict=True))
+    print(f"t_final = {args.t_final} s; metrics of example3/tracking.csv; CPU s per run")
+    for n in names:
+        print(f"\n{n}")
+        ref = results[(n, "LSODA")]["metrics"]
+        for v in variants:
+            r = results[(n, v)]
+            m = r["metrics"]
+            rel = max(abs(m[k] - ref[k]) / abs(ref[k]) for k in KEYS if ref[k] != 0.0)
+            shown = "  ".join(f"{k} {m[k]:.4g}" for k in KEYS)
+            print(
+                f"  {v:10s} {shown}  | max rel. diff. from LSODA {rel:.1e} | CPU {r['cpu']:.2f} s "
+                f"(plant {r['plant']:.2f} s, rest {r['cpu'] - r['plant']:.2f} s)"
+            )
+    total = {v: sum(results[(n, v)]["cpu"] for n in names) for v in variants}
+    plant = {v: sum(results[(n, v)]["plant"] for n in names) for v in variants}
+    shown = ", ".join(f"{v} {total[v]:.1f} (plant {plant[v]:.1f})" for v in variants)
+    print(f"\nall four runs, CPU s: {shown}")
+    for v in variants:
+        if v != "LSODA":
+            print(
+                f"LSODA / {v}: whole loop {total['LSODA'] / total[v]:.1f}x, "
+                f"plant {plant['LSODA'] / plant[v]:.1f}x"
+            )
+
+
+if __name__ == "__main__":
+    main()
