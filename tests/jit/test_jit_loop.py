@@ -9,7 +9,8 @@ differs by at most ``1e-4`` of its bound ``Max_up`` and the MSEs by ``1e-6`` rel
 differences: ``u_p`` about 2e-7 absolute, MSEs about 1e-12 relative, on AVX2 and AVX-512
 machines alike); Example 2 (three channels, ``gamma = 3e7``) over half a second, MSEs to
 ``1e-6`` relative. A real defect of a kernel (a wrong sign, a missed term) moves these by
-orders of magnitude more.
+orders of magnitude more. Example 3: its plant's two paths are bitwise (shown under the
+plain-Python PID); with our controller its metrics agree to a fixed tolerance.
 """
 
 from __future__ import annotations
@@ -60,3 +61,33 @@ def test_example2_mse(monkeypatch: Any) -> None:
     keys = [k for k in m_ref if k.startswith("mse_")]
     assert len(keys) == 3
     assert max(_rel(m_jit[k], m_ref[k]) for k in keys) <= 1e-6
+
+
+def _example3(kind: str, t_final: float, jit: bool, monkeypatch: Any) -> Any:
+    from fracsync.experiments.closedloop import run_closed_loop
+    from fracsync.experiments.example3 import example3_metrics
+
+    monkeypatch.setenv("FRACSYNC_JIT", "1" if jit else "0")
+    cfg = example_config("example3")
+    cfg["run"]["t_final"] = t_final
+    cfg["controller"]["kind"] = kind
+    res = run_closed_loop(cfg)
+    return res, example3_metrics(res, cfg)
+
+
+def test_example3_plant_paths_are_bitwise_under_the_pid(monkeypatch: Any) -> None:
+    # The PID is plain Python: the whole loop differs only in the EHA's RK4, compiled or
+    # interpreted, which promise the same numbers.
+    (a, _), (b, _) = (_example3("pid", 1.0, j, monkeypatch) for j in (False, True))
+    assert np.array_equal(a.x, b.x) and np.array_equal(a.u, b.u)
+
+
+def test_example3_metrics_agree_between_the_paths(monkeypatch: Any) -> None:
+    # Ours: the controller's kernels agree with its numpy path to round-off, which the
+    # adaptive loop (stick-slip, NMPC) amplifies over time: measured 6e-9 relative at 2 s
+    # and 1.4e-3 at 10 s (the peak voltage; benchmarks/example3_integrator.py). A fixed
+    # tolerance, 1e-4 at 2 s, not a yardstick that depends on the CPU.
+    _, ma = _example3("channel", 2.0, False, monkeypatch)
+    _, mb = _example3("channel", 2.0, True, monkeypatch)
+    for key in ("rms_mm", "late_rms_mm", "max_after_settle_mm", "peak_u_V"):
+        assert abs(mb[key] - ma[key]) <= 1e-4 * abs(ma[key]), (key, ma[key], mb[key])

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from types import SimpleNamespace
 
 import numpy as np
@@ -169,3 +170,101 @@ def test_sampled_plant_tracks_a_reference() -> None:
         simulate(_Integrator(), ctrl, reference=ref, t_final=1.0, dt=0.01)
     with pytest.raises(ValueError, match="steps by"):
         simulate(_Integrator(), ctrl, reference=ref, t_final=1.0, dt=0.02, reference_order=1.0)
+
+
+# -- the lean loop against a plain one ------------------------------------------------------
+def _plain_simulate(plant, controller, master, t_final, dt, noise, seed, memory):  # type: ignore[no-untyped-def]
+    """The closed loop written plainly (the numpy stepper, fresh arrays every sample)."""
+    from fracsync import FractionalStepper
+    from fracsync.sim.loop import _couple
+
+    d = len(plant.x0)
+    rhs, orders, delays, _ = _couple(plant.rhs, plant, master, d)
+    z0 = np.concatenate([plant.x0, master.x0])
+    st = FractionalStepper(rhs, orders, z0, dt=dt, delays=delays, memory=memory, use_jit=False)
+    rng = np.random.default_rng(seed)
+    n_steps = round(t_final / dt)
+    xs, ys, us, parts = [], [], [], {}
+    for n in range(n_steps + 1):
+        z = st.y
+        x, y = z[:d], z[d:]
+        f = st.last_derivative
+        if f is None:
+            dqy = master.rhs(n * dt, y, st.y_delayed[len(plant.delays) :, d:], None)
+        else:
+            dqy = f[d:]
+        meas = x + noise * rng.standard_normal(d)
+        u, logged = controller(n * dt, meas, y, dqy)
+        xs.append(x)
+        ys.append(y)
+        us.append(np.atleast_1d(u))
+        for k, v in logged.items():
+            parts.setdefault(k, []).append(v)
+        if n < n_steps:
+            st.step(u)
+    return np.array(xs), np.array(ys), np.array(us), {k: np.array(v) for k, v in parts.items()}
+
+
+def _pd(t, x, y, dqy):  # type: ignore[no-untyped-def]
+    e = x - y
+    u = float(dqy[-1] - 900.0 * e[0] - 30.0 * e[1] - 11.0 * np.tanh(e[1]))
+    return u, {"e1": float(e[0]), "both": np.array([e[0], e[1]])}
+
+
+@pytest.mark.parametrize("memory", ["fast", "exact"])
+@pytest.mark.parametrize("noise", [0.0, 0.01])
+def test_simulate_equals_a_plain_loop_bitwise(memory: str, noise: float) -> None:
+    # Example 1's pair (their compiled rhs when numba is installed) with a Python PD law:
+    # the lean loop's Result is the plain loop's, bit for bit.
+    from fracsync.systems import DuffingMaster, DuffingSlave
+
+    slave, master = DuffingSlave(), DuffingMaster()
+    res = simulate(slave, _pd, master=master, t_final=0.5, dt=1e-3, noise=noise, seed=4,
+                   memory=memory)  # fmt: skip
+    X, Y, U, parts = _plain_simulate(slave, _pd, master, 0.5, 1e-3, noise, 4, memory)
+    assert np.array_equal(res.x, X) and np.array_equal(res.y, Y) and np.array_equal(res.u, U)
+    assert res.parts.keys() == parts.keys()
+    assert all(np.array_equal(res.parts[k], parts[k]) for k in parts)
+    assert res.parts["both"].shape == (501, 2) and res.u.shape == (501, 1)
+    assert res.x.flags.c_contiguous and res.y.flags.c_contiguous
+
+
+def test_simulate_runs_the_compiled_plant_when_there_is_one(monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    from fracsync._jit import jit_available
+    from fracsync.systems import DuffingMaster, DuffingSlave
+
+    if not jit_available():
+        pytest.skip("numba is not installed")
+    import fracsync.fde.stepper as stepper_mod
+
+    made = []
+    original = stepper_mod.FractionalStepper.__init__
+
+    def spy(self, rhs, *a, **k):  # type: ignore[no-untyped-def]
+        original(self, rhs, *a, **k)
+        made.append(self)
+
+    monkeypatch.setattr(stepper_mod.FractionalStepper, "__init__", spy)
+    simulate(DuffingSlave(), _pd, master=DuffingMaster(), t_final=0.01, dt=1e-3)
+    assert made[-1]._fused  # one compiled call per step
+    simulate(DuffingSlave(), _pd, master=DuffingMaster(), t_final=0.01, dt=1e-3,
+             disturbance=lambda t: np.zeros(2))  # fmt: skip
+    assert not made[-1]._fused  # a Python disturbance: the Python rhs
+
+
+def test_non_finite_inputs_are_reported_with_the_partial_result() -> None:
+    ref = CallableReference(lambda t: np.zeros_like(t))
+
+    def bad(t, x, y, dqy):  # type: ignore[no-untyped-def]
+        return (np.array([1.0, np.nan]) if t > 0.05 else np.array([1.0, 2.0])), {"t": t}
+
+    plant = SimpleNamespace(order=0.9, x0=[1.0, 0.0], delays=[],
+                            rhs=lambda t, x, xd, u: -x + np.asarray(u))  # fmt: skip
+    with pytest.raises(SimulationDiverged, match=r"non-finite input array\(\[ 1., nan\]\)") as info:
+        simulate(plant, bad, reference=ref, t_final=1.0, dt=1e-2)
+    part = info.value.partial
+    assert info.value.step == 6 and len(part) == 7 and np.isnan(part.u[-1, 1])
+    assert part.parts["t"][-1] == pytest.approx(0.06)
+    with pytest.raises(SimulationDiverged, match="non-finite input"):
+        simulate(_linear_plant(), lambda t, x, y, dqy: (math.inf, {}), reference=ref,
+                 t_final=1.0, dt=1e-2)  # fmt: skip

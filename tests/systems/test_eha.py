@@ -66,16 +66,44 @@ def test_friction_makes_rest_stiff() -> None:
 # -- integration: convergence and agreement between methods -------------------------------------
 @pytest.mark.parametrize("model", ["reduced", "two-chamber"])
 def test_default_integration_is_converged(model: str) -> None:
-    """The default (LSODA) and RK4 with 100 substeps both agree with a 10x finer RK4."""
+    """The default (RK4, 100 substeps) and LSODA both agree with a 10x finer RK4 and with
+    the solve_ivp reference at a tight tolerance."""
     T = 0.1
     ref = _drive(EHAPlant(substeps=1000, method="rk4", model=model), T, _exciting)
-    for plant in (EHAPlant(model=model), EHAPlant(substeps=100, method="rk4", model=model)):
+    tight = _drive(EHAPlant(method="LSODA", rtol=1e-10, atol=1e-13, model=model), T, _exciting)
+    default = EHAPlant(model=model)
+    assert default.method == "rk4" and default.substeps == 100
+    for plant in (default, EHAPlant(method="LSODA", model=model)):
         y = _drive(plant, T, _exciting)
-        assert np.max(np.abs(y[:, 0] - ref[:, 0])) < 1e-8  # metres
-        assert np.max(np.abs(y[:, 1] - ref[:, 1])) < 2e-5  # m/s
+        for r in (ref, tight):
+            assert np.max(np.abs(y[:, 0] - r[:, 0])) < 1e-8  # metres
+            assert np.max(np.abs(y[:, 1] - r[:, 1])) < 2e-5  # m/s
     # And RK4 with too few substeps is visibly worse (the check can fail).
     coarse = _drive(EHAPlant(substeps=25, method="rk4", model=model), T, _exciting)
     assert np.max(np.abs(coarse[:, 0] - ref[:, 0])) > 1e-7
+
+
+@pytest.mark.parametrize("model", ["reduced", "two-chamber"])
+def test_compiled_rk4_equals_the_interpreted_one_bitwise(model: str) -> None:
+    """One compiled call per sample (numba) does the interpreter's RK4 operation for operation,
+    through the stops, the relief valves and the friction's stiff zone."""
+    from fracsync._jit import jit_available
+
+    if not jit_available():
+        pytest.skip("numba is not installed")
+
+    def voltage(t: float) -> float:  # into the upper stop, back, and a sine
+        return 200.0 if t < 0.9 else -120.0 if t < 1.1 else float(_exciting(t))
+
+    a = EHAPlant(model=model, use_jit=False)
+    b = EHAPlant(model=model, use_jit=True)
+    assert not a.use_jit and b.use_jit
+    ya, yb = _drive(a, 1.3, voltage), _drive(b, 1.3, voltage)
+    assert ya[:, 0].max() > a.params.x_max  # the stop was reached
+    assert np.abs(ya[:, 2]).max() > 0.9 * a.params.P_relief  # and the relief valve opened
+    assert np.array_equal(ya, yb)
+    assert np.array_equal(a.state, b.state)
+    assert not EHAPlant(method="LSODA").use_jit  # the solve_ivp methods run in scipy
 
 
 def test_radau_agrees() -> None:
@@ -83,6 +111,17 @@ def test_radau_agrees() -> None:
     a = _drive(EHAPlant(method="Radau", rtol=1e-8), T, _exciting)
     b = _drive(EHAPlant(), T, _exciting)
     assert np.max(np.abs(a[:, 0] - b[:, 0])) < 1e-8
+
+
+def test_a_failed_sample_keeps_the_last_state() -> None:
+    plant = EHAPlant(params=EHAParameters(M=1e-300))  # a mass that makes the state overflow
+    plant.reset()
+    before = plant.state
+    with pytest.raises(FloatingPointError, match="non-finite"), np.errstate(all="ignore"):
+        for _ in range(10):
+            plant.step(100.0)
+    assert plant.t < 10 * plant.dt_control
+    assert np.all(np.isfinite(plant.state)) and plant.state.shape == before.shape
 
 
 # -- nonlinearities ---------------------------------------------------------------------------

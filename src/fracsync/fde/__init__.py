@@ -9,29 +9,36 @@ from typing import TYPE_CHECKING
 from .._lazy import lazy_exports
 
 _EXPORTS = {
+    "CompiledRhs": ".compiled",
     "ExactMemory": ".memory",
     "FastMemory": ".fastmemory",
     "FractionalStepper": ".stepper",
     "Solution": ".stepper",
     "TimeVaryingDelay": ".delay",
     "abm_weights": ".weights",
+    "compile_rhs": ".compiled",
     "make_memory": ".stepper",
     "solve": "._solve",
+    "stack_rhs": ".compiled",
 }
 __all__ = [
+    "CompiledRhs",
     "ExactMemory",
     "FastMemory",
     "FractionalStepper",
     "Solution",
     "TimeVaryingDelay",
     "abm_weights",
+    "compile_rhs",
     "make_memory",
     "solve",
+    "stack_rhs",
 ]
 __getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)
 
 if TYPE_CHECKING:
     from ._solve import solve
+    from .compiled import CompiledRhs, compile_rhs, stack_rhs
     from .delay import TimeVaryingDelay
     from .fastmemory import FastMemory
     from .memory import ExactMemory

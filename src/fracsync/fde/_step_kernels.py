@@ -45,8 +45,9 @@ argument):
 ``P``
     ``P[0] = dt``, then the blocks' parameters.
 ``U``
-    ``(2, n_inputs)``: row 0 the input of this step (written by the stepper), row 1 that of
-    the last step.
+    ``(3, m)``: row 0 the input of this step (written by the stepper), row 1 that of the last
+    step, row 2 zeros (what a block that takes no input reads); ``m`` is the largest
+    ``n_inputs`` of the blocks' kernels.
 ``YD``
     ``(2, n_delays, d)``, rows of ``V``: the delayed states at ``t_n`` (block ``n mod 2``)
     and at ``t_{n+1}`` (block ``(n + 1) mod 2``, filled here from the delay ring when every
@@ -250,8 +251,9 @@ _call: Any = intrinsic(_call_typing) if intrinsic is not None else None
 
 
 @njit(inline=True)
-def _eval(V: Array, K: Any, P: Array, u: Array, t: float, src: int, xd: Array, dst: int) -> None:
-    """``V[dst] = rhs(t, V[src], xd, u)``, block by block."""
+def _eval(V: Array, K: Any, P: Array, U: Array, t: float, src: int, xd: Array, dst: int) -> None:
+    """``V[dst] = rhs(t, V[src], xd, U[0])``, block by block (a block without input reads
+    ``U[2]``, zeros)."""
     d = V.shape[1]
     flat = V.reshape(V.size)
     scratch = (K[2] + 2) * d  # the rows after FT and FN
@@ -269,8 +271,8 @@ def _eval(V: Array, K: Any, P: Array, u: Array, t: float, src: int, xd: Array, d
                     k += 1
             bxd = flat[scratch:k]
         _call(
-            K[row], t, V[src, off : off + dim], bxd, u, P[p0 : p0 + K[row + 7]],
-            V[dst, off : off + dim],
+            K[row], t, V[src, off : off + dim], bxd, U[0] if K[row + 5] else U[2],
+            P[p0 : p0 + K[row + 7]], V[dst, off : off + dim],
         )  # fmt: skip
 
 
@@ -285,7 +287,6 @@ def step(V: Array, K: Any, P: Array, U: Array, YD: Array) -> bool:
     t1 = (n + 1) * dt
     ft = K[2]
     fn = ft + 1
-    u = U[0]
     # The left end: the last right end if the input did not change (the numpy path's
     # _same_input: equal values; a NaN is never equal), else the rhs with the new input.
     held = n > 0
@@ -298,15 +299,15 @@ def step(V: Array, K: Any, P: Array, U: Array, YD: Array) -> bool:
         for i in range(d):
             V[FP, i] = V[FM, i]
     else:
-        _eval(V, K, P, u, t0, Y, YD[n & 1], FP)
+        _eval(V, K, P, U, t0, Y, YD[n & 1], FP)
     yd1 = YD[(n + 1) & 1]
     predict(V, V[FP], V[HP], V[HC])  # also reads the new delayed states
-    _eval(V, K, P, u, t1, PRED, yd1, ft)
+    _eval(V, K, P, U, t1, PRED, yd1, ft)
     correct(V, V[ft])
     for _ in range(K[1]):
-        _eval(V, K, P, u, t1, YNEW, yd1, ft)
+        _eval(V, K, P, U, t1, YNEW, yd1, ft)
         correct(V, V[ft])
-    _eval(V, K, P, u, t1, YNEW, yd1, fn)
+    _eval(V, K, P, U, t1, YNEW, yd1, fn)
     if not finish(V, V[fn]):
         return False
     for j in range(U.shape[1]):

@@ -277,7 +277,8 @@ class FractionalStepper:
             self._tables = ()
         if self._fused:
             assert self._compiled_rhs is not None
-            self._U = np.zeros((2, self._compiled_rhs.n_inputs))
+            width = max(b.kernel.n_inputs for b in self._compiled_rhs.blocks)
+            self._U = np.zeros((3, width))  # this input, the last one, zeros
         self._V = V
         self._layout = (yd_at, nd, mem_at, mem_shape, extra_at)
         self._shape = (d,)
@@ -305,7 +306,7 @@ class FractionalStepper:
             self._K, self._P = self._compiled_rhs.tables()
             self._K[1], self._K[2], self._P[0] = self._iters, extra_at, self._dt
             self._YD = V[yd_at : yd_at + 2 * nd].reshape(2, nd, self._d)
-            self._u_now = self._U[0]
+            self._u_now = self._U[0, : self._compiled_rhs.n_inputs]
         named = {k: V[getattr(_sk, k)] for k in ("Y", "FP", "PRED", "YNEW", "FM")}
         self._v_y, self._v_fp, self._v_pred = named["Y"], named["FP"], named["PRED"]
         self._v_ynew, self._v_fm = named["YNEW"], named["FM"]
@@ -418,12 +419,13 @@ class FractionalStepper:
         if prev is _NO_INPUT or prev is _UNCOMPARABLE:
             return False
         if prev is _FUSED_INPUT:  # the fused step keeps the last input itself
-            probe = np.zeros(self._U.shape[1])
+            last = self._U[1, : self._u_now.shape[0]]
+            probe = np.zeros_like(last)
             try:
                 self._write_input(probe, u)
             except ValueError:
                 return False
-            return bool(np.array_equal(probe, self._U[1]))
+            return bool(np.array_equal(probe, last))
         if u is None or prev is None:
             return u is prev
         if type(u) is float and type(prev) is float:
@@ -543,7 +545,7 @@ class FractionalStepper:
         else:
             H = self._H
             H[0], H[1] = self._memory.history(n)
-        if type(u) is float and self._U.shape[1] == 1:
+        if type(u) is float and self._u_now.shape[0] == 1:
             self._u_now[0] = u
         else:
             self._write_input(self._u_now, u)
@@ -601,9 +603,11 @@ class FractionalStepper:
     def _diverged(self, y_new: Array, step: int, t_next: float) -> NoReturn:
         """Raise :class:`SimulationDiverged` for the rejected ``y_new`` (nothing was committed)."""
         finite = np.isfinite(y_new)
+        with np.errstate(over="ignore"):
+            big = bool(y_new @ y_new > _BLOWUP2)
         if not finite.all():
             bad = np.flatnonzero(~finite).tolist()
-        elif y_new @ y_new > _BLOWUP2:
+        elif big:
             bad = [int(np.argmax(np.abs(y_new)))]
         else:
             bad = []  # the state is fine but rhs(t_{n+1}, y_{n+1}) is not
