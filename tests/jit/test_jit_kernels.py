@@ -241,7 +241,7 @@ def test_held_input_integrator_fast_memory() -> None:
     U = rng.normal(size=(700, 9))  # 700 steps: past many folds of the memory (W = 32)
     ref = HeldInputIntegrator(0.98, np.ones(9), dt=1e-3, memory="fast", use_jit=False)
     jit = HeldInputIntegrator(0.98, np.ones(9), dt=1e-3, memory="fast", use_jit=True)
-    assert jit._jit_group is not None and ref._jit_group is None
+    assert jit._view is not None and ref._view is None
     for u in U:
         assert _rel(jit.step_scaled(u, 3e3), ref.step_scaled(u, 3e3)) <= RTOL
     with pytest.raises(ValueError, match="finite"):
@@ -249,4 +249,10 @@ def test_held_input_integrator_fast_memory() -> None:
     assert jit.n == ref.n == 700  # a refused step does not advance
     assert _rel(jit.step_scaled(U[0], 1.0), ref.step_scaled(U[0], 1.0)) <= RTOL
     mixed = HeldInputIntegrator([0.9, 0.98], np.zeros(2), dt=1e-3, memory="fast", use_jit=True)
-    assert mixed._jit_group is None  # two orders: the numpy path
+    assert mixed._view is None  # two orders: the numpy path
+    import copy  # a copy reads its own memory's state through its own view
+
+    twin = copy.deepcopy(jit)
+    assert np.shares_memory(twin._view.flat, twin._fast.kernel_view().state)
+    for u in U[:100]:
+        assert np.array_equal(twin.step_scaled(u, 1.0), jit.step_scaled(u, 1.0))

@@ -10,7 +10,8 @@ differences: ``u_p`` about 2e-7 absolute, MSEs about 1e-12 relative, on AVX2 and
 machines alike); Example 2 (three channels, ``gamma = 3e7``) over half a second, MSEs to
 ``1e-6`` relative. A real defect of a kernel (a wrong sign, a missed term) moves these by
 orders of magnitude more. Example 3: its plant's two paths are bitwise (shown under the
-plain-Python PID); with our controller its metrics agree to a fixed tolerance.
+plain-Python PID); with our controller its metrics agree to ``1e-4`` relative over 2 s
+(measured 6e-9).
 """
 
 from __future__ import annotations

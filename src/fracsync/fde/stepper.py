@@ -33,7 +33,7 @@ _NDARRAY = np.ndarray
 # and the fused step's tables (they hold this process's kernel addresses).
 _VIEWS = (
     "_yd_blocks", "_flat", "_H", "_v_y", "_v_fp", "_v_pred", "_v_ynew", "_v_fm", "_y", "_YD",
-    "_K", "_P", "_u_now",
+    "_K", "_P", "_u_now", "_fused_consts",
 )  # fmt: skip
 # The kernels as globals: one look-up fewer per call than _sk.<name>.
 _predict, _predict_rows, _predict_held = _sk.predict, _sk.predict_rows, _sk.predict_held
@@ -307,6 +307,10 @@ class FractionalStepper:
             self._K[1], self._K[2], self._P[0] = self._iters, extra_at, self._dt
             self._YD = V[yd_at : yd_at + 2 * nd].reshape(2, nd, self._d)
             self._u_now = self._U[0, : self._compiled_rhs.n_inputs]
+            fast = (self._tables, self._flat) if self._single_fast else ((), None)
+            self._fused_consts = (
+                V, self._K, self._P, self._U, self._YD, self._u_now, *fast, self._H
+            )
         named = {k: V[getattr(_sk, k)] for k in ("Y", "FP", "PRED", "YNEW", "FM")}
         self._v_y, self._v_fp, self._v_pred = named["Y"], named["FP"], named["PRED"]
         self._v_ynew, self._v_fm = named["YNEW"], named["FM"]
@@ -537,23 +541,27 @@ class FractionalStepper:
             ) from None
 
     def _advance_fused(self, u: Any) -> None:
-        """The step with a compiled rhs: the lag sums (BLAS), then one kernel call."""
+        """The step with a compiled rhs: the lag sums (BLAS), then one kernel call.
+
+        Written for few attribute look-ups (what every step reads is in ``_fused_consts``):
+        the Python around the kernel is most of what a step costs.
+        """
         n = self._n
         n1 = n + 1
-        if self._single_fast:
-            self._tables[n % self._ring_len].dot(self._flat, self._H)
+        V, K, P, U, YD, u_now, tables, flat, H = self._fused_consts
+        if tables:
+            tables[n % len(tables)].dot(flat, H)  # the fast memory's own product, into V
         else:
-            H = self._H
             H[0], H[1] = self._memory.history(n)
-        if type(u) is float and self._u_now.shape[0] == 1:
-            self._u_now[0] = u
+        if type(u) is float and u_now.shape[0] == 1:
+            u_now[0] = u
         else:
-            self._write_input(self._u_now, u)
+            self._write_input(u_now, u)
         if self._push:  # delays the kernel does not read from its ring
-            self._YD[n1 & 1] = self._delay.lookup(n1)
-        if not _step(self._V, self._K, self._P, self._U, self._YD):
+            YD[n1 & 1] = self._delay.lookup(n1)
+        if not _step(V, K, P, U, YD):
             self._diverged(self._v_ynew.copy(), n1, n1 * self._dt)
-        if self._single_fast:
+        if tables:
             if n1 == self._sync_at:
                 self._sync_memory(n1)
         else:
@@ -562,8 +570,9 @@ class FractionalStepper:
             self._delay.push(self._v_y)
         self._n = n1
         self._yd = self._yd_blocks[n1 & 1]
-        self._fm = self._v_fm
-        self._u_prev = _FUSED_INPUT
+        if n == 0:
+            self._fm = self._v_fm
+            self._u_prev = _FUSED_INPUT
         if self._keep:
             self._rec.add(n1, n1 * self._dt, self._y)
 
