@@ -96,3 +96,33 @@ def test_without_numba_one_warning_and_the_numpy_path() -> None:
     count, _, message = out.stdout.strip().partition(" ")
     assert count == "1", out.stdout + out.stderr  # once per process, not per kernel
     assert "numba is not installed" in message and "numpy path" in message
+
+
+_COMPILE = """
+import numpy as np
+from fracsync.fde.integrator import HeldInputIntegrator
+from fracsync.systems import DuffingSlave
+integ = HeldInputIntegrator(0.9, np.zeros(2), dt=1e-3, memory="fast", use_jit=True)
+integ.step_scaled(np.ones(2), 1.0)
+DuffingSlave().compiled_rhs().blocks[0].kernel.address  # a C kernel too
+print("done")
+"""
+
+
+def test_a_cold_cache_is_announced_once_and_a_warm_one_not_at_all(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    pytest.importorskip("numba")
+    env = {k: v for k, v in os.environ.items() if not k.startswith(("FRACSYNC_", "NUMBA_"))}
+    env["NUMBA_CACHE_DIR"] = str(tmp_path)
+
+    def run(**extra: str) -> str:
+        out = subprocess.run([sys.executable, "-c", _COMPILE], env={**env, **extra},
+                             capture_output=True, text=True, check=True)  # fmt: skip
+        assert out.stdout.strip() == "done"
+        return out.stderr
+
+    cold = run()
+    assert cold.count("fracsync: compiling kernels, about") == 1, cold
+    assert "cached afterwards" in cold
+    assert "compiling kernels" not in run()  # the kernels now load from the cache
+    quiet_dir = tmp_path / "quiet"
+    assert "compiling" not in run(NUMBA_CACHE_DIR=str(quiet_dir), FRACSYNC_QUIET_JIT="1")

@@ -220,3 +220,20 @@ def test_without_numba_no_system_has_a_compiled_rhs_and_the_loop_runs() -> None:
         dt=1e-3,
     )  # fmt: skip
     assert eval(out.stdout.strip()) == here.x[-1].tolist()  # the same numbers with numba
+
+
+@needs_numba
+def test_a_pickled_fused_stepper_of_a_shipped_system_continues_alike() -> None:
+    # The kernel is pickled by name and compiled (loaded) again; the tables are remade.
+    import pickle
+
+    s = DuffingSlave()
+    st = FractionalStepper(s.compiled_rhs(), s.order, s.x0, dt=1e-3, delays=s.delays,
+                           memory="fast", use_jit=True)  # fmt: skip
+    for k in range(100):
+        st.step(float(k // 10))
+    c = pickle.loads(pickle.dumps(st))
+    assert c._fused and np.array_equal(c.y, st.y)
+    for k in range(100, 300):
+        assert np.array_equal(c.step(float(k // 10)), st.step(float(k // 10)))
+    assert np.array_equal(c.derivative(29.0), st.derivative(29.0))

@@ -680,10 +680,18 @@ def _snapshot(u: Any) -> Any:
 
 
 class _NoInput:
+    """A sentinel of the last input; copies and pickles of a stepper keep the same object."""
+
+    def __init__(self, name: str) -> None:
+        self._name = name
+
     def __repr__(self) -> str:  # pragma: no cover
-        return "<no input yet>"
+        return f"<{self._name}>"
+
+    def __reduce__(self) -> str:
+        return self._name  # the module-level name: pickle and deepcopy return this object
 
 
-_NO_INPUT: Any = _NoInput()
-_UNCOMPARABLE: Any = _NoInput()
-_FUSED_INPUT: Any = _NoInput()  # the last input is row 1 of the fused step's U
+_NO_INPUT: Any = _NoInput("_NO_INPUT")
+_UNCOMPARABLE: Any = _NoInput("_UNCOMPARABLE")
+_FUSED_INPUT: Any = _NoInput("_FUSED_INPUT")  # the last input is row 1 of the fused step's U
