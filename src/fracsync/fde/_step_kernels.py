@@ -67,15 +67,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .._jit import njit
+from .._jit import jit_available, njit
 
-intrinsic: Any
-try:  # only the fused step needs numba's extension API, and only when it is compiled
+intrinsic: Any = None
+if jit_available():  # only the fused step needs numba's extension API
     from llvmlite import ir
     from numba import types
     from numba.extending import intrinsic
-except ImportError:  # pragma: no cover - the optional extra is not installed
-    intrinsic = None
 
 __all__ = [
     "correct",

@@ -309,7 +309,14 @@ class FractionalStepper:
             self._u_now = self._U[0, : self._compiled_rhs.n_inputs]
             fast = (self._tables, self._flat) if self._single_fast else ((), None)
             self._fused_consts = (
-                V, self._K, self._P, self._U, self._YD, self._u_now, *fast, self._H
+                V,
+                self._K,
+                self._P,
+                self._U,
+                self._YD,
+                self._u_now,
+                *fast,
+                self._H,
             )
         named = {k: V[getattr(_sk, k)] for k in ("Y", "FP", "PRED", "YNEW", "FM")}
         self._v_y, self._v_fp, self._v_pred = named["Y"], named["FP"], named["PRED"]

@@ -28,14 +28,12 @@ from typing import Any
 
 import numpy as np
 
-from .._jit import jitable, njit
+from .._jit import jit_available, jitable, njit
 from ..fde.compiled import RhsKernel
 
-carray: Any
-try:
+carray: Any = None
+if jit_available():  # numba is imported only when the kernels are on
     from numba import carray
-except ImportError:  # pragma: no cover - the optional extra is not installed
-    carray = None
 
 __all__ = [
     "DUFFING_MASTER",
