@@ -159,18 +159,25 @@ def announce_compile() -> None:
         )
 
 
-def jitable(func: F) -> F:
-    """A plain Python function that compiled kernels can call (and inline).
+@overload
+def jitable(func: F, *, inline: bool = False) -> F: ...
+@overload
+def jitable(func: None = None, *, inline: bool = False) -> Callable[[F], F]: ...
+def jitable(func: F | None = None, *, inline: bool = False) -> F | Callable[[F], F]:
+    """A plain Python function that compiled kernels can call.
 
     The interpreter runs it as written (it stays the same function object); a kernel that
-    calls it compiles it in, as ``numba.extending.register_jitable(inline="always")``. So an
-    equation written once serves the numpy path and the kernels.
+    calls it compiles it too, as ``numba.extending.register_jitable``. So an equation written
+    once serves the numpy path and the kernels. ``inline=True`` inlines it into each caller
+    at numba's level (for tiny helpers; a larger one compiles faster as one function).
     """
+    if func is None:
+        return lambda f: jitable(f, inline=inline)
     if _numba() is None:
         return func
     from numba.extending import register_jitable
 
-    out: F = register_jitable(inline="always")(func)
+    out: F = register_jitable(inline="always" if inline else "never")(func)
     return out
 
 

@@ -129,7 +129,7 @@ def _set_meta(V: Array, k: int, value: int) -> None:
     V[META + k // d, k % d] = value
 
 
-@njit
+@njit(inline=True)
 def predict(V: Array, fp: Array, pred: Array, corr: Array) -> None:
     """Store ``fp``, compute the predictor and the corrector's base; read the delayed states.
 
@@ -158,7 +158,7 @@ def predict_held(V: Array) -> None:
     predict(V, V[FM], V[HP], V[HC])
 
 
-@njit
+@njit(inline=True)
 def _delayed(V: Array) -> None:
     d = V.shape[1]
     if _meta(V, M_FUSED):
@@ -173,7 +173,7 @@ def _delayed(V: Array) -> None:
                 V[out + k, i] = V[src, i]
 
 
-@njit
+@njit(inline=True)
 def correct(V: Array, f: Array) -> None:
     """``y_{n+1} = base + R1 f`` into row ``YNEW``."""
     d = V.shape[1]
@@ -181,7 +181,7 @@ def correct(V: Array, f: Array) -> None:
         V[YNEW, i] = V[BASE, i] + V[R1, i] * f[i]
 
 
-@njit
+@njit(inline=True)
 def finish(V: Array, fm: Array) -> bool:
     """Check ``y_{n+1}`` and ``fm``; if both are fine, commit the step and return ``True``.
 
@@ -248,7 +248,7 @@ def _call_typing(
 _call: Any = intrinsic(_call_typing) if intrinsic is not None else None
 
 
-@njit(inline=True)
+@njit
 def _eval(V: Array, K: Any, P: Array, U: Array, t: float, src: int, xd: Array, dst: int) -> None:
     """``V[dst] = rhs(t, V[src], xd, U[0])``, block by block (a block without input reads
     ``U[2]``, zeros)."""

@@ -32,7 +32,7 @@ PARAMETERS = (
  V_MAX, K_STOP, C_STOP, P_RELIEF, K_RELIEF, V_CH) = range(len(PARAMETERS))  # fmt: skip
 
 
-@jitable
+@jitable(inline=True)
 def friction(v: float, p: Any) -> float:
     """Smoothed Coulomb + Stribeck friction ``F_f(v)`` [N], opposing ``v``."""
     if p[F_C] == 0.0 and p[F_S] == 0.0:
@@ -41,7 +41,7 @@ def friction(v: float, p: Any) -> float:
     return (p[F_C] + (p[F_S] - p[F_C]) * math.exp(-r * r)) * math.tanh(v / p[EPS])
 
 
-@jitable
+@jitable(inline=True)
 def stop_force(x: float, v: float, p: Any) -> float:
     """One-sided spring-damper contact at ``0`` and ``x_max``; it pushes, never pulls."""
     if x > p[X_MAX]:
@@ -51,7 +51,7 @@ def stop_force(x: float, v: float, p: Any) -> float:
     return 0.0
 
 
-@jitable
+@jitable(inline=True)
 def relief_flow(dp: float, p: Any) -> float:
     """Flow across the cross-port relief valves (from the high- to the low-pressure side)."""
     excess = abs(dp) - p[P_RELIEF]

@@ -111,7 +111,7 @@ def liu(
     return (a * (x2 - x1), b * x1d - x1 * x3, -c * x3d + h * (x1 * x1))
 
 
-@jitable
+@jitable(inline=True)
 def liu_disturbance(
     t: float, A1: float, A2: float, A3: float, w1: float, w2: float, w3: float
 ) -> tuple[float, float, float]:
