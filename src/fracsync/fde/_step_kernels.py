@@ -105,8 +105,8 @@ def layout(
     """Row offsets ``(yd, ring, extra, mem, total)`` of ``V`` for ``d`` states.
 
     ``ring`` rows of delay ring (0 if the kernels do not read the delays), ``extra`` rows of
-    scratch (the fused step's, :mod:`fracsync.fde._fused`) and ``mem_rows`` rows of
-    fast-memory state (``2 J``, or 0), which come last.
+    scratch (those of :func:`step`) and ``mem_rows`` rows of fast-memory state (``2 J``, or
+    0), which come last.
     """
     meta_rows = -(-(M_LAGS + n_delays) // d)
     yd = META + meta_rows

@@ -1,13 +1,13 @@
-r"""Right-hand sides the stepper can call from compiled code (the optional ``fast`` extra).
+r"""Right-hand sides the stepper can call from compiled code (with numba).
 
 A :class:`FractionalStepper` given a plain Python ``rhs`` calls it from Python three times
 per step; with numba installed the work around those calls is compiled, but each call still
 costs the interpreter's microseconds. Given a :class:`CompiledRhs` instead, the whole step
 -- the predictor, the rhs at the predictor, the corrector, the rhs at the corrected state,
 the divergence check and the bookkeeping of the delays and the memory -- is one compiled
-call (:mod:`fracsync.fde._fused`); only the memory's lag sums stay with numpy's BLAS product,
-so the compiled step gives the numpy path's trajectory **bit for bit** when the compiled rhs
-computes what its Python reference computes.
+call (:func:`fracsync.fde._step_kernels.step`); only the memory's lag sums stay with numpy's
+BLAS product, so the compiled step gives the numpy path's trajectory **bit for bit** when the
+compiled rhs computes what its Python reference computes.
 
 A :class:`CompiledRhs` is both:
 
@@ -253,7 +253,7 @@ class CompiledRhs:
         ``K[0]`` is the number of blocks, then eight integers per block from ``K[4]``:
         ``address, offset, dim, delay_offset, n_delays, takes_input, p_start, p_len`` (the
         block's parameters are ``P[p_start : p_start + p_len]``). ``K[1:4]`` and ``P[0]``
-        belong to the step (see :mod:`fracsync.fde._fused`). The addresses are this
+        belong to the step (see :func:`fracsync.fde._step_kernels.step`). The addresses are this
         process's: make the tables again after a copy.
         """
         K = np.zeros(4 + 8 * len(self.blocks), dtype=np.int64)
