@@ -37,13 +37,15 @@ rhs computes what its Python reference computes. Its arguments (few: dispatch co
 argument):
 
 ``V``
-    The work array, with the rows at ``K[2]``: ``FT`` (rhs values), ``FN`` (the candidate
-    ``fm``), then ``n_delays`` rows of scratch for a block's delayed states.
+    The work array, with two more rows at ``K[2]``: ``FT`` (rhs values) and ``FN`` (the
+    candidate ``fm``).
 ``K``
-    Integers: ``K[0]`` blocks, ``K[1]`` corrector iterations, ``K[2]`` the first of those
-    rows, then eight per block from ``K[4]`` (:meth:`~fracsync.fde.CompiledRhs.tables`).
+    Integers: ``K[0]`` blocks, ``K[1]`` corrector iterations, ``K[2]`` the row ``FT``,
+    ``K[3]`` the start of the scratch in ``P``, then eight per block from ``K[4]``
+    (:meth:`~fracsync.fde.CompiledRhs.tables`).
 ``P``
-    ``P[0] = dt``, then the blocks' parameters.
+    ``P[0] = dt``, then the blocks' parameters, then ``n_delays * d`` values of scratch (a
+    block's delayed states, made contiguous).
 ``U``
     ``(3, m)``: row 0 the input of this step (written by the stepper), row 1 that of the last
     step, row 2 zeros (what a block that takes no input reads); ``m`` is the largest
@@ -251,27 +253,22 @@ _call: Any = intrinsic(_call_typing) if intrinsic is not None else None
 @njit
 def _eval(V: Array, K: Any, P: Array, U: Array, t: float, src: int, xd: Array, dst: int) -> None:
     """``V[dst] = rhs(t, V[src], xd, U[0])``, block by block (a block without input reads
-    ``U[2]``, zeros)."""
+    ``U[2]``, zeros; a block's own delayed states are copied to the scratch at ``P[K[3]:]``)."""
     d = V.shape[1]
-    flat = V.reshape(V.size)
-    scratch = (K[2] + 2) * d  # the rows after FT and FN
     for b in range(K[0]):
         row = 4 + 8 * b
         off, dim, r0, nd = K[row + 1], K[row + 2], K[row + 3], K[row + 4]
-        p0 = K[row + 6]
+        u = U[0] if K[row + 5] else U[2]
+        p = P[K[row + 6] : K[row + 6] + K[row + 7]]
         if off == 0 and dim == d and r0 == 0 and nd == xd.shape[0]:
-            bxd = xd.reshape(xd.size)  # the block reads every delayed state: no copy
-        else:  # its rows and columns, contiguous
-            k = scratch
+            _call(K[row], t, V[src], xd, u, p, V[dst])  # every state, every delay: no copy
+        else:  # the block's rows and columns, contiguous
+            k = s0 = K[3]
             for r in range(nd):
                 for i in range(dim):
-                    flat[k] = xd[r0 + r, off + i]
+                    P[k] = xd[r0 + r, off + i]
                     k += 1
-            bxd = flat[scratch:k]
-        _call(
-            K[row], t, V[src, off : off + dim], bxd, U[0] if K[row + 5] else U[2],
-            P[p0 : p0 + K[row + 7]], V[dst, off : off + dim],
-        )  # fmt: skip
+            _call(K[row], t, V[src, off : off + dim], P[s0:k], u, p, V[dst, off : off + dim])
 
 
 # -- the fused step -------------------------------------------------------------------------------

@@ -247,14 +247,15 @@ class CompiledRhs:
         names = ", ".join(str(b.kernel.name) for b in self.blocks)
         return f"CompiledRhs({names}; dim={self.dim}, n_delays={self.n_delays})"
 
-    def tables(self) -> tuple[NDArray[np.int64], Array]:
+    def tables(self, scratch: int = 0) -> tuple[NDArray[np.int64], Array]:
         """``(K, P)``: the integer table and the parameters of the fused step's kernel.
 
         ``K[0]`` is the number of blocks, then eight integers per block from ``K[4]``:
         ``address, offset, dim, delay_offset, n_delays, takes_input, p_start, p_len`` (the
-        block's parameters are ``P[p_start : p_start + p_len]``). ``K[1:4]`` and ``P[0]``
-        belong to the step (see :func:`fracsync.fde._step_kernels.step`). The addresses are this
-        process's: make the tables again after a copy.
+        block's parameters are ``P[p_start : p_start + p_len]``). ``K[1:3]`` and ``P[0]``
+        belong to the step (see :func:`fracsync.fde._step_kernels.step`); ``P`` ends with
+        ``scratch`` zeros, which start at ``K[3]``. The addresses are this process's: make the
+        tables again after a copy.
         """
         K = np.zeros(4 + 8 * len(self.blocks), dtype=np.int64)
         K[0] = len(self.blocks)
@@ -274,6 +275,8 @@ class CompiledRhs:
             )
             P.append(b.params)
             start += b.params.shape[0]
+        K[3] = start
+        P.append(np.zeros(scratch))
         return K, np.concatenate(P)
 
 

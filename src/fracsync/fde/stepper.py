@@ -243,7 +243,7 @@ class FractionalStepper:
         cap = self._delay.capacity if grid is not None else 0
         view = self._fast_memory.kernel_view() if self._fast_memory is not None else None
         mem_shape = view.state.shape if view is not None else (2, 0, d)
-        extra = 2 + nd if self._fused else 0  # the fused step's FT, FN and scratch rows
+        extra = 2 if self._fused else 0  # the fused step's rows FT and FN
         yd_at, ring_at, extra_at, mem_at, rows = _sk.layout(
             d, nd, cap, mem_shape[0] * mem_shape[1], extra
         )
@@ -303,7 +303,7 @@ class FractionalStepper:
         self._H = V[_sk.HP : _sk.HC + 1]  # C-contiguous (2, d): the lag sums' rows
         if self._fused:
             assert self._compiled_rhs is not None
-            self._K, self._P = self._compiled_rhs.tables()
+            self._K, self._P = self._compiled_rhs.tables(scratch=nd * self._d)
             self._K[1], self._K[2], self._P[0] = self._iters, extra_at, self._dt
             self._YD = V[yd_at : yd_at + 2 * nd].reshape(2, nd, self._d)
             self._u_now = self._U[0, : self._compiled_rhs.n_inputs]
