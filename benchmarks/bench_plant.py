@@ -189,7 +189,7 @@ def main() -> None:
         if "plant" in runs[(kind, *variants[0])][0]:
             cells = [us((kind, t, j), "plant") for t, j in variants]
             print(f"{'  of which plant':28s}" + "".join(f"{c:16.1f}" for c in cells))
-        if floor is not None:
+        if floor is not None and kind != "example3":  # the floor is Example 1's pair
             ratios = [us((kind, t, j)) / floor for t, j in variants]
             print(f"{'  / floor':28s}" + "".join(f"{r:16.2f}" for r in ratios))
         if "metrics" in runs[(kind, *variants[0])][0]:

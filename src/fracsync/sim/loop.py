@@ -292,10 +292,15 @@ def simulate(
     if callable(reset):
         reset()
 
-    # Everything the loop logs, allocated once: no array is made per sample.
-    X = np.empty((n_steps + 1, d))
-    Y = np.empty((n_steps + 1, d)) if master is not None else y_tab
-    DQ = np.empty((n_steps + 1, d)) if master is not None else dy_tab
+    # Everything the loop logs, allocated once: no array is made per sample. With a master,
+    # the stepper's state z = [x; y] and its last derivative are logged whole (one copy each
+    # per sample) and x, y, D^q y are views of those logs.
+    if master is not None:
+        Z = np.empty((n_steps + 1, 2 * d))
+        FZ = np.empty((n_steps + 1, 2 * d))
+        X, Y, DQ = Z[:, :d], Z[:, d:], FZ[:, d:]
+    else:
+        X, Y, DQ = np.empty((n_steps + 1, d)), y_tab, dy_tab
     assert Y is not None and DQ is not None
     U: Array | None = None
     parts: dict[str, Array] = {}
@@ -326,21 +331,17 @@ def simulate(
         for n in range(n_steps + 1):
             tn = n * h
             z, f_last = stepper.current()
-            x = X[n]
             if master is not None:
-                x[:] = z[:d]
-                y = Y[n]
-                y[:] = z[d:]
-                dqy = DQ[n]
+                Z[n] = z
                 # The master's part of the last right-end value is its D^q y(t_n): the
                 # master's equations take no input, so no evaluation is needed after step 0.
                 if f_last is None:
-                    dqy[:] = master.rhs(tn, y, stepper.y_delayed[n_pd:, d:], None)
+                    DQ[n] = master.rhs(tn, Y[n], stepper.y_delayed[n_pd:, d:], None)
                 else:
-                    dqy[:] = f_last[d:]
+                    FZ[n] = f_last
             else:
-                x[:] = z
-                y, dqy = Y[n], DQ[n]
+                X[n] = z
+            x, y, dqy = X[n], Y[n], DQ[n]
             if noisy:
                 meas = x + M[n]
             else:
@@ -391,4 +392,5 @@ def simulate(
     ctrl_timing = getattr(controller, "timings", None)
     if isinstance(ctrl_timing, Mapping):
         meta["timing"]["controller_parts_s"] = dict(ctrl_timing)
-    return Result(t=t, x=X, y=Y if master is not None else Y.copy(), u=U, parts=parts, info=meta)
+    # Contiguous copies of the logs (once per run): the Result owns its arrays.
+    return Result(t=t, x=np.ascontiguousarray(X), y=Y.copy(), u=U, parts=parts, info=meta)
