@@ -122,6 +122,10 @@ def test_a_failed_sample_keeps_the_last_state() -> None:
             plant.step(100.0)
     assert plant.t < 10 * plant.dt_control
     assert np.all(np.isfinite(plant.state)) and plant.state.shape == before.shape
+    kept = plant.state
+    with pytest.raises(FloatingPointError), np.errstate(all="ignore"):
+        plant.step(100.0)  # refused again: the state is still the last finite one
+    assert np.array_equal(plant.state, kept)
 
 
 # -- nonlinearities ---------------------------------------------------------------------------

@@ -452,6 +452,7 @@ class EHAPlant:
                     f"x0 must be a finite state of length {len(self.state_names)}, got {x0!r}"
                 )
         self._x = x
+        self._spare = np.empty_like(x)
         self._n = 0
         self._v_applied = 0.0
         return self.measurement
@@ -466,7 +467,9 @@ class EHAPlant:
         if self.method != "rk4":
             x = self._ivp(self._x, V)
         elif self.use_jit:
-            x = self._x.copy()  # the kernel works in place; a failed step keeps the old state
+            # The kernel works in place on the spare buffer: a failed step keeps the state.
+            x = self._spare
+            x[:] = self._x
             self._rk4(x, V, self._p_array, self._h, self.substeps)
         else:
             xs = self._x.tolist()  # Python floats: the interpreter's fastest numbers
@@ -474,6 +477,8 @@ class EHAPlant:
             x = np.array(xs)
         if not math.isfinite(x.sum()) and not np.isfinite(x).all():
             raise FloatingPointError(f"EHA state became non-finite at t = {self.t:.6g} s")
+        if x is self._spare:
+            self._spare = self._x
         self._x = x
         self._n += 1
         self._v_applied = V
