@@ -295,6 +295,8 @@ def simulate(
     # Everything the loop logs, allocated once: no array is made per sample. With a master,
     # the stepper's state z = [x; y] and its last derivative are logged whole (one copy each
     # per sample) and x, y, D^q y are views of those logs.
+    Y: Array | None
+    DQ: Array | None
     if master is not None:
         Z = np.empty((n_steps + 1, 2 * d))
         FZ = np.empty((n_steps + 1, 2 * d))
