@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from math import floor, gamma
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -39,3 +40,29 @@ def pure_delay(t: NDArray[np.float64], q: float, b: float, tau: float, phi0: flo
     for k in range(1, floor(float(t.max()) / tau) + 2):
         y += b**k * np.maximum(t - (k - 1) * tau, 0.0) ** (k * q) / gamma(k * q + 1)
     return phi0 * y
+
+
+def diverge_alike(make: Any) -> Any:
+    """Step ``make(use_jit)`` for both paths until SimulationDiverged; check they agree.
+
+    Returns the compiled stepper after the check: the same step, time, message and partial
+    trajectory, and both left at their last finite sample.
+    """
+    import pytest
+
+    from fracsync import SimulationDiverged
+
+    results = []
+    for jit in (False, True):
+        st = make(jit)
+        with pytest.raises(SimulationDiverged) as info, np.errstate(over="ignore"):
+            for _ in range(10_000):
+                st.step(None)
+        exc = info.value
+        results.append((exc.step, exc.time, exc.partial, st, str(exc)))
+    (s0, t0, p0, st0, m0), (s1, t1, p1, st1, m1) = results
+    assert (s0, t0, m0) == (s1, t1, m1)
+    assert np.array_equal(p0.t, p1.t) and np.array_equal(p0.y, p1.y)
+    assert st0.n == st1.n == s0 - 1  # both stay at the last finite sample
+    assert np.array_equal(st0.y, st1.y) and np.all(np.isfinite(st1.y))
+    return st0, st1

@@ -19,6 +19,8 @@ from fracsync._jit import jit_available
 from fracsync.fde import CompiledRhs, compile_rhs, stack_rhs
 from fracsync.fde.compiled import RhsBlock, single_rhs
 
+from ._fde_helpers import diverge_alike
+
 pytestmark = pytest.mark.skipif(not jit_available(), reason="numba is not installed")
 
 
@@ -184,19 +186,11 @@ def test_fused_step_diverges_like_numpy(memory: str) -> None:
         dx[1] = -x[1] + xd[0, 0]
 
     rhs = compile_rhs(blowup, dim=2, n_delays=1)
-    results = []
-    for jit in (False, True):
-        st = FractionalStepper(rhs, 0.8, [1.0, 0.0], dt=0.01, delays=[0.02], memory=memory,
-                               use_jit=jit)  # fmt: skip
-        with pytest.raises(SimulationDiverged) as info, np.errstate(over="ignore"):
-            for _ in range(10_000):
-                st.step(None)
-        exc = info.value
-        results.append((exc.step, exc.time, exc.partial, st, str(exc)))
-    (s0, t0, p0, st0, m0), (s1, t1, p1, st1, m1) = results
-    assert (s0, t0, m0) == (s1, t1, m1)
-    assert np.array_equal(p0.t, p1.t) and np.array_equal(p0.y, p1.y)
-    assert st0.n == st1.n == s0 - 1  # both stay at the last finite sample
+    st0, st1 = diverge_alike(
+        lambda jit: FractionalStepper(
+            rhs, 0.8, [1.0, 0.0], dt=0.01, delays=[0.02], memory=memory, use_jit=jit
+        )
+    )
     _assert_same(st0, st1)
 
 

@@ -16,6 +16,8 @@ from fracsync import FractionalStepper, SimulationDiverged, TimeVaryingDelay, so
 from fracsync._jit import jit_available
 from fracsync.fde.fastmemory import FastMemory
 
+from ._fde_helpers import diverge_alike
+
 pytestmark = pytest.mark.skipif(not jit_available(), reason="numba is not installed")
 
 
@@ -137,22 +139,12 @@ def test_compiled_step_diverges_like_numpy(memory: str) -> None:
     def blowup(t, y, yd, u):
         return np.array([y[0] * y[0] + 1.0, -y[1] + yd[0, 0]])
 
-    results = []
-    for jit in (False, True):
-        st = FractionalStepper(
+    st0, st1 = diverge_alike(
+        lambda jit: FractionalStepper(
             blowup, 0.8, [1.0, 0.0], dt=0.01, delays=[0.02], memory=memory, use_jit=jit
         )
-        with pytest.raises(SimulationDiverged) as info, np.errstate(over="ignore"):
-            for _ in range(10_000):
-                st.step(None)
-        exc = info.value
-        results.append((exc.step, exc.time, exc.partial, st, str(exc)))
-    (s0, t0, p0, st0, m0), (s1, t1, p1, st1, m1) = results
-    assert (s0, t0, m0) == (s1, t1, m1)
-    assert np.array_equal(p0.t, p1.t) and np.array_equal(p0.y, p1.y)
-    assert st0.n == st1.n == s0 - 1  # both stay at the last finite sample
+    )
     _assert_same(st0, st1)
-    assert np.all(np.isfinite(st1.y))
 
 
 def test_compiled_step_non_finite_rhs_at_the_new_sample() -> None:

@@ -195,6 +195,26 @@ def _numba_parts(*fns: Any) -> bool:
     return all(fn is None or (hasattr(fn, "py_func") and hasattr(fn, "signatures")) for fn in fns)
 
 
+def _compiled_form(
+    model: Any,
+    structure: Structure,
+    fn: Callable[..., Any],
+    dim: int,
+    *,
+    takes_input: bool,
+    d: Callable[..., Any] | None = None,
+    known: Callable[..., Any] | None = None,
+) -> CompiledRhs | None:
+    """A generic form's compiled rhs, if numba is on and its functions are numba functions."""
+    if not (jit_available() and _numba_parts(fn, d, known)):
+        return None
+    from ._equations import chain_kernel, channel_kernel
+
+    make = chain_kernel if structure == "chain" else channel_kernel
+    kernel = make(fn, dim, len(model.delays), takes_input=takes_input, d=d, known=known)
+    return single_rhs(model.rhs, kernel, (), takes_input=takes_input)
+
+
 # -- the helper the control law needs -------------------------------------------------------
 def master_derivative(
     master: Master, t: float, y: Array, y_delayed: Array, *, include_disturbance: bool = True
@@ -285,12 +305,7 @@ class ChainMaster:
 
     def compiled_rhs(self) -> CompiledRhs | None:
         """:meth:`rhs` compiled, if ``g`` (and ``d``) are numba functions, else ``None``."""
-        if not (jit_available() and _numba_parts(self.g, self.d)):
-            return None
-        from ._equations import chain_kernel
-
-        k = chain_kernel(self.g, self.n, len(self.delays), takes_input=False, d=self.d)
-        return single_rhs(self.rhs, k, (), takes_input=False)
+        return _compiled_form(self, "chain", self.g, self.n, takes_input=False, d=self.d)
 
 
 @dataclass(frozen=True)
@@ -361,14 +376,9 @@ class ChainSlave:
 
     def compiled_rhs(self) -> CompiledRhs | None:
         """:meth:`rhs` compiled, if ``f`` (``d``, ``known_part``) are numba functions."""
-        if not (jit_available() and _numba_parts(self.f, self.d, self.known_part)):
-            return None
-        from ._equations import chain_kernel
-
-        k = chain_kernel(
-            self.f, self.n, len(self.delays), takes_input=True, d=self.d, known=self.known_part
+        return _compiled_form(
+            self, "chain", self.f, self.n, takes_input=True, d=self.d, known=self.known_part
         )
-        return single_rhs(self.rhs, k, ())
 
 
 @dataclass(frozen=True)
@@ -418,12 +428,7 @@ class ChannelMaster:
 
     def compiled_rhs(self) -> CompiledRhs | None:
         """:meth:`rhs` compiled, if ``F`` (and ``d``) are numba functions, else ``None``."""
-        if not (jit_available() and _numba_parts(self.F, self.d)):
-            return None
-        from ._equations import channel_kernel
-
-        k = channel_kernel(self.F, self.dim, len(self.delays), takes_input=False, d=self.d)
-        return single_rhs(self.rhs, k, (), takes_input=False)
+        return _compiled_form(self, "channels", self.F, self.dim, takes_input=False, d=self.d)
 
 
 @dataclass(frozen=True)
@@ -489,11 +494,6 @@ class ChannelSlave:
 
     def compiled_rhs(self) -> CompiledRhs | None:
         """:meth:`rhs` compiled, if ``F`` (``d``, ``known_part``) are numba functions."""
-        if not (jit_available() and _numba_parts(self.F, self.d, self.known_part)):
-            return None
-        from ._equations import channel_kernel
-
-        k = channel_kernel(
-            self.F, self.dim, len(self.delays), takes_input=True, d=self.d, known=self.known_part
+        return _compiled_form(
+            self, "channels", self.F, self.dim, takes_input=True, d=self.d, known=self.known_part
         )
-        return single_rhs(self.rhs, k, ())
