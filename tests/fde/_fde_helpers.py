@@ -64,5 +64,38 @@ def diverge_alike(make: Any) -> Any:
     assert (s0, t0, m0) == (s1, t1, m1)
     assert np.array_equal(p0.t, p1.t) and np.array_equal(p0.y, p1.y)
     assert st0.n == st1.n == s0 - 1  # both stay at the last finite sample
-    assert np.array_equal(st0.y, st1.y) and np.all(np.isfinite(st1.y))
+    assert_same_state(st0, st1)
+    assert np.all(np.isfinite(st1.y))
     return st0, st1
+
+
+def assert_same_state(ref: Any, jit: Any) -> None:
+    """Two steppers at the same sample with the same state, delays and last derivative."""
+    assert ref.n == jit.n and ref.t == jit.t
+    assert np.array_equal(ref.y, jit.y)
+    assert np.array_equal(ref.y_delayed, jit.y_delayed)
+    a, b = ref.last_derivative, jit.last_derivative
+    assert (a is None and b is None) or np.array_equal(a, b)
+
+
+def inputs(n: int, *, dicts: bool = True) -> list[Any]:
+    """Inputs that are held, change, are None, floats, lists, arrays changed in place, numpy
+    floats and (``dicts``) dicts, which are uncomparable and always evaluated afresh."""
+    arr = np.array([0.5, -0.5])
+    out: list[Any] = []
+    for k in range(n):
+        phase = (k // 7) % 6
+        if phase == 0:
+            out.append(None)
+        elif phase == 1:
+            out.append(0.25 * (k // 3))  # held for 3 steps, then changes
+        elif phase == 2:
+            out.append([0.1, float(k // 4)])
+        elif phase == 3:
+            arr[0] = float(k // 2)  # the same array object, changed in place
+            out.append(arr)
+        elif phase == 4 and dicts:
+            out.append({"k": k // 5})
+        else:
+            out.append(np.float64(0.5))
+    return out

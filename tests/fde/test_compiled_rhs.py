@@ -19,7 +19,7 @@ from fracsync._jit import jit_available
 from fracsync.fde import CompiledRhs, compile_rhs, stack_rhs
 from fracsync.fde.compiled import RhsBlock, single_rhs
 
-from ._fde_helpers import diverge_alike
+from ._fde_helpers import assert_same_state, diverge_alike, inputs
 
 pytestmark = pytest.mark.skipif(not jit_available(), reason="numba is not installed")
 
@@ -73,46 +73,18 @@ def _steppers(case: dict, memory: str, rhs: CompiledRhs = PAIR) -> list[Fraction
     ]
 
 
-def _inputs(n: int) -> list:
-    """Held and changing inputs: None, floats, lists, an array changed in place, numpy floats."""
-    arr = np.array([0.5, -0.5])
-    out: list = []
-    for k in range(n):
-        phase = (k // 7) % 5
-        if phase == 0:
-            out.append(None)
-        elif phase == 1:
-            out.append(0.25 * (k // 3))  # a float: both inputs, held for 3 steps
-        elif phase == 2:
-            out.append([0.1, float(k // 4)])
-        elif phase == 3:
-            arr[0] = float(k // 2)
-            out.append(arr)
-        else:
-            out.append(np.float64(0.5))
-    return out
-
-
-def _assert_same(ref: FractionalStepper, jit: FractionalStepper) -> None:
-    assert ref.n == jit.n and ref.t == jit.t
-    assert np.array_equal(ref.y, jit.y)
-    assert np.array_equal(ref.y_delayed, jit.y_delayed)
-    a, b = ref.last_derivative, jit.last_derivative
-    assert (a is None and b is None) or np.array_equal(a, b)
-
-
 @pytest.mark.parametrize("memory", ["fast", "exact"])
 @pytest.mark.parametrize("case", list(CASES))
 def test_fused_step_equals_numpy_bitwise(case: str, memory: str) -> None:
     ref, jit = _steppers(CASES[case], memory)
     assert not ref.use_jit and jit.use_jit and jit._fused
-    for k, u in enumerate(_inputs(300)):
+    for k, u in enumerate(inputs(300, dicts=False)):
         assert np.array_equal(ref.step(u), jit.step(u)), k
         if k % 37 == 0:
-            _assert_same(ref, jit)
+            assert_same_state(ref, jit)
             for probe in (u, 1.5, None, [0.0, 2.0]):
                 assert np.array_equal(ref.derivative(probe), jit.derivative(probe))
-    _assert_same(ref, jit)
+    assert_same_state(ref, jit)
     tr, tj = ref.trajectory, jit.trajectory
     assert np.array_equal(tr.t, tj.t) and np.array_equal(tr.y, tj.y)
 
@@ -125,7 +97,7 @@ def test_fused_step_long_run_and_advance() -> None:
         u = float(k // 10)
         ref.step(u)
         jit.advance(u)
-    _assert_same(ref, jit)
+    assert_same_state(ref, jit)
     y, f = jit.current()
     assert np.array_equal(y, ref.y) and np.array_equal(f, ref.last_derivative)
 
@@ -167,7 +139,7 @@ def test_stacked_blocks_equal_one_kernel_of_the_whole_system() -> None:
     for k in range(300):
         u = math.sin(0.1 * k)
         assert np.array_equal(steppers[0].step(u), steppers[1].step(u))
-    _assert_same(*steppers)
+    assert_same_state(*steppers)
 
 
 def test_solve_takes_a_compiled_rhs(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -191,7 +163,7 @@ def test_fused_step_diverges_like_numpy(memory: str) -> None:
             rhs, 0.8, [1.0, 0.0], dt=0.01, delays=[0.02], memory=memory, use_jit=jit
         )
     )
-    _assert_same(st0, st1)
+    assert_same_state(st0, st1)
 
 
 def test_a_nan_input_diverges_and_is_never_held() -> None:
@@ -201,7 +173,7 @@ def test_a_nan_input_diverges_and_is_never_held() -> None:
         with pytest.raises(SimulationDiverged):
             st.step([math.nan, 0.0])
         assert st.n == 1
-    _assert_same(ref, jit)
+    assert_same_state(ref, jit)
 
 
 def test_copies_of_a_fused_stepper_continue_like_the_original() -> None:
@@ -210,7 +182,7 @@ def test_copies_of_a_fused_stepper_continue_like_the_original() -> None:
     for k in range(70):
         st.step(float(k // 5))
     c = copy.deepcopy(st)
-    _assert_same(st, c)
+    assert_same_state(st, c)
     for k in range(70, 170):
         assert np.array_equal(st.step(float(k // 5)), c.step(float(k // 5)))
     c.step(5.0)

@@ -16,7 +16,7 @@ from fracsync import FractionalStepper, SimulationDiverged, TimeVaryingDelay, so
 from fracsync._jit import jit_available
 from fracsync.fde.fastmemory import FastMemory
 
-from ._fde_helpers import diverge_alike
+from ._fde_helpers import assert_same_state, diverge_alike, inputs
 
 pytestmark = pytest.mark.skipif(not jit_available(), reason="numba is not installed")
 
@@ -60,49 +60,19 @@ def _pair_of(case: dict, memory: str):
     ]
 
 
-def _assert_same(ref: FractionalStepper, jit: FractionalStepper) -> None:
-    assert ref.n == jit.n and ref.t == jit.t
-    assert np.array_equal(ref.y, jit.y)
-    assert np.array_equal(ref.y_delayed, jit.y_delayed)
-    a, b = ref.last_derivative, jit.last_derivative
-    assert (a is None and b is None) or np.array_equal(a, b)
-
-
-def _inputs(n: int):
-    """Inputs that are held, change, are None, floats, lists, arrays changed in place, dicts."""
-    arr = np.array([0.5, -0.5])
-    out: list = []
-    for k in range(n):
-        phase = (k // 7) % 6
-        if phase == 0:
-            out.append(None)
-        elif phase == 1:
-            out.append(0.25 * (k // 3))  # held for 3 steps, then changes
-        elif phase == 2:
-            out.append([0.1, float(k // 4)])
-        elif phase == 3:
-            arr[0] = float(k // 2)  # the same array object, changed in place
-            out.append(arr)
-        elif phase == 4:
-            out.append({"k": k // 5})  # uncomparable: always evaluated afresh
-        else:
-            out.append(np.float64(0.5))
-    return out
-
-
 @pytest.mark.parametrize("memory", ["fast", "exact"])
 @pytest.mark.parametrize("case", list(CASES))
 def test_compiled_step_equals_numpy_bitwise(case: str, memory: str) -> None:
     ref, jit = _pair_of(CASES[case], memory)
     assert not ref.use_jit and jit.use_jit
-    for k, u in enumerate(_inputs(300)):
+    for k, u in enumerate(inputs(300)):
         a, b = ref.step(u), jit.step(u)
         assert np.array_equal(a, b), k
         if k % 37 == 0:
-            _assert_same(ref, jit)
+            assert_same_state(ref, jit)
             for probe in (u, 1.5, None):
                 assert np.array_equal(ref.derivative(probe), jit.derivative(probe))
-    _assert_same(ref, jit)
+    assert_same_state(ref, jit)
     tr, tj = ref.trajectory, jit.trajectory
     assert np.array_equal(tr.t, tj.t) and np.array_equal(tr.y, tj.y)
     b.fill(np.nan)  # the returned state is the caller's copy
@@ -118,7 +88,7 @@ def test_compiled_step_long_run_crosses_many_folds() -> None:
     for _ in range(5000):
         ref.step(None)
         jit.step(None)
-    _assert_same(ref, jit)
+    assert_same_state(ref, jit)
     assert np.array_equal(ref.trajectory.y, jit.trajectory.y)
     assert jit._memory._n == 5000 // 32 * 32  # counted up to the last fold
 
@@ -144,7 +114,7 @@ def test_compiled_step_diverges_like_numpy(memory: str) -> None:
             blowup, 0.8, [1.0, 0.0], dt=0.01, delays=[0.02], memory=memory, use_jit=jit
         )
     )
-    _assert_same(st0, st1)
+    assert_same_state(st0, st1)
 
 
 def test_compiled_step_non_finite_rhs_at_the_new_sample() -> None:
@@ -183,7 +153,7 @@ def test_rhs_that_reuses_its_output_buffer_or_returns_its_argument() -> None:
         for k in range(200):
             u = float(k // 10)
             assert np.array_equal(ref.step(u), jit.step(u))
-        _assert_same(ref, jit)
+        assert_same_state(ref, jit)
 
 
 @pytest.mark.parametrize(
@@ -226,7 +196,7 @@ def test_rhs_errors_leave_the_compiled_stepper_unchanged() -> None:
                 jit.step(u)
             assert jit.n == k
         jit.step(u)
-    _assert_same(ref, jit)
+    assert_same_state(ref, jit)
     for bad in (lambda y: [1.0], lambda y: None):  # and a wrong shape: the numpy message
         st = FractionalStepper(lambda t, y, yd, u, b=bad: b(y), 0.9, [1.0, 2.0], dt=0.01)
         with pytest.raises(ValueError, match="rhs must return"):
@@ -306,10 +276,10 @@ def test_a_copied_stepper_continues_like_the_original(jit, memory, order, delays
     for k in range(70):
         st.step(float(k // 5))
     c = copy.deepcopy(st) if how == "deepcopy" else pickle.loads(pickle.dumps(st))
-    _assert_same(st, c)
+    assert_same_state(st, c)
     for k in range(70, 170):
         assert np.array_equal(st.step(float(k // 5)), c.step(float(k // 5)))
-    _assert_same(st, c)
+    assert_same_state(st, c)
     for _ in range(10):
         c.step(5.0)  # the copy is independent
     assert c.n == st.n + 10 and st.n == 170
