@@ -23,6 +23,10 @@ def _run(cfg: Path, out: Path, *extra: str) -> int:
     return main(["run", str(cfg), "--out", str(out), "--no-figures", *extra])
 
 
+@pytest.mark.reliability(
+    tried="run with run.settle_time set",
+    happens="result.json's metrics equal metrics.json's (settling time honoured); strict JSON",
+)
 def test_metrics_in_result_json_use_the_settling_time(tmp_path: Path) -> None:
     out = tmp_path / "out"
     assert _run(_write(tmp_path, QUICK), out) == 0
@@ -33,6 +37,10 @@ def test_metrics_in_result_json_use_the_settling_time(tmp_path: Path) -> None:
     assert "NaN" not in (out / "result.json").read_text()  # strict JSON
 
 
+@pytest.mark.reliability(
+    tried="fracsync run of a config with a negative run.dt",
+    happens="exit 2 naming the file and run.dt; nothing written",
+)
 def test_a_bad_config_writes_nothing(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "out"
     cfg = _write(tmp_path, "[run]\nt_final = 0.05\ndt = -1e-3\n")
@@ -42,6 +50,10 @@ def test_a_bad_config_writes_nothing(tmp_path: Path, capsys: pytest.CaptureFixtu
     assert not out.exists()
 
 
+@pytest.mark.reliability(
+    tried="an invalid config run into a folder holding a previous run",
+    happens="refused before any file is touched: the previous run's files stay",
+)
 def test_a_failed_rerun_leaves_the_previous_results(tmp_path: Path) -> None:
     out = tmp_path / "out"
     assert _run(_write(tmp_path, QUICK), out) == 0
@@ -51,6 +63,10 @@ def test_a_failed_rerun_leaves_the_previous_results(tmp_path: Path) -> None:
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before
 
 
+@pytest.mark.reliability(
+    tried="fracsync run into a non-empty --out",
+    happens="refused unless --force, which replaces the contents (never mixes two runs)",
+)
 def test_a_non_empty_folder_needs_force(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "out"
     out.mkdir()
@@ -64,6 +80,10 @@ def test_a_non_empty_folder_needs_force(tmp_path: Path, capsys: pytest.CaptureFi
     assert {"config.toml", "result.npz", "result.json", "metrics.json"} <= names
 
 
+@pytest.mark.reliability(
+    tried="two fracsync runs into one --out at the same time",
+    happens="the second is refused (the folder's lock), exit 2",
+)
 def test_two_runs_into_one_folder_at_once_are_refused(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -74,6 +94,10 @@ def test_two_runs_into_one_folder_at_once_are_refused(
     assert [p.name for p in out.iterdir()] == [".lock"]
 
 
+@pytest.mark.reliability(
+    tried="fracsync run of a diverging loop (gamma = 1e14)",
+    happens="exit 3, config.toml and partial.npz saved, no result.npz",
+)
 def test_divergence_saves_the_partial_result_and_exits_3(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -86,6 +110,10 @@ def test_divergence_saves_the_partial_result_and_exits_3(
     assert "result.npz" not in names
 
 
+@pytest.mark.reliability(
+    tried="a non-UTF-8 config, a folder as config, --out pointing at a file",
+    happens="one-line errors, exit 2",
+)
 def test_unreadable_config_files_are_clear_errors(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

@@ -16,7 +16,7 @@ numpy, scipy or numba until one of them is used).
 
 from typing import TYPE_CHECKING
 
-from ._errors import ConfigError, SimulationDiverged
+from ._errors import ConfigError, SimulationDiverged, SimulationError
 from ._lazy import lazy_exports
 
 __version__ = "0.1.0"
@@ -39,6 +39,7 @@ __all__ = [
     "FractionalStepper",
     "Result",
     "SimulationDiverged",
+    "SimulationError",
     "Solution",
     "SynchronizingController",
     "TimeVaryingDelay",

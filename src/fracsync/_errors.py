@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
-__all__ = ["ConfigError", "SimulationDiverged"]
+__all__ = ["ConfigError", "SimulationDiverged", "SimulationError"]
 
 
 class SimulationDiverged(RuntimeError):
@@ -22,12 +22,64 @@ class SimulationDiverged(RuntimeError):
     partial
         Whatever was computed up to the last finite sample (a
         :class:`fracsync.fde.Solution`, a closed-loop result, ...), or ``None``.
+    part
+        Which part of a closed loop failed (``"plant"``, ``"master"``, ``"controller"``), or
+        ``None``.
     """
 
-    def __init__(self, message: str, *, step: int, time: float, partial: Any = None) -> None:
+    def __init__(
+        self,
+        message: str,
+        *,
+        step: int,
+        time: float,
+        partial: Any = None,
+        part: str | None = None,
+    ) -> None:
         super().__init__(f"{message} (at step {step}, t = {time:.6g})")
         self.step = step
         self.time = time
+        self.partial = partial
+        self.part = part
+
+
+class SimulationError(RuntimeError):
+    """Code called by a simulation (a plant's rhs, a controller, often the user's) raised.
+
+    The original exception is ``__cause__``; ``where`` names the innermost frame of that
+    code outside fracsync (``file:line in function``), so the message points at the bug, and
+    ``partial`` holds what was computed before it.
+
+    Parameters
+    ----------
+    message
+        What failed.
+    step, time
+        The sample at which it failed.
+    part
+        ``"plant"``, ``"master"`` or ``"controller"``.
+    where
+        The innermost frame outside fracsync, or ``""``.
+    partial
+        The closed-loop result up to the last complete sample, or ``None``.
+    """
+
+    def __init__(
+        self,
+        message: str,
+        *,
+        step: int,
+        time: float,
+        part: str,
+        where: str = "",
+        partial: Any = None,
+    ) -> None:
+        loc = f"; in {where}" if where else ""
+        super().__init__(f"{message} (at step {step}, t = {time:.6g}{loc})")
+        self.step = step
+        self.time = time
+        self.part = part
+        self.where = where
         self.partial = partial
 
 

@@ -11,6 +11,7 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
 from _sweep_helpers import subprocess_env
 
 N_RUNS = 16
@@ -52,6 +53,10 @@ def _executed(log: Path) -> list[int]:
     return [int(line.split()[1]) for line in log.read_text().splitlines()]
 
 
+@pytest.mark.reliability(
+    tried="a sweep on a process pool killed with SIGKILL (its whole process group) midway",
+    happens="a rerun computes each missing run exactly once; finished records left byte for byte",
+)
 def test_sigkill_midway_then_resume(write_spec, tmp_path: Path) -> None:
     log, out = tmp_path / "exec.log", tmp_path / "out"
     spec = _spec(write_spec, log, sleep=0.25)
@@ -97,6 +102,10 @@ def test_sigkill_midway_then_resume(write_spec, tmp_path: Path) -> None:
     assert not list((out / "runs").glob(".tmp-*"))
 
 
+@pytest.mark.reliability(
+    tried="Ctrl-C during a serial sweep",
+    happens="exit 130 after writing the summary of what finished; the rerun resumes",
+)
 def test_ctrl_c_writes_the_summary_of_finished_runs(write_spec, tmp_path: Path) -> None:
     log, out = tmp_path / "exec.log", tmp_path / "out"
     spec = _spec(write_spec, log, sleep=0.2)

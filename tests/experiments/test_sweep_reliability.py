@@ -32,6 +32,10 @@ def _records(out: Path) -> dict[str, dict]:
     return {p.stem: json.loads(p.read_text()) for p in (out / "runs").glob("*.json")}
 
 
+@pytest.mark.reliability(
+    tried="a sweep rerun with save_trajectories = true after one without (--force)",
+    happens="the runs are computed again and their .npz written; records carry size and SHA-256",
+)
 def test_trajectories_are_part_of_a_record(write_spec, tmp_path: Path) -> None:
     out = tmp_path / "out"
     first = run_sweep(_spec(write_spec, save=False), out, workers=1, progress=False)
@@ -46,6 +50,10 @@ def test_trajectories_are_part_of_a_record(write_spec, tmp_path: Path) -> None:
     assert run_sweep(_spec(write_spec), out, workers=1, progress=False).n_executed == 0
 
 
+@pytest.mark.reliability(
+    tried="a deleted, or same-size damaged, trajectory file before a resume",
+    happens="that run counts as unfinished and is computed again",
+)
 def test_a_deleted_or_damaged_trajectory_file_is_noticed(write_spec, tmp_path: Path) -> None:
     out = tmp_path / "out"
     run_sweep(_spec(write_spec), out, workers=1, progress=False)
@@ -59,6 +67,10 @@ def test_a_deleted_or_damaged_trajectory_file_is_noticed(write_spec, tmp_path: P
     assert all(p.exists() for p in npz)
 
 
+@pytest.mark.reliability(
+    tried="a sweep record that lacks fields",
+    happens="that run is computed again; the sweep does not crash",
+)
 def test_a_record_missing_fields_is_computed_again(write_spec, tmp_path: Path) -> None:
     out = tmp_path / "out"
     run_sweep(_spec(write_spec), out, workers=1, progress=False)
@@ -70,6 +82,10 @@ def test_a_record_missing_fields_is_computed_again(write_spec, tmp_path: Path) -
     assert res.n_executed == 1 and res.counts["ok"] == 3
 
 
+@pytest.mark.reliability(
+    tried="resuming a sweep under another fracsync version, arithmetic path or numpy",
+    happens="refused, naming both environments; --force computes those runs again",
+)
 def test_records_say_what_produced_them_and_a_mixed_resume_is_refused(
     write_spec, tmp_path: Path
 ) -> None:
@@ -89,6 +105,10 @@ def test_records_say_what_produced_them_and_a_mixed_resume_is_refused(
     assert all(r["provenance"] == provenance() for r in _records(out).values())
 
 
+@pytest.mark.reliability(
+    tried="a run longer than --timeout",
+    happens="stopped and recorded timed_out; the sweep goes on",
+)
 @pytest.mark.parametrize("workers", [1, 2])
 def test_a_run_longer_than_the_timeout_is_timed_out(
     write_spec, tmp_path: Path, workers: int
@@ -101,6 +121,10 @@ def test_a_run_longer_than_the_timeout_is_timed_out(
     assert again.n_executed == 3  # retry_failed runs them again (here without a timeout)
 
 
+@pytest.mark.reliability(
+    tried="a run whose metric is beyond the spec's metric_bound (e.g. MSE 1.5e8)",
+    happens="recorded flagged with the metric named, not ok",
+)
 def test_a_metric_beyond_the_bound_is_flagged(write_spec, tmp_path: Path) -> None:
     res = run_sweep(
         _spec(write_spec, extra="metric_bound = 0.9"), tmp_path / "out", workers=1, progress=False
@@ -112,6 +136,10 @@ def test_a_metric_beyond_the_bound_is_flagged(write_spec, tmp_path: Path) -> Non
         load_spec(_spec(write_spec, extra="metric_bound = -1.0"))
 
 
+@pytest.mark.reliability(
+    tried="random.n = 1e8 in a sweep spec",
+    happens="refused when the spec is read, naming random.n, before any point is built",
+)
 def test_too_many_runs_are_refused_before_anything_is_built(write_spec) -> None:
     path = write_spec(
         'experiment = "toy_relaxation"\nroot_seed = 0\n'
@@ -121,6 +149,10 @@ def test_too_many_runs_are_refused_before_anything_is_built(write_spec) -> None:
         load_spec(path)
 
 
+@pytest.mark.reliability(
+    tried="a non-UTF-8 spec, a folder as spec, --out pointing at a file",
+    happens="one-line errors, exit 2",
+)
 def test_unreadable_specs_and_outputs_are_clear_errors(
     write_spec, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -136,6 +168,10 @@ def test_unreadable_specs_and_outputs_are_clear_errors(
     assert "is a file, not a folder" in capsys.readouterr().err
 
 
+@pytest.mark.reliability(
+    tried="--scheduler at an address where no Dask scheduler listens",
+    happens="SweepError saying it cannot reach it (exit 1), after a 10 s timeout",
+)
 def test_an_unreachable_scheduler_is_a_clear_error(write_spec, tmp_path: Path) -> None:
     pytest.importorskip("distributed")
     with pytest.raises(

@@ -10,6 +10,7 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
 from _sweep_helpers import subprocess_env
 
 
@@ -75,6 +76,10 @@ def _wait(cond, what: str, timeout: float = 120.0) -> None:
         time.sleep(0.05)
 
 
+@pytest.mark.reliability(
+    tried="SIGTERM (timeout, Slurm, docker stop) to a sweep on a pool",
+    happens="handled as Ctrl-C: exit 143, the summary of what finished, no worker left",
+)
 def test_sigterm_keeps_what_finished_and_stops_the_workers(write_spec, tmp_path: Path) -> None:
     out = tmp_path / "out"
     proc = _start(_spec(write_spec, sleep=0.4), out)
@@ -93,6 +98,10 @@ def test_sigterm_keeps_what_finished_and_stops_the_workers(write_spec, tmp_path:
     _wait(lambda: not _alive(workers), "a worker outlived the sweep", timeout=15)
 
 
+@pytest.mark.reliability(
+    tried="SIGKILL of a sweep's parent process alone, its workers mid-run",
+    happens="the workers die with it (PR_SET_PDEATHSIG) instead of computing on",
+)
 def test_workers_die_with_a_killed_parent(write_spec, tmp_path: Path) -> None:
     out = tmp_path / "out"
     proc = _start(_spec(write_spec, sleep=60.0), out)  # runs far longer than the test

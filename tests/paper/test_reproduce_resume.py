@@ -24,6 +24,10 @@ def _cached(out: Path) -> dict[str, float]:
     return {p.name: p.stat().st_mtime_ns for p in (out / rep.CACHE_DIR).glob("*.json")}
 
 
+@pytest.mark.reliability(
+    tried="fracsync reproduce killed with SIGKILL partway",
+    happens="the rerun computes only the runs that had not finished, rewriting none of the others",
+)
 def test_a_killed_reproduce_resumes_without_recomputing(tmp_path: Path) -> None:
     out = tmp_path / "results"
     cmd = [sys.executable, "-m", "fracsync", "reproduce", "example1", "--out", str(out)]
@@ -61,6 +65,10 @@ def test_force_recomputes_and_a_changed_config_is_not_reused(tmp_path: Path) -> 
     assert other["computed"] == 2  # another horizon is another config
 
 
+@pytest.mark.reliability(
+    tried="a damaged file in reproduce's run cache",
+    happens="that run is computed again, the others reused",
+)
 def test_a_damaged_cached_run_is_computed_again(tmp_path: Path) -> None:
     rep.reproduce("example2", tmp_path, t_final=0.05, workers=1)
     npz = sorted((tmp_path / rep.CACHE_DIR).glob("*.npz"))[0]
@@ -96,6 +104,10 @@ def test_quiet_prints_no_progress(tmp_path: Path, capsys: pytest.CaptureFixture[
 # -- fail fast -------------------------------------------------------------------------------
 
 
+@pytest.mark.reliability(
+    tried="reproduce --out pointing at a file",
+    happens="a one-line error, exit 2, before any computation",
+)
 def test_out_that_is_a_file_is_refused_before_anything(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -124,6 +136,10 @@ def test_out_that_cannot_be_created_is_refused(tmp_path: Path) -> None:
         rep.check_output_dir(tmp_path / "f" / "sub")
 
 
+@pytest.mark.reliability(
+    tried="reproduce --workers 0, or an unknown target",
+    happens="refused with exit 2 and the valid values",
+)
 def test_workers_zero_and_unknown_target_are_refused(capsys: pytest.CaptureFixture[str]) -> None:
     with pytest.raises(SystemExit) as exc:
         main(["reproduce", "example1", "--workers", "0"])
@@ -135,6 +151,10 @@ def test_workers_zero_and_unknown_target_are_refused(capsys: pytest.CaptureFixtu
         rep.reproduce("example2", "/nonexistent/never", workers=0)
 
 
+@pytest.mark.reliability(
+    tried="a reproduction with one config that would fail when its run starts",
+    happens="ConfigError naming the run and the key, before any run is computed",
+)
 def test_a_config_that_does_not_build_fails_before_any_run(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -151,6 +171,10 @@ def test_a_config_that_does_not_build_fails_before_any_run(
     assert not (tmp_path / rep.CACHE_DIR).exists()  # nothing was computed
 
 
+@pytest.mark.reliability(
+    tried="reproduce on a machine without matplotlib",
+    happens="a one-line error saying how to install it, before computing",
+)
 def test_missing_matplotlib_is_said_before_computing(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -160,6 +184,10 @@ def test_missing_matplotlib_is_said_before_computing(
     assert not (tmp_path / rep.CACHE_DIR).exists()
 
 
+@pytest.mark.reliability(
+    tried="SIGTERM to fracsync reproduce",
+    happens="exit 143; the finished runs are kept and the rerun computes the rest",
+)
 def test_sigterm_stops_a_reproduction_like_ctrl_c(tmp_path: Path) -> None:
     out = tmp_path / "results"
     cmd = [sys.executable, "-m", "fracsync", "reproduce", "example1", "--out", str(out)]

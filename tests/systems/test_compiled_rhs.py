@@ -118,6 +118,10 @@ def test_a_diverging_duffing_slave_raises_simulation_diverged(jit: bool) -> None
     assert np.abs(part.y[-1, 0]) > 1e30  # the last finite sample is already far out
 
 
+@pytest.mark.reliability(
+    tried="a Duffing slave driven past |x1| = 5.6e102 (where Python floats overflow at x1**3)",
+    happens="SimulationDiverged with the step, time and partial result, on both paths",
+)
 @pytest.mark.parametrize("jit", ["0", pytest.param("1", marks=needs_numba)])
 def test_a_diverging_duffing_slave_in_the_loop(jit: str, monkeypatch: pytest.MonkeyPatch) -> None:
     # Through simulate (the plant's compiled rhs when jit = 1): SimulationDiverged with the

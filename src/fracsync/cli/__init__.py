@@ -12,7 +12,7 @@ import signal
 import sys
 from collections.abc import Iterator, Sequence
 
-from .._errors import ConfigError, SimulationDiverged
+from .._errors import ConfigError, SimulationDiverged, SimulationError
 from ._list import add_list_parser
 from ._reproduce import add_reproduce_parser
 from ._run import add_run_parser
@@ -63,8 +63,9 @@ def _sigterm_as_interrupt() -> Iterator[None]:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit status.
 
-    0 done, 2 bad input, 3 a simulation diverged, 130 interrupted (Ctrl-C), 143 terminated
-    (SIGTERM); ``sweep`` also returns 1 when its executor failed.
+    0 done, 1 code called by a simulation raised (a plant's rhs, a controller: the message
+    names the frame), 2 bad input, 3 a simulation diverged, 130 interrupted (Ctrl-C), 143
+    terminated (SIGTERM); ``sweep`` and ``compare`` also return 1 when their executor failed.
     """
     args = _build_parser().parse_args(argv)
     with _sigterm_as_interrupt():
@@ -76,6 +77,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         except SimulationDiverged as exc:
             print(f"fracsync: {exc}", file=sys.stderr)
             return 3
+        except SimulationError as exc:  # a plant or controller raised (often the user's code)
+            print(f"fracsync: error: {exc}", file=sys.stderr)
+            return 1
         except KeyboardInterrupt as exc:
             what = "terminated" if isinstance(exc, Terminated) else "interrupted"
             print(

@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
+import traceback
 from pathlib import Path
 from typing import Any
 
-from .._errors import SimulationDiverged
+from .._errors import SimulationDiverged, SimulationError
 
 __all__ = ["add_run_parser"]
 
@@ -23,6 +25,31 @@ def add_run_parser(subparsers: Any) -> argparse.ArgumentParser:
     )
     run.set_defaults(func=_cmd_run)
     return run
+
+
+def _save_partial(exc: BaseException, stage: Path, settle: float) -> None:
+    partial = getattr(exc, "partial", None)
+    if partial is not None and len(partial) > 0:
+        partial.save(stage, name="partial", settle_time=settle)
+
+
+def _user_traceback(exc: BaseException) -> str:
+    """The traceback of the exception that made ``exc``, without fracsync's own frames."""
+    cause = exc.__cause__ or exc
+    frames = [
+        f for f in traceback.extract_tb(cause.__traceback__) if not f.filename.startswith(_OURS)
+    ]
+    if not frames:
+        return ""
+    lines = traceback.format_list(frames)
+    return (
+        "Traceback (fracsync's own frames left out):\n"
+        + "".join(lines)
+        + ("".join(traceback.format_exception_only(type(cause), cause)))
+    )
+
+
+_OURS = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
@@ -43,10 +70,18 @@ def _cmd_run(args: argparse.Namespace) -> int:
         try:
             res = loop.run()
         except SimulationDiverged as exc:
-            if exc.partial is not None:
-                exc.partial.save(stage, name="partial", settle_time=settle)
+            _save_partial(exc, stage, settle)
             print(f"fracsync: {exc}; partial result saved in {out}/partial.npz", file=sys.stderr)
             return 3
+        except SimulationError as exc:
+            _save_partial(exc, stage, settle)
+            print(f"fracsync: error: {exc}", file=sys.stderr)
+            print(_user_traceback(exc), file=sys.stderr, end="")
+            print(f"fracsync: what was computed is saved in {out}/partial.npz", file=sys.stderr)
+            return 1
+        except KeyboardInterrupt as exc:  # Ctrl-C or SIGTERM: keep what was computed
+            _save_partial(exc, stage, settle)
+            raise
         res.save(stage, settle_time=settle)
         metrics = res.metrics(settle_time=settle)
         write_text_atomic(stage / "metrics.json", dumps(metrics, indent=2, sort_keys=True))

@@ -39,6 +39,7 @@ import numpy as np
 
 from .._errors import ConfigError
 from ..sim import CallableReference, Result, Sinusoid, SquarePulse, simulate
+from ..sim.loop import check_simulation_size, plant_dimension
 from .registry import RunOutput, check_value, merge_config, register_experiment
 
 __all__ = [
@@ -616,6 +617,15 @@ def build_closed_loop(
         for sec in sections.values():
             sec["params"] = {**dict(sec.get("params", {})), "tau": tau}
     plant = build_system(sections["plant"], source=source, key="plant")
+    try:  # what the run would allocate, before it starts (a horizon of 1e9 s is refused now)
+        check_simulation_size(
+            plant_dimension(plant),
+            round(options["t_final"] / options["dt"]),
+            master=config.get("reference", {}).get("kind", "master") == "master",
+            memory=options["memory"],
+        )
+    except MemoryError as exc:
+        raise ConfigError(str(exc), source=source, key="run.t_final") from None
     reference = build_reference(config.get("reference", {}), source=source)
     master = None
     if reference is None:

@@ -74,6 +74,7 @@ class DelayBuffer:
         dt: float,
         y0: Array,
         history: Any = None,
+        max_steps: int | None = None,
     ) -> None:
         self._dt = dt
         self._d = y0.shape[0]
@@ -119,8 +120,17 @@ class DelayBuffer:
                     self._fixed.append((k, int(whole), kappa - whole))
                 max_lag = max(max_lag, math.ceil(kappa) + 1)
         self.n_delays = len(delays)
-        self._cap = 1024 if unbounded else max_lag + 2
-        self._grows = unbounded
+        full = max_lag + 2
+        if unbounded:
+            self._cap, self._grow_to = 1024, math.inf
+        elif max_steps is not None and max_steps + 3 < full:
+            # A delay longer than the run: samples older than t = 0 come from the history,
+            # so the ring needs the run's length only (it grows if the run goes on).
+            self._cap, self._grow_to = max_steps + 3, float(full)
+        else:
+            self._cap, self._grow_to = full, float(full)
+        self._grows = self._cap < self._grow_to
+        self.max_lag = max_lag
         self._ring = np.empty((self._cap, self._d))
         self._ring[0] = y0
         self._n = 0  # index of the newest stored sample
@@ -181,9 +191,11 @@ class DelayBuffer:
         """Store the next sample."""
         n = self._n + 1
         if self._grows and n >= self._cap:
-            ring = np.empty((2 * self._cap, self._d))
+            cap = int(min(2 * self._cap, self._grow_to))
+            ring = np.empty((cap, self._d))
             ring[: self._cap] = self._ring  # no wrap-around has happened while growing
-            self._ring, self._cap = ring, 2 * self._cap
+            self._ring, self._cap = ring, cap
+            self._grows = cap < self._grow_to
         self._ring[n % self._cap] = y
         self._n = n
 

@@ -12,7 +12,13 @@ from numpy.typing import NDArray
 
 from .._errors import SimulationDiverged
 from .._jit import resolve_use_jit
-from .._validation import as_finite_vector, check_order, check_positive_finite
+from .._validation import (
+    as_finite_vector,
+    check_allocation,
+    check_order,
+    check_positive_finite,
+    format_bytes,
+)
 from . import _step_kernels as _sk
 from .compiled import CompiledRhs
 from .delay import DelayBuffer, DelaySpec
@@ -95,6 +101,35 @@ class _Recorder:
 
     def solution(self) -> Solution:
         return Solution(self._t[: self._k].copy(), self._y[: self._k].copy())
+
+
+def _checkformat_bytes(
+    d: int, orders: Array, delay: DelayBuffer, memory: str, capacity: int, every: int
+) -> None:
+    """Refuse, before allocating, a stepper whose arrays would not fit in memory.
+
+    Estimated: the delay ring (``ring x d`` floats), the exact memory's integrand history and
+    weights (``capacity x (2 d + 3 w)``, ``w`` = 1 for one order, else ``d``; the fast memory's
+    is O(1)), and the kept trajectory (``capacity / keep_every x (d + 1)``).
+    """
+    w = 1 if np.unique(orders).size == 1 else d
+    ring = delay.capacity * d
+    mem = capacity * (2 * d + 3 * w) if memory == "exact" else 0
+    kept = (capacity // every + 1) * (d + 1) if every else 0
+    nbytes = 8.0 * (ring + 2 * mem + kept)  # x2: the weights are computed beside their copy
+    hints = []
+    if 2 * mem > 0.1 * (ring + 2 * mem + kept):
+        hints.append('memory="fast" (O(1) per step instead of the whole history)')
+    if every == 1 and kept > 0.1 * (ring + 2 * mem + kept):
+        hints.append("keep_every=k > 1 (keep every k-th sample) or 0 (keep none)")
+    if ring > 0.1 * (ring + 2 * mem + kept):
+        hints.append(f"a shorter delay (the longest is {delay.max_lag:,} samples)")
+    hints.append("fewer steps (a shorter horizon or a longer dt)")
+    what = (
+        f"{capacity:,} steps of {d} state(s): delay ring {format_bytes(8.0 * ring)}, memory "
+        f"{format_bytes(16.0 * mem)}, kept trajectory {format_bytes(8.0 * kept)}"
+    )
+    check_allocation(nbytes, what, hints)
 
 
 class FractionalStepper:
@@ -217,7 +252,8 @@ class FractionalStepper:
         self._compiled_rhs = compiled
         self._y0 = y0a
         self._iters = n_iters
-        self._delay = DelayBuffer(list(delays), self._dt, y0a, history)
+        self._delay = DelayBuffer(list(delays), self._dt, y0a, history, max_steps=capacity)
+        _checkformat_bytes(self._d, self._orders, self._delay, memory, capacity, every)
         self._memory = make_memory(memory, self._orders, self._dt, tol=tol, capacity=capacity)
         # The fast memory by its own type: the compiled step uses its kernel view.
         self._fast_memory = self._memory if isinstance(self._memory, FastMemory) else None

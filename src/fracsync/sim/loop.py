@@ -11,15 +11,17 @@ systems do) that stepper runs each step as one compiled call
 from __future__ import annotations
 
 import math
+import os
 import time
+import traceback
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any, Protocol, cast
 
 import numpy as np
 from numpy.typing import NDArray
 
-from .._errors import SimulationDiverged
-from .._validation import check_positive_finite
+from .._errors import SimulationDiverged, SimulationError
+from .._validation import check_allocation, check_positive_finite, format_bytes
 from ..fde import FractionalStepper
 from ..fde.compiled import CompiledRhs, stack_rhs
 from .references import Reference
@@ -105,9 +107,18 @@ def _couple(
 
 
 def _compiled(system: Any, name: str, dim: int) -> CompiledRhs | None:
-    """``system.compiled_rhs()`` if it has one (checked against its sizes), else ``None``."""
+    """``system.compiled_rhs()`` if it has one (checked against its sizes), else ``None``.
+
+    Only a system whose own class defines ``compiled_rhs`` uses it: a subclass (which may
+    override ``rhs`` or the methods it calls, as a user's faulty or modified plant does) runs
+    its Python ``rhs``, as written.
+    """
     make = getattr(system, "compiled_rhs", None)
-    c = make() if callable(make) else None
+    if not callable(make) or "compiled_rhs" not in type(system).__dict__:
+        return None
+    if "rhs" in getattr(system, "__dict__", {}):  # an instance whose rhs was replaced
+        return None
+    c = make()
     if c is None:
         return None
     if not isinstance(c, CompiledRhs):
@@ -144,6 +155,54 @@ class _Sampled:
                 "the sampled plant returned a non-finite output", step=-1, time=float("nan")
             )
         self._y = y
+
+
+#: How a message names each part of the loop.
+_PART = {"plant": "plant's rhs", "master": "master's rhs", "controller": "controller"}
+
+_PACKAGE_DIR = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def outside_frame(exc: BaseException) -> str:
+    """``file:line in function`` of the innermost frame of ``exc``'s traceback outside
+    fracsync (and outside numpy and scipy, which only report the bug): where to look."""
+    frames = traceback.extract_tb(exc.__traceback__)
+    outside = [f for f in frames if not f.filename.startswith(_PACKAGE_DIR)]
+    libs = ("numpy", "scipy")
+    own = [f for f in outside if not any(f"{os.sep}{lib}{os.sep}" in f.filename for lib in libs)]
+    pick = (own or outside or frames)[-1:] if frames else []
+    return f"{pick[0].filename}:{pick[0].lineno} in {pick[0].name}" if pick else ""
+
+
+def plant_dimension(plant: Any) -> int:
+    """The number of plant states, without building anything (1 if it cannot be told)."""
+    for name in ("dim", "x0"):
+        value = getattr(plant, name, None)
+        if value is not None:
+            return int(value) if name == "dim" else int(np.size(value))
+    return 1
+
+
+def check_simulation_size(d: int, n_steps: int, *, master: bool, memory: str) -> None:
+    """Refuse, before allocating, a closed loop whose logs and solver would not fit in memory.
+
+    Per sample the loop logs the time, the plant state, the master state and its derivative
+    (or the tabulated reference), the input, the noise and the controller's parts (about
+    ``10 d + 9`` floats; ``d`` the plant's states); the solver keeps the whole history with
+    ``memory="exact"`` (about ``2 (2 D + 3)`` floats per step, ``D`` the states it integrates).
+    """
+    per_sample = 10 * d + 9
+    states = 2 * d if master else d
+    per_step = 2 * (2 * states + 3) if memory == "exact" else 0
+    logs, solver = 8.0 * (n_steps + 1) * per_sample, 8.0 * n_steps * per_step
+    hints = ['memory="fast" (the solver then keeps O(1) per step)'] if solver > logs / 4 else []
+    hints.append("a shorter t_final or a longer dt (the logs grow with the number of samples)")
+    check_allocation(
+        logs + solver,
+        f"{n_steps:,} samples of {d} state(s): logs {format_bytes(logs)}, solver "
+        f"{format_bytes(solver)}",
+        hints,
+    )
 
 
 def simulate(
@@ -202,8 +261,18 @@ def simulate(
     Raises
     ------
     SimulationDiverged
-        If the plant or master state becomes non-finite; ``exc.partial`` is the
-        :class:`Result` up to the last finite sample.
+        If the plant or master state becomes non-finite or overflows, or the controller
+        returns a non-finite input or raises an ``ArithmeticError``; ``exc.partial`` is the
+        :class:`Result` up to the last complete sample, ``exc.part`` what failed.
+    SimulationError
+        If the plant's or master's rhs or the controller raises anything else (a bug, often
+        the user's); ``exc.where`` is the innermost frame outside fracsync, ``exc.partial``
+        the result so far, ``__cause__`` the original exception.
+    KeyboardInterrupt
+        Re-raised on Ctrl-C (or SIGTERM through the command line) with ``exc.partial`` set.
+    MemoryError
+        Before anything is allocated, if the run would not fit in memory (see
+        :func:`check_simulation_size`).
     """
     h = check_positive_finite("dt", dt)
     tf = check_positive_finite("t_final", t_final)
@@ -213,6 +282,12 @@ def simulate(
         raise ValueError("give exactly one of master= (synchronization) or reference= (tracking)")
     n_steps = round(tf / h)
     sampled = not hasattr(plant, "rhs") and callable(getattr(plant, "step", None))
+    check_simulation_size(
+        plant_dimension(plant),
+        n_steps,
+        master=master is not None,
+        memory="fast" if sampled else memory,
+    )
     if sampled:
         if master is not None or disturbance is not None:
             raise ValueError(
@@ -312,7 +387,8 @@ def simulate(
         M = sigma * rng.standard_normal((n_steps + 1, d))
     scalar_u = False
     t_plant = t_ctrl = 0.0
-    n = 0
+    n = done = 0  # the sample being computed; samples 0 .. done - 1 are complete
+    part = "plant"  # what runs now: the part named if it raises
     perf = time.perf_counter
 
     def partial(upto: int) -> Result:
@@ -338,6 +414,7 @@ def simulate(
                 # The master's part of the last right-end value is its D^q y(t_n): the
                 # master's equations take no input, so no evaluation is needed after step 0.
                 if f_last is None:
+                    part = "master"
                     DQ[n] = master.rhs(tn, Y[n], stepper.y_delayed[n_pd:, d:], None)
                 else:
                     FZ[n] = f_last
@@ -348,6 +425,7 @@ def simulate(
                 meas = x + M[n]
             else:
                 meas = x
+            part = "controller"
             c0 = perf()
             u, logged = controller(tn, meas, y, dqy)
             t_ctrl += perf() - c0
@@ -367,19 +445,46 @@ def simulate(
             for k, v in logged.items():
                 parts[k][n] = v
             if not finite:
+                done = n + 1  # the partial result shows the input that was refused
                 ua = np.atleast_1d(np.asarray(u, dtype=np.float64))
                 raise SimulationDiverged(
-                    f"the controller returned a non-finite input {ua!r}", step=n, time=tn
+                    f"the controller returned a non-finite input {ua!r}", step=n, time=n * h
                 )
+            done = n + 1
             if n == n_steps:
                 break
+            part = "plant"
             p0 = perf()
             stepper.advance(u)
             t_plant += perf() - p0
     except SimulationDiverged as exc:
-        upto = n + 1 if n < n_steps + 1 and U is not None else n
         raise SimulationDiverged(
-            str(exc).split(" (at step")[0], step=exc.step, time=exc.time, partial=partial(upto)
+            str(exc).split(" (at step")[0],
+            step=exc.step if exc.step >= 0 else n + 1,
+            time=exc.time if exc.step >= 0 else (n + 1) * h,
+            partial=partial(done),
+            part=part,
+        ) from exc
+    except ArithmeticError as exc:  # overflow, a zero division, a non-finite value refused
+        raise SimulationDiverged(
+            f"the {_PART[part]} raised {type(exc).__name__}: {exc}",
+            step=n,
+            time=n * h,
+            partial=partial(done),
+            part=part,
+        ) from exc
+    except KeyboardInterrupt as exc:  # Ctrl-C or SIGTERM: keep what was computed
+        exc.partial = partial(done)  # type: ignore[attr-defined]
+        exc.step = n  # type: ignore[attr-defined]
+        raise
+    except Exception as exc:  # the user's plant or controller (or a bug of ours): say where
+        raise SimulationError(
+            f"the {_PART[part]} raised {type(exc).__name__}: {exc}",
+            step=n,
+            time=n * h,
+            part=part,
+            where=outside_frame(exc),
+            partial=partial(done),
         ) from exc
     finally:
         errstate.__exit__(None, None, None)
