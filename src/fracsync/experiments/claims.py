@@ -37,7 +37,13 @@ __all__ = [
 ]
 
 #: The shipped compare specs behind the report's claims, in the report's order.
-CLAIM_SPECS: tuple[str, ...] = ("ex1_types", "ex1_baselines", "ex1_compensator", "ex2_baselines")
+CLAIM_SPECS: tuple[str, ...] = (
+    "ex1_types",
+    "ex1_noise",
+    "ex1_baselines",
+    "ex1_compensator",
+    "ex2_baselines",
+)
 
 #: The columns of ``claims.csv`` (the first ten are the claims row of ``compare.csv``).
 CLAIMS_COLUMNS: tuple[str, ...] = (

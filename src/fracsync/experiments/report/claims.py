@@ -24,6 +24,7 @@ LABELS: dict[str, str] = {
     "t1_noup": "the type-1 loop (RNT1FNN) without u_p",
     "t2_shipped": "the type-2 loop with u_p (as shipped)",
     "t1_shipped": "the type-1 loop as shipped",
+    "t2_singleton_noup": "the type-2 loop with a singleton fuzzifier, without u_p",
     "ours": "ours (RNT2FNN, as shipped)",
     "smc_tuned": "the sliding mode of Lin & Lee (reconstructed, tuned)",
     "smc_default": "the sliding mode (default gains)",
@@ -64,6 +65,14 @@ HEADLINES: tuple[Headline, ...] = (
         "ex1_types",
         "t2_noup",
         "t1_noup",
+        "t2_noup",
+    ),
+    Headline(
+        "The non-singleton fuzzifier works better than the singleton one when the inputs are "
+        "corrupted by noise (Section 3).",
+        "ex1_noise",
+        "t2_noup",
+        "t2_singleton_noup",
         "t2_noup",
     ),
     Headline(
