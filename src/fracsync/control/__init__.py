@@ -2,7 +2,9 @@
 
 - :mod:`~fracsync.control.design`: companion matrix (8), Matignon's check, Lyapunov ``P`` (37);
 - :mod:`~fracsync.control.compensators`: ``u_c`` of eq. (44) and smooth variants;
-- :mod:`~fracsync.control.predictive`: the NMPC ``u_p`` of Section 4 (eqs. 18-35);
+- :mod:`~fracsync.control.predictive`: the NMPC ``u_p`` of Section 4 (eqs. 18-35) as printed;
+- :mod:`~fracsync.control.working`: the working ``u_p`` (an identifiable error model, a
+  skill gate);
 - :mod:`~fracsync.control.synchronizing`: the law (6) with (40), (44) and ``u_p``.
 """
 
@@ -17,11 +19,13 @@ from .predictive import (
     dynamic_matrix,
     predictive_increments,
 )
+from .working import CompensatorModel, WorkingInfo, WorkingPredictiveController
 from .synchronizing import (
     ChannelBank,
     ControllerConfig,
     ControlOutput,
     IdealEstimator,
+    OracleResidual,
     SynchronizingController,
     build_f_network,
     build_psi_network,
@@ -31,10 +35,12 @@ from .synchronizing import (
 
 __all__ = [
     "ChannelBank",
+    "CompensatorModel",
     "ControlOutput",
     "ControllerConfig",
     "IdealEstimator",
     "Learner",
+    "OracleResidual",
     "PredictionInfo",
     "PredictiveController",
     "PsiInputs",
@@ -42,6 +48,8 @@ __all__ = [
     "SignCompensator",
     "SmoothCompensator",
     "SynchronizingController",
+    "WorkingInfo",
+    "WorkingPredictiveController",
     "build_f_network",
     "build_psi_network",
     "channel_bank",

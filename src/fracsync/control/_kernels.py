@@ -22,7 +22,7 @@ from numpy.typing import NDArray
 from .._jit import njit
 from ..fuzzy._kernels import held_rollout, rls_update, zeta_one
 
-__all__ = ["nmpc_fast_step", "psi_rls_step"]
+__all__ = ["nmpc_fast_step", "psi_rls_step", "working_step", "working_work_size"]
 
 Array = NDArray[np.float64]
 IntArray = NDArray[np.intp]
@@ -198,3 +198,366 @@ def psi_rls_step(
         if not math.isfinite(e):
             return e_hat, 2
     return e_hat, 0
+
+
+# -- the working predictor (fracsync.control.working) ----------------------------------------
+# Layout of the float state ``kf`` of :func:`working_step`.
+WK_K = 0  # samples seen
+WK_HAS_PHI = 1  # a regressor for the next prediction exists
+WK_UPREV = 2  # the applied u(t-1)
+WK_UP = 3  # the applied u_p(t-1)
+WK_UCPREV = 4  # u_c of the last sample
+WK_MSE = 5  # mse of psi, mse of persistence (2 entries)
+WK_NSCORED = 7  # predictions scored
+WK_EHAT = 8  # the last a-priori prediction of e_n
+WK_ACTIVE = 9  # the gate at the last sample
+WK_NF = 10
+
+# Layout of ``ipar``: n, na, nb, Np, Nc, M, skill_window, compensator code; of ``par``: c, s_y,
+# s_u, s_e, max_up, du, decay, 1 / skill_window, forgetting, u_c gain, u_c width.
+
+
+def working_work_size(n: int, na: int, nb: int, Np: int, Nc: int, M: int, nmu: int) -> int:
+    """Length of the work buffer of :func:`working_step`."""
+    p = 1 + na + (n - 1) + nb
+    return 3 * n + 1 + na + nb + 2 * M * p + nmu + M + Np + Np * Nc + Nc * Nc + Nc
+
+
+@njit
+def _zeta_into(
+    x: Array, m_flat: Array, neg_a: Array, gather: IntArray, scale: float, mu: Array, zeta: Array
+) -> float:
+    """The Nie-Tan regressor of a stateless network (``FuzzyNetwork._zeta_one``'s arithmetic).
+
+    Memberships ``exp(((x - m)(x - m)) * -a)`` per flat entry (lower/upper, input, MF), firing
+    by the products in input order, ``zeta = (lower + upper) / (total / scale)``. Returns the
+    total (NaN: not finite; 0: no rule fires and ``zeta = 0``).
+    """
+    K = m_flat.shape[0]
+    nz = x.shape[0]
+    nN = K // 2
+    N = nN // nz
+    for q in range(K):
+        d = x[(q % nN) // N] - m_flat[q]
+        mu[q] = math.exp((d * d) * neg_a[q])
+    M = zeta.shape[0]
+    tot = 0.0
+    for r in range(M):
+        lo = mu[gather[0, r]]
+        up = mu[gather[0, M + r]]
+        for i in range(1, nz):
+            lo *= mu[gather[i, r]]
+            up *= mu[gather[i, M + r]]
+        zeta[r] = lo + up
+        tot += zeta[r]
+    if tot > 0.0:
+        den = tot / scale
+        for r in range(M):
+            zeta[r] = zeta[r] / den
+    elif tot == 0.0:
+        for r in range(M):
+            zeta[r] = 0.0
+    return tot
+
+
+@njit
+def _working_phi(
+    dyl: Array,
+    dE: Array,
+    dul: Array,
+    y: float,
+    sy: float,
+    su: float,
+    se: float,
+    m_flat: Array,
+    neg_a: Array,
+    gather: IntArray,
+    scale: float,
+    x1: Array,
+    mu: Array,
+    zeta: Array,
+    Phi: Array,
+) -> float:
+    """``kron(zeta(y / s_e), phi)`` into ``Phi``; returns the firing total."""
+    x1[0] = y / se
+    tot = _zeta_into(x1, m_flat, neg_a, gather, scale, mu, zeta)
+    na, nb, n1 = dyl.shape[0], dul.shape[0], dE.shape[0] - 1
+    p = 1 + na + n1 + nb
+    for r in range(zeta.shape[0]):
+        z = zeta[r]
+        b = r * p
+        Phi[b] = z * 1.0
+        for i in range(na):
+            Phi[b + 1 + i] = z * (dyl[i] / sy)
+        for i in range(n1):
+            Phi[b + 1 + na + i] = z * (dE[i] / sy)
+        for i in range(nb):
+            Phi[b + 1 + na + n1 + i] = z * (dul[i] / su)
+    return tot
+
+
+@njit
+def _uc_law(code: int, gain: float, width: float, Pb: Array, e: Array) -> float:
+    if code == 0:
+        return 0.0
+    s = 0.0
+    for i in range(e.shape[0]):
+        s += Pb[i] * e[i]
+    r = s / width
+    if code == 2:
+        return -gain * math.tanh(r)
+    return -gain * min(1.0, max(-1.0, r))
+
+
+@njit
+def _working_rollout(
+    e0: Array,
+    dE0: Array,
+    dyl0: Array,
+    dul0: Array,
+    du0: float,
+    uc0: float,
+    theta: Array,
+    par: Array,
+    ucode: int,
+    K: Array,
+    Pb: Array,
+    m_flat: Array,
+    neg_a: Array,
+    gather: IntArray,
+    scale: float,
+    e: Array,
+    dE: Array,
+    dyl: Array,
+    dul: Array,
+    x1: Array,
+    mu: Array,
+    zeta: Array,
+    Phi: Array,
+    out: Array,
+) -> float:
+    """``e_1(t+1 .. t+Np)`` into ``out`` (``WorkingPredictiveController._rollout``)."""
+    n = e0.shape[0]
+    na, nb = dyl0.shape[0], dul0.shape[0]
+    c, sy, su, se = par[0], par[1], par[2], par[3]
+    for i in range(n):
+        e[i] = e0[i]
+        dE[i] = dE0[i]
+    for i in range(na):
+        dyl[i] = dyl0[i]
+    dul[0] = du0
+    for i in range(1, nb):
+        dul[i] = dul0[i - 1]
+    uc_prev = uc0
+    bad = 0.0
+    for k in range(out.shape[0]):
+        tot = _working_phi(dyl, dE, dul, e[n - 1], sy, su, se, m_flat, neg_a, gather, scale,
+                           x1, mu, zeta, Phi)
+        if not (tot >= 0.0):
+            bad = tot
+        acc = 0.0
+        for i in range(Phi.shape[0]):
+            acc += Phi[i] * theta[i]
+        dy = sy * acc
+        for i in range(n - 1):  # the kinematics of (5), from the old increments
+            dE[i] = dE[i] + c * dE[i + 1]
+        dE[n - 1] = dy
+        for i in range(n):
+            e[i] += dE[i]
+        out[k] = e[0]
+        for i in range(na - 1, 0, -1):
+            dyl[i] = dyl[i - 1]
+        dyl[0] = dy
+        u_c = _uc_law(ucode, par[9], par[10], Pb, e)
+        du = 0.0
+        for i in range(n):
+            du -= K[i] * dE[i]
+        du = du + (u_c - uc_prev)
+        uc_prev = u_c
+        for i in range(nb - 1, 0, -1):
+            dul[i] = dul[i - 1]
+        dul[0] = du
+    return bad
+
+
+@njit
+def working_step(
+    ev: Array,
+    u_c: float,
+    u_rest: float,
+    kf: Array,
+    kv: Array,
+    P: Array,
+    par: Array,
+    ipar: IntArray,
+    K: Array,
+    Pb: Array,
+    SLL: Array,
+    SL1: Array,
+    m_flat: Array,
+    neg_a: Array,
+    gather: IntArray,
+    scale: float,
+    work: Array,
+    Ef: Array,
+    g: Array,
+    dU: Array,
+) -> int:
+    """One sample of :meth:`WorkingPredictiveController.step`; ``u_p`` is left in ``kf``.
+
+    ``kf`` is the float state (``WK_*`` indices), ``kv`` the vectors ``theta | Phi | dyl | dul |
+    e | dE``, ``P`` the RLS covariance; ``par``/``ipar`` the parameters (layouts above), ``SLL``
+    and ``SL1`` the constant parts of the normal equations, the next four the antecedent
+    network's arrays, ``work`` a buffer of :func:`working_work_size`. ``Ef``, ``g``, ``dU``
+    receive the free response, the step response and the increments when the gate is open.
+    Returns 0, or 1 if a prediction or the RLS error is not finite (the state may have moved).
+    """
+    n, na, nb, Np, Nc, M, win, ucode = (
+        ipar[0], ipar[1], ipar[2], ipar[3], ipar[4], ipar[5], ipar[6], ipar[7]
+    )
+    p = 1 + na + (n - 1) + nb
+    Mp = M * p
+    sy, su, se = par[1], par[2], par[3]
+    theta = kv[:Mp]
+    Phi = kv[Mp : 2 * Mp]
+    o = 2 * Mp
+    dyl = kv[o : o + na]
+    o += na
+    dul = kv[o : o + nb]
+    o += nb
+    e = kv[o : o + n]
+    o += n
+    dE = kv[o : o + n]
+    # work buffers
+    w = 0
+    we = work[w : w + n]
+    w += n
+    wdE = work[w : w + n]
+    w += n
+    wdyl = work[w : w + na]
+    w += na
+    wdul = work[w : w + nb]
+    w += nb
+    wPhi = work[w : w + Mp]
+    w += Mp
+    Pphi = work[w : w + Mp]
+    w += Mp
+    nmu = m_flat.shape[0]
+    mu = work[w : w + nmu]
+    w += nmu
+    zeta = work[w : w + M]
+    w += M
+    Es = work[w : w + Np]
+    w += Np
+    G = work[w : w + Np * Nc].reshape((Np, Nc))
+    w += Np * Nc
+    Mx = work[w : w + Nc * Nc].reshape((Nc, Nc))
+    w += Nc * Nc
+    rhs = work[w : w + Nc]
+    w += Nc
+    newE = work[w : w + n]
+    w += n
+    x1 = work[w : w + 1]
+    k = int(kf[WK_K])
+    kvec = wPhi  # RLS gain vector (wPhi is free outside the rollouts)
+    # 1. score and learn (eqs. 19-20)
+    if k > 0:
+        for i in range(n):
+            newE[i] = ev[i] - e[i]
+        dy = newE[n - 1]
+        if kf[WK_HAS_PHI] != 0.0:
+            acc = 0.0
+            for i in range(Mp):
+                acc += Phi[i] * theta[i]
+            e_hat = e[n - 1] + sy * acc
+            kf[WK_EHAT] = e_hat
+            err = ev[n - 1] - e_hat
+            a = par[7]
+            kf[WK_MSE] += a * (err * err - kf[WK_MSE])
+            kf[WK_MSE + 1] += a * (dy * dy - kf[WK_MSE + 1])
+            kf[WK_NSCORED] += 1.0
+            r = rls_update(P, theta, Phi, dy / sy, par[8], -1.0, Pphi, kvec)
+            if not math.isfinite(r):
+                return 1
+        for i in range(na - 1, 0, -1):
+            dyl[i] = dyl[i - 1]
+        dyl[0] = dy
+    else:
+        for i in range(n):
+            newE[i] = 0.0
+    for i in range(n):
+        dE[i] = newE[i]
+        e[i] = ev[i]
+    ready = k >= max(na, nb)
+    active = ready and kf[WK_NSCORED] >= win and kf[WK_MSE] < kf[WK_MSE + 1]
+    # 2.-4. the NMPC while the gate is open
+    u_p_prev = kf[WK_UP]
+    du_held = (u_rest + u_p_prev - kf[WK_UPREV]) if k > 0 else 0.0
+    u_p = par[6] * u_p_prev
+    if active:
+        du = par[5]
+        bad = _working_rollout(e, dE, dyl, dul, du_held, u_c, theta, par, ucode, K, Pb,
+                               m_flat, neg_a, gather, scale, we, wdE, wdyl, wdul, x1, mu,
+                               zeta, wPhi, Ef)
+        bad2 = _working_rollout(e, dE, dyl, dul, du_held + du, u_c, theta, par, ucode, K, Pb,
+                                m_flat, neg_a, gather, scale, we, wdE, wdyl, wdul, x1, mu,
+                                zeta, wPhi, Es)
+        if bad != 0.0 or bad2 != 0.0:
+            return 1
+        for i in range(Np):
+            g[i] = (Es[i] - Ef[i]) / du
+        for i in range(Np):
+            for j in range(Nc):
+                G[i, j] = g[i - j] if i >= j else 0.0
+        for a_ in range(Nc):  # G^T G + S L^T L + R I and -(G^T E_free + S L^T 1 u_p)
+            s = 0.0
+            for i in range(Np):
+                s += G[i, a_] * Ef[i]
+            rhs[a_] = -(s + SL1[a_] * u_p_prev)
+            for b_ in range(Nc):
+                s = 0.0
+                for i in range(Np):
+                    s += G[i, a_] * G[i, b_]
+                Mx[a_, b_] = s + SLL[a_, b_]
+        for i in range(Nc):  # Cholesky (SPD: R > 0) and the two triangular solves
+            s = Mx[i, i]
+            for q in range(i):
+                s -= Mx[i, q] * Mx[i, q]
+            if not s > 0.0:
+                return 1
+            d = math.sqrt(s)
+            Mx[i, i] = d
+            for j in range(i + 1, Nc):
+                t = Mx[j, i]
+                for q in range(i):
+                    t -= Mx[j, q] * Mx[i, q]
+                Mx[j, i] = t / d
+        for i in range(Nc):
+            s = rhs[i]
+            for q in range(i):
+                s -= Mx[i, q] * dU[q]
+            dU[i] = s / Mx[i, i]
+        for i in range(Nc - 1, -1, -1):
+            s = dU[i]
+            for q in range(i + 1, Nc):
+                s -= Mx[q, i] * dU[q]
+            dU[i] = s / Mx[i, i]
+        u_p = min(par[4], max(-par[4], u_p_prev + dU[0]))
+    # 5. the regressor of the next prediction, with the applied input
+    u = u_rest + u_p
+    du_t = (u - kf[WK_UPREV]) if k > 0 else 0.0
+    for i in range(nb - 1, 0, -1):
+        dul[i] = dul[i - 1]
+    dul[0] = du_t
+    if ready:
+        tot = _working_phi(dyl, dE, dul, e[n - 1], sy, su, se, m_flat, neg_a, gather, scale,
+                           x1, mu, zeta, Phi)
+        if not (tot >= 0.0):
+            return 1
+    kf[WK_HAS_PHI] = 1.0 if ready else 0.0
+    kf[WK_UPREV] = u
+    kf[WK_UP] = u_p
+    kf[WK_UCPREV] = u_c
+    kf[WK_ACTIVE] = 1.0 if active else 0.0
+    kf[WK_K] = k + 1.0
+    return 0

@@ -28,14 +28,18 @@ from ..fde.delay import DelayBuffer
 from .compensators import SignCompensator, SmoothCompensator
 from .design import check_matignon, companion_matrix, input_vector, lyapunov_P
 from .predictive import PredictiveController, PsiInputs, RegressorModel
+from .working import CompensatorModel, WorkingPredictiveController
 
 __all__ = [
     "ChannelBank",
     "ControlOutput",
     "ControllerConfig",
+    "IdealEstimator",
+    "OracleResidual",
     "SynchronizingController",
     "build_f_network",
     "build_psi_network",
+    "build_working_psi",
     "channel_bank",
     "check_compatible",
 ]
@@ -85,6 +89,12 @@ def _weight_value(name: str, value: Any) -> float | tuple[tuple[float, ...], ...
     return tuple(tuple(float(v) for v in row) for row in arr)
 
 
+def _int_field(name: str, value: Any, lo: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < lo:
+        raise ValueError(f"{name} must be an integer >= {lo}, got {value!r}")
+    return int(value)
+
+
 def _interval(name: str, value: Any) -> tuple[float, float]:
     lo, up = _floats(name, value, 2)
     if not (0.0 < lo <= up):
@@ -122,7 +132,20 @@ class ControllerConfig:
         (``Max_|eps|``), ``uc_gain`` (default ``max_up + max_eps``, eq. 44), ``uc_width``
         (boundary layer of the smooth forms, in units of ``e^T P b``).
     u_p (Section 4)
-        ``use_up``, ``max_up`` (``Max_up``, also used in the gain of ``u_c``), ``Np``, ``Nc``,
+        ``use_up``, ``max_up`` (``Max_up``, both sides, also used in the gain of ``u_c``),
+        ``predictor``: ``"working"`` (default, :mod:`fracsync.control.working`: a first-order
+        RNT2FNN of the error increments, Bryson-weighted NMPC, skill gate) or ``"printed"``
+        (eq. 51 as printed, the preset of the paper's tables).
+    u_p, the working predictor (``wp_*``, :class:`~fracsync.control.working.
+    WorkingPredictiveController`)
+        ``wp_lags_e`` (lags of ``Delta e_n``), ``wp_lags_u`` (lags of ``Delta u``),
+        ``wp_horizon`` (``Np``; default the rule ``T / dt``), ``wp_time_constant`` (``T`` in
+        seconds; default ``1 / min |Re eig(A)|``), ``wp_control_horizon`` (``Nc``), ``wp_effort``
+        (the factor on Bryson's effort weights), ``wp_skill_window`` (samples of the skill
+        gate's window), ``wp_p0``, ``wp_forgetting`` (its RLS). The antecedent MFs use
+        ``psi_sigma``, ``psi_input_sigma``, ``network`` and ``fuzzifier``.
+    u_p, the printed predictor (``predictor = "printed"``)
+        ``Np``, ``Nc``,
         ``Q``, ``R`` (``delta``), ``du_min``, ``step_response_every``, ``step_tol`` (the
         round-off floor of the step response, :class:`PredictiveController`), the inputs of ``psi``
         (``psi_e_lags``, ``psi_use_uc``, ``psi_use_up``), its MFs (2 per input, centred at
@@ -178,6 +201,18 @@ class ControllerConfig:
     psi_recurrent_weight: float = 0.0
     p0: float = 100.0
     forgetting: float = 1.0
+    # which u_p (the printed NMPC above, or the working one below)
+    predictor: Literal["working", "printed"] = "working"
+    # the working predictor (fracsync.control.working)
+    wp_lags_e: int = 2
+    wp_lags_u: int = 1
+    wp_horizon: int | None = None
+    wp_time_constant: float | None = None
+    wp_control_horizon: int = 1
+    wp_effort: float = 2.0
+    wp_skill_window: int = 100
+    wp_p0: float = 100.0
+    wp_forgetting: float = 1.0
 
     def __post_init__(self) -> None:
         K = _floats("K", self.K)
@@ -255,6 +290,28 @@ class ControllerConfig:
                 raise ValueError(f"Nc must be an integer >= 1, got {self.Nc!r}")
             if not 1 <= self.Nc <= self.Np:
                 raise ValueError(f"Nc must satisfy 1 <= Nc <= Np = {self.Np}, got {self.Nc}")
+        if self.predictor not in ("working", "printed"):
+            raise ValueError(f"predictor must be 'working' or 'printed', got {self.predictor!r}")
+        for name, lo in (("wp_lags_e", 1), ("wp_lags_u", 1), ("wp_control_horizon", 1),
+                         ("wp_skill_window", 1)):
+            _int_field(name, getattr(self, name), lo)
+        if self.wp_horizon is not None:
+            _int_field("wp_horizon", self.wp_horizon, 1)
+            if self.wp_control_horizon > self.wp_horizon:
+                raise ValueError(
+                    f"wp_control_horizon ({self.wp_control_horizon}) must be <= wp_horizon "
+                    f"({self.wp_horizon})"
+                )
+        if self.wp_time_constant is not None:
+            object.__setattr__(
+                self, "wp_time_constant", _pos("wp_time_constant", self.wp_time_constant)
+            )
+        object.__setattr__(self, "wp_effort", _pos("wp_effort", self.wp_effort))
+        object.__setattr__(self, "wp_p0", _pos("wp_p0", self.wp_p0))
+        rho = _pos("wp_forgetting", self.wp_forgetting)
+        if rho > 1.0:
+            raise ValueError(f"wp_forgetting must lie in (0, 1], got {self.wp_forgetting!r}")
+        object.__setattr__(self, "wp_forgetting", rho)
         inputs = PsiInputs(self.psi_e_lags, self.psi_use_uc, self.psi_use_up)  # validates
         object.__setattr__(self, "psi_e_lags", inputs.e_lags)
         # matrices from a TOML/JSON mapping arrive as lists: keep the config hashable
@@ -372,6 +429,59 @@ def build_psi_network(config: ControllerConfig) -> Any:
     )
 
 
+def build_working_psi(config: ControllerConfig) -> Any:
+    """The antecedent network of the working ``psi``: one input ``e_n / s_e``, 2 MFs at ``+-1``.
+
+    Widths ``psi_sigma`` and input widths ``psi_input_sigma`` (in units of the scale), type and
+    fuzzifier as ``network`` and ``fuzzifier``; no recurrence (the model is stateless, so its
+    rollouts need no rewinding).
+    """
+    from ..fuzzy import RNT1FNN, RNT2FNN
+
+    centers = [[-1.0, 1.0]]
+    lo, up = config.psi_sigma
+    xlo, xup = config.psi_input_sigma
+    single = config.fuzzifier == "singleton"
+    opts = {
+        "recurrence": "none",
+        "fuzzification": config.fuzzification,
+        "normalization": config.normalization,
+    }
+    if config.network == "type2":
+        return RNT2FNN(centers, (lo, up), input_sigma=None if single else (xlo, xup), **opts)
+    return RNT1FNN(
+        centers, 0.5 * (lo + up), input_sigma=None if single else 0.5 * (xlo + xup), **opts
+    )
+
+
+def build_working_predictor(
+    config: ControllerConfig, Pb: Any, *, use_jit: bool | None = None
+) -> WorkingPredictiveController:
+    """The working NMPC of ``config`` (``P b`` of the controller's Lyapunov matrix)."""
+    kind = config.compensator if config.use_uc else None
+    uc = CompensatorModel.of(
+        kind, config.compensator_gain, config.uc_width, Pb, config.order, config.dt
+    )
+    return WorkingPredictiveController(
+        build_working_psi(config),
+        K=config.K,
+        order=config.order,
+        dt=config.dt,
+        max_up=config.max_up,
+        compensator=uc,
+        lags_e=config.wp_lags_e,
+        lags_u=config.wp_lags_u,
+        Np=config.wp_horizon,
+        time_constant=config.wp_time_constant,
+        Nc=config.wp_control_horizon,
+        effort=config.wp_effort,
+        skill_window=config.wp_skill_window,
+        p0=config.wp_p0,
+        forgetting=config.wp_forgetting,
+        use_jit=use_jit,
+    )
+
+
 class SynchronizingController:
     r"""The law (6) with its adaptive estimator (40), compensator (44) and NMPC (Section 4).
 
@@ -447,8 +557,16 @@ class SynchronizingController:
                 )
             self.f_network = net
             self._theta0 = np.array(net.theta, dtype=np.float64)
-        self.nmpc: PredictiveController | None = None
-        if cfg.use_up:
+        self.nmpc: PredictiveController | WorkingPredictiveController | None = None
+        self._working = cfg.use_up and cfg.predictor == "working"
+        if self._working:
+            if psi_network is not None or psi_learner is not None:
+                raise ValueError(
+                    "psi_network and psi_learner are for predictor='printed'; the working "
+                    "predictor builds its own psi (build_working_psi)"
+                )
+            self.nmpc = build_working_predictor(cfg, self._Pb)
+        elif cfg.use_up:
             psi = build_psi_network(cfg) if psi_network is None else psi_network
             self.nmpc = PredictiveController(
                 psi,
@@ -502,7 +620,7 @@ class SynchronizingController:
         advancing ``psi`` along the data and in its RLS update.
         """
         out = dict(self._timings)
-        if self.nmpc is not None:
+        if isinstance(self.nmpc, PredictiveController):
             out["psi_rls_s"] = self.nmpc.timings["psi_rls_s"]
         return out
 
@@ -558,7 +676,13 @@ class SynchronizingController:
             f_hat = float(zeta.dot(self._theta))
         c1 = time.perf_counter()
         u_c = self._uc(e) if self._uc is not None else 0.0
-        u_p = self.nmpc.step(float(e[0]), u_c) if self.nmpc is not None else 0.0
+        if self._working:
+            u_rest = -f_hat + u_fb + dqy_n + u_c - float(f_known)
+            u_p = self.nmpc.step(e, u_c, u_rest)  # type: ignore[union-attr]
+        elif self.nmpc is not None:
+            u_p = self.nmpc.step(float(e[0]), u_c)  # type: ignore[arg-type]
+        else:
+            u_p = 0.0
         c2 = time.perf_counter()
         if self._law is not None and zeta is not None:
             s = float(self._Pb.dot(e))
@@ -696,12 +820,16 @@ class IdealEstimator:
                 raise ValueError(f"plant must provide {attr!r} for the ideal estimator")
         if int(getattr(plant, "n_inputs", 1)) != 1:
             raise ValueError("IdealEstimator needs a plant with one input (chain form)")
-        self.config = config.replace(use_fhat=False)
+        self.config = self._inner_config(config)
         self.inner = SynchronizingController(self.config)
         self._plant = plant
         self._x0 = np.asarray(plant.x0, dtype=np.float64).reshape(-1)
         self._delays = list(plant.delays)
         self.reset()
+
+    @staticmethod
+    def _inner_config(config: ControllerConfig) -> ControllerConfig:
+        return config.replace(use_fhat=False)
 
     def reset(self) -> None:
         """Back to the initial state (the law and the buffer of delayed states)."""
@@ -713,18 +841,60 @@ class IdealEstimator:
     def timings(self) -> dict[str, float]:
         return self.inner.timings
 
-    def step(self, t: float, x: Any, y: Any, dqy: Any) -> ControlOutput:
-        """The input ``u(t)`` with ``f`` cancelled exactly; ``u_fhat`` is ``-f``."""
-        xa = np.asarray(x, dtype=np.float64).reshape(-1)
+    def _true_f(self, t: float, xa: Array) -> float:
+        """The plant's ``f`` at the measured sample (advances the buffer of delayed states)."""
         # sample n's delayed states come from samples <= n - 1 (sample 0 is x0)
         xd = self._buf.lookup(self._n)
         if self._n:
             self._buf.push(xa)
-        f = float(np.asarray(self._plant.unknown(t, xa, xd), dtype=np.float64).reshape(-1)[0])
         self._n += 1
+        return float(np.asarray(self._plant.unknown(t, xa, xd), dtype=np.float64).reshape(-1)[0])
+
+    def step(self, t: float, x: Any, y: Any, dqy: Any) -> ControlOutput:
+        """The input ``u(t)`` with ``f`` cancelled exactly; ``u_fhat`` is ``-f``."""
+        xa = np.asarray(x, dtype=np.float64).reshape(-1)
+        f = self._true_f(t, xa)
         out = self.inner.step(t, xa, y, dqy, f_known=f)
         return out._replace(u_fhat=-f)
 
     def __call__(self, t: float, x: Any, y: Any, dqy: Any) -> tuple[float, dict[str, float]]:
         out = self.step(t, x, y, dqy)
         return out.u, {"u_fhat": out.u_fhat, "u_fb": out.u_fb, "u_c": out.u_c, "u_p": out.u_p}
+
+
+class OracleResidual(IdealEstimator):
+    r"""The law (6) with ``u_p = -clip(f + d - f_hat, Max_up)``: the best ``u_p`` can do, a reference.
+
+    Not a controller one can build: it reads the slave's exact unknown ``f`` and disturbance
+    ``d`` (as :class:`IdealEstimator` does) and sets the predictive term to minus the true
+    residual of eq. (7), ``r = f + d - f_hat``, clipped to the same bound ``|u_p| <= Max_up``
+    as any predictive term. Every other part is the :class:`SynchronizingController` of
+    ``config`` (with ``f_hat``; its own ``u_p`` switched off). It is the reference row of the
+    predictive-term ablation (``benchmarks/predictive_population.py``; docs/method.md).
+
+    Parameters
+    ----------
+    config
+        The law's configuration (chain form: ``channel`` unset).
+    plant
+        A chain-form slave with one input providing ``unknown(t, x, x_delayed)``, ``delays``
+        and ``x0`` and, optionally, ``disturbance(t)`` (e.g. :class:`fracsync.systems.DuffingSlave`).
+    """
+
+    def __init__(self, config: ControllerConfig, plant: Any) -> None:
+        super().__init__(config, plant)
+        self.max_up = config.max_up
+        self._dist = getattr(plant, "disturbance", None)
+
+    @staticmethod
+    def _inner_config(config: ControllerConfig) -> ControllerConfig:
+        return config.replace(use_up=False)
+
+    def step(self, t: float, x: Any, y: Any, dqy: Any) -> ControlOutput:
+        """The input ``u(t)`` with the oracle ``u_p``."""
+        xa = np.asarray(x, dtype=np.float64).reshape(-1)
+        f = self._true_f(t, xa)
+        d = 0.0 if self._dist is None else float(np.asarray(self._dist(t)).reshape(-1)[0])
+        out = self.inner.step(t, xa, y, dqy)  # u_fhat = -f_hat
+        u_p = -min(self.max_up, max(-self.max_up, f + d + out.u_fhat))
+        return out._replace(u=out.u + u_p, u_p=u_p)

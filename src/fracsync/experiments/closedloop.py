@@ -299,10 +299,18 @@ def build_controller(
     ``"channels"`` (one eq.-6 controller per state, Example 2), ``"channel"`` (one eq.-6
     controller on state ``channel`` of a plant whose other states are measured inputs of
     ``f_hat``, Example 3), ``"ideal_estimator"`` (eq. 6 with the plant's exact ``f``, a
-    reference: :class:`~fracsync.control.IdealEstimator`), or a baseline (``"sliding_mode"``,
+    reference: :class:`~fracsync.control.IdealEstimator`), ``"oracle_up"`` (eq. 6 with
+    ``u_p = -clip(f + d - f_hat, Max_up)`` from the plant's exact ``f`` and ``d``, the reference
+    of the predictive term: :class:`~fracsync.control.OracleResidual`), or a baseline (``"sliding_mode"``,
     ``"hps"``, ``"pid"``) whose parameters are ``baseline["params"]``.
     """
-    from ..control import ControllerConfig, IdealEstimator, SynchronizingController, channel_bank
+    from ..control import (
+        ControllerConfig,
+        IdealEstimator,
+        OracleResidual,
+        SynchronizingController,
+        channel_bank,
+    )
     from ..control.synchronizing import check_compatible
 
     fields = dict(section)
@@ -333,6 +341,10 @@ def build_controller(
             if master is not None:
                 check_compatible(master, plant, cfg)
             return IdealEstimator(cfg, plant)
+        if kind == "oracle_up":
+            if master is not None:
+                check_compatible(master, plant, cfg)
+            return OracleResidual(cfg, plant)
         if kind == "channels":
             ref = master if master is not None else plant
             return channel_bank(ref, plant, cfg)
@@ -341,7 +353,8 @@ def build_controller(
     except (ValueError, TypeError) as exc:
         raise ConfigError(str(exc), source=source, key="controller") from None
     raise ConfigError(
-        "expected 'synchronizing', 'ideal_estimator', 'channels', 'channel' or one of "
+        "expected 'synchronizing', 'ideal_estimator', 'oracle_up', 'channels', 'channel' or "
+        "one of "
         f"{sorted(_BASELINES)}, "
         f"got {kind!r}",
         source=source,
