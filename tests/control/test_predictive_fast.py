@@ -129,6 +129,7 @@ def _pair(config: ControllerConfig, **kw: Any) -> tuple[PredictiveController, Pr
 
 def _example1(t_final: float) -> tuple[Any, Any, Any, dict[str, Any]]:
     cfg = example_config("example1")
+    cfg["controller"]["predictor"] = "printed"  # these tests pin the printed NMPC's paths
     master = build_system(cfg["master"], key="master")
     plant = build_system(cfg["plant"], key="plant")
     ctrl = build_controller(cfg["controller"], master, plant)

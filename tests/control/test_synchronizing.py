@@ -46,7 +46,7 @@ class ConstantModel(LinearModel):
 
 
 def test_law_6_parts_add_up() -> None:
-    cfg = ControllerConfig(gamma=0.0, Np=4, Nc=2, R=1e-2)
+    cfg = ControllerConfig(gamma=0.0, Np=4, Nc=2, R=1e-2, predictor="printed")
     theta_f = np.array([1.5, -0.5, 2.0])
     psi_theta = np.array([0.9, 0.0, 0.01, 0.02])
     ctrl = SynchronizingController(
@@ -103,7 +103,7 @@ def test_ablations_and_network_kinds() -> None:
     from fracsync.fuzzy import RNT1FNN, RNT2FNN
 
     x, y = np.array([1.0, -1.0]), np.zeros(2)
-    base = ControllerConfig(Np=3)
+    base = ControllerConfig(Np=3, predictor="printed")
     c = SynchronizingController(base)
     assert isinstance(c.f_network, RNT2FNN) and c.f_network.n_rules == 9
     assert isinstance(c.nmpc.model, RNT2FNN) and c.nmpc.model.n_rules == 16
@@ -194,7 +194,9 @@ def test_bad_inputs() -> None:
         SynchronizingController(ControllerConfig(use_up=False), f_network=model)
     with pytest.raises(ValueError, match="model has 4 inputs"):
         SynchronizingController(
-            ControllerConfig(psi_e_lags=(1,)), psi_network=LinearModel(4), psi_learner=SimpleRLS(4)
+            ControllerConfig(psi_e_lags=(1,), predictor="printed"),
+            psi_network=LinearModel(4),
+            psi_learner=SimpleRLS(4),
         )
     ctrl = SynchronizingController(ControllerConfig(use_up=False, use_fhat=False))
     with pytest.raises(ValueError, match="x and y must have shape"):

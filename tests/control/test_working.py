@@ -233,6 +233,7 @@ def test_working_is_the_default_and_printed_is_a_preset() -> None:
         ("wp_time_constant", float("nan")),
         ("wp_control_horizon", 0),
         ("wp_effort", 0.0),
+        ("wp_input_gain", -1.0),
         ("wp_skill_window", 0),
         ("wp_skill_window", True),
         ("wp_p0", -1.0),

@@ -27,6 +27,7 @@ pytestmark = pytest.mark.skipif(not jit_available(), reason="FRACSYNC_NO_JIT is 
 def _loop(name: str, t_final: float, mode: str, monkeypatch: Any) -> Any:
     monkeypatch.setenv("FRACSYNC_JIT", "1" if mode == "jit" else "0")
     cfg = example_config(name)
+    cfg["controller"]["predictor"] = "printed"  # the printed NMPC's paths (its own test below)
     master = build_system(cfg["master"], key="master")
     plant = build_system(cfg["plant"], key="plant")
     ctrl = build_controller(cfg["controller"], master, plant)

@@ -27,7 +27,7 @@ from numpy.typing import NDArray
 from ..fde.delay import DelayBuffer
 from .compensators import SignCompensator, SmoothCompensator
 from .design import check_matignon, companion_matrix, input_vector, lyapunov_P
-from .predictive import PredictiveController, PsiInputs, RegressorModel
+from .predictive import PredictiveController, PsiInputs, RegressorModel, _weight
 from .working import CompensatorModel, WorkingPredictiveController
 
 __all__ = [
@@ -140,7 +140,8 @@ class ControllerConfig:
     WorkingPredictiveController`)
         ``wp_lags_e`` (lags of ``Delta e_n``), ``wp_lags_u`` (lags of ``Delta u``),
         ``wp_horizon`` (``Np``; default the rule ``T / dt``), ``wp_time_constant`` (``T`` in
-        seconds; default ``1 / min |Re eig(A)|``), ``wp_control_horizon`` (``Nc``), ``wp_effort``
+        seconds; default ``1 / min |Re eig(A)|``), ``wp_input_gain`` (the plant's input gain in
+        the nominal model of the weights, 1 as eq. 7), ``wp_control_horizon`` (``Nc``), ``wp_effort``
         (the factor on Bryson's effort weights), ``wp_skill_window`` (samples of the skill
         gate's window), ``wp_p0``, ``wp_forgetting`` (its RLS). The antecedent MFs use
         ``psi_sigma``, ``psi_input_sigma``, ``network`` and ``fuzzifier``.
@@ -208,6 +209,7 @@ class ControllerConfig:
     wp_lags_u: int = 1
     wp_horizon: int | None = None
     wp_time_constant: float | None = None
+    wp_input_gain: float = 1.0
     wp_control_horizon: int = 1
     wp_effort: float = 2.0
     wp_skill_window: int = 100
@@ -307,6 +309,7 @@ class ControllerConfig:
                 self, "wp_time_constant", _pos("wp_time_constant", self.wp_time_constant)
             )
         object.__setattr__(self, "wp_effort", _pos("wp_effort", self.wp_effort))
+        object.__setattr__(self, "wp_input_gain", _pos("wp_input_gain", self.wp_input_gain))
         object.__setattr__(self, "wp_p0", _pos("wp_p0", self.wp_p0))
         rho = _pos("wp_forgetting", self.wp_forgetting)
         if rho > 1.0:
@@ -317,6 +320,19 @@ class ControllerConfig:
         # matrices from a TOML/JSON mapping arrive as lists: keep the config hashable
         for name in ("H", "Q", "R"):
             object.__setattr__(self, name, _weight_value(name, getattr(self, name)))
+        # the printed NMPC's settings are checked here too, whichever predictor is used (a bad
+        # value is an error even while it is not in use)
+        _weight("Q", self.Q, self.Np)
+        _weight("R", self.R, self.Np if self.Nc is None else self.Nc)
+        object.__setattr__(self, "du_min", _pos("du_min", self.du_min))
+        _int_field("step_response_every", self.step_response_every, 1)
+        tol = self.step_tol
+        if isinstance(tol, bool) or not isinstance(tol, (int, float)) or not 0.0 <= tol < 1.0:
+            raise ValueError(f"step_tol must be a number in [0, 1), got {tol!r}")
+        object.__setattr__(self, "p0", _pos("p0", self.p0))
+        fg = _pos("forgetting", self.forgetting)
+        if fg > 1.0:
+            raise ValueError(f"forgetting must lie in (0, 1], got {self.forgetting!r}")
 
     @classmethod
     def from_dict(cls, mapping: Mapping[str, Any]) -> ControllerConfig:
@@ -473,6 +489,7 @@ def build_working_predictor(
         lags_u=config.wp_lags_u,
         Np=config.wp_horizon,
         time_constant=config.wp_time_constant,
+        input_gain=config.wp_input_gain,
         Nc=config.wp_control_horizon,
         effort=config.wp_effort,
         skill_window=config.wp_skill_window,

@@ -62,9 +62,8 @@ The NMPC (eqs. 21-33 with the model above)
 
     .. math::  S = w\,\overline{g_0^2},\qquad R = w\,N_p^2\,\overline{g_0^2},
 
-    where ``g_0`` is the nominal step response of ``e_1`` to ``u_p`` (eq. 7; with a stated
-    time constant, (7) with the input gain that gives it, :func:`nominal_input_gain`) and the
-    bar the mean over the horizon: ``u_p`` is measured against its bound ``Max_up``, its moves against
+    where ``g_0`` is the nominal step response of ``e_1`` to ``u_p`` (eq. 7, with the input
+    gain ``b`` the user may state, 1 by default) and the bar the mean over the horizon: ``u_p`` is measured against its bound ``Max_up``, its moves against
     ``Max_up / Np`` (the full range once per horizon), and ``e_1`` against the change
     ``Max_up g_0`` a full-range ``u_p`` makes within the horizon (``Max_up`` cancels). ``w``
     (``wp_effort``) scales both; see :func:`bryson_weights`. The horizon is one time constant
@@ -113,7 +112,6 @@ __all__ = [
     "WorkingPredictiveController",
     "bryson_weights",
     "horizon",
-    "nominal_input_gain",
     "nominal_step_response",
     "nominal_time_constant",
 ]
@@ -159,42 +157,6 @@ def nominal_time_constant(K: Any) -> float:
     return 1.0 / rate
 
 
-def nominal_input_gain(K: Any, time_constant: float | None = None) -> float:
-    """The input gain ``b`` of the nominal model whose error dynamics have time constant ``T``.
-
-    Eq. (7) assumes the plant takes ``u`` with gain 1 (``D^q x_n = f + u``); then ``T =``
-    :func:`nominal_time_constant` of ``K`` and ``b = 1``. A user who knows the loop is slower
-    (Example 3: the actuator moves 0.0112 units/s per volt, not 1) states ``T``; the nominal
-    model is then (7) with ``u`` scaled by the ``b`` whose feedback ``-b K^T e`` has that time
-    constant (found by bisection; ``ValueError`` if no ``b`` gives it). Used only for the
-    weights (:func:`bryson_weights`) and the scales of ``psi``; the NMPC predicts with the
-    learnt model.
-    """
-    if time_constant is None:
-        return 1.0
-    T = _pos("time_constant", time_constant)
-    Kv = np.asarray(K, dtype=np.float64).reshape(-1)
-
-    def tc(b: float) -> float:
-        return nominal_time_constant(b * Kv)
-
-    lo, hi = 1e-12, 1e12
-    if not tc(hi) <= T <= tc(lo):
-        raise ValueError(
-            f"no input gain gives the error dynamics of K = {tuple(Kv.tolist())} the time constant "
-            f"{T!r} s (reachable: {tc(hi):.3g} .. {tc(lo):.3g} s)"
-        )
-    for _ in range(200):  # tc decreases with b: bisection on log b
-        mid = math.sqrt(lo * hi)
-        if tc(mid) > T:
-            lo = mid
-        else:
-            hi = mid
-        if hi / lo < 1.0 + 1e-12:
-            break
-    return math.sqrt(lo * hi)
-
-
 def horizon(K: Any, dt: float, time_constant: float | None = None) -> int:
     """The prediction horizon ``Np = round(T / dt)`` (at least 1), ``T`` by default from ``K``.
 
@@ -211,8 +173,7 @@ def nominal_step_response(K: Any, order: float, dt: float, Np: int, b: float = 1
 
     The model of this module with its nominal coefficients (``Delta e_n(t+1) = Delta e_n(t) +
     c b Delta u(t)``, the feedback ``-K^T e`` in the loop, no compensator; ``b`` the input gain,
-    1 in eq. 7, :func:`nominal_input_gain`): ``g_0[k]`` is ``e_1(t + k + 1)`` after ``u_p``
-    steps by 1 at ``t`` from rest.
+    1 in eq. 7): ``g_0[k]`` is ``e_1(t + k + 1)`` after ``u_p`` steps by 1 at ``t`` from rest.
     """
     Kv = np.asarray(K, dtype=np.float64).reshape(-1)
     n = Kv.shape[0]
@@ -335,6 +296,10 @@ class WorkingPredictiveController:
         Prediction horizon (default :func:`horizon` of ``K``, ``dt`` and ``time_constant``).
     time_constant
         ``T`` of the horizon rule in seconds (default: from ``K``).
+    input_gain
+        ``b``: the gain with which the plant takes ``u`` in the nominal model of the weights
+        and scales (1, as eq. 7 assumes; Example 3's actuator: 0.0112 units/s per volt).
+        The NMPC itself predicts with the learnt model.
     Nc
         Control horizon, ``1 <= Nc <= Np`` (default 1: one move, held).
     effort
@@ -346,8 +311,8 @@ class WorkingPredictiveController:
     scales
         ``(s_y, s_u, s_e)``: the sizes ``Delta e`` (and ``Delta e_i``), ``Delta u`` and the
         antecedent input ``e_n`` are divided by (default from the compensator: ``c b gain``,
-        ``2 gain``, ``gain / K_n``, the sizes one switch of ``u_c`` gives; ``b`` from
-        :func:`nominal_input_gain`).
+        ``2 gain``, ``gain / K_n``, the sizes one switch of ``u_c`` gives; ``b`` the
+        ``input_gain``).
     use_jit
         The compiled kernel (``None``: when numba is available, off with ``FRACSYNC_JIT=0``).
     """
@@ -365,6 +330,7 @@ class WorkingPredictiveController:
         lags_u: int = 1,
         Np: int | None = None,
         time_constant: float | None = None,
+        input_gain: float = 1.0,
         Nc: int = 1,
         effort: float = 1.0,
         skill_window: int = 100,
@@ -396,7 +362,7 @@ class WorkingPredictiveController:
         self.Nc = _int("Nc", Nc, 1)
         if self.Nc > self.Np:
             raise ValueError(f"Nc must be <= Np = {self.Np}, got {self.Nc}")
-        self.b_nominal = nominal_input_gain(self.K, time_constant)
+        self.b_nominal = _pos("input_gain", input_gain)
         self.g0 = nominal_step_response(self.K, self.order, self.dt, self.Np, self.b_nominal)
         self.S, self.R = bryson_weights(self.g0, effort)
         self.skill_window = _int("skill_window", skill_window, 1)
