@@ -3,7 +3,25 @@
 Run: ``python benchmarks/predictive_population.py [--set heldout|tuning] [--only ex1,ex3,tutorial]
 [--workers 2] [--json OUT.json]``; ``--effort 1,2,4`` and ``--max-up 10,20,30`` add the
 trade-off rows of the working u_p (Example 1); ``--figure PATH`` draws the skill and u_p of the
-working predictor against time for the paper's initial condition.
+working predictor against time for the paper's initial condition; ``--residual`` measures the
+residual ``f + d - f_hat`` of Example 1 without u_p; ``--extra JSON`` adds named variants.
+
+The commands behind the numbers of docs/method.md ("The working predictive term")::
+
+    python benchmarks/predictive_population.py --only ex1,tutorial --effort 1,4 --max-up 20,30
+    python benchmarks/predictive_population.py --only ex3 --variants no_up,printed,working \
+        --extra '{"working_gain_lags5": {"wp_input_gain": 0.0112, "wp_lags_e": 5, "wp_lags_u": 5}}'
+    python benchmarks/predictive_population.py --set tuning --only ex1 \
+        --variants no_up,working,oracle --effort 1,4,8 --extra '{"Np33": {"wp_horizon": 33},
+        "Np134": {"wp_horizon": 134}, "lags_e1": {"wp_lags_e": 1}, "lags_u2": {"wp_lags_u": 2},
+        "Nc3": {"wp_control_horizon": 3}, "window50": {"wp_skill_window": 50},
+        "window400": {"wp_skill_window": 400}}'
+    python benchmarks/predictive_population.py --set tuning --only ex3,tutorial \
+        --variants no_up,printed,working
+    python benchmarks/predictive_population.py --residual
+    python benchmarks/predictive_population.py --figure docs/figures/predictive_skill.png
+
+(about 6, 12, 9, 11 minutes on two cores.)
 
 Populations (seeded, documented; docs/method.md, "The working predictive term"):
 
@@ -72,13 +90,17 @@ VARIANTS: dict[str, dict[str, Any]] = {
 def example1_ics(which: str) -> list[tuple[float, float]]:
     """The initial conditions of Example 1's population ``which`` (module docstring)."""
     rng = np.random.default_rng(SEEDS[which])
-    drawn = [(round(float(a), 4), round(float(b), 4)) for a, b in rng.uniform(-2, 2, (N_DRAWN[which], 2))]
+    drawn = [
+        (round(float(a), 4), round(float(b), 4)) for a, b in rng.uniform(-2, 2, (N_DRAWN[which], 2))
+    ]
     return ([(1.0, -1.0)] if which == "heldout" else []) + drawn
 
 
 def tutorial_ics(which: str) -> list[tuple[float, float, float]]:
     rng = np.random.default_rng(TUT_SEEDS[which])
-    drawn = [tuple(round(float(v), 4) for v in np.add(TUT_X0, d)) for d in rng.uniform(-3, 3, (12, 3))]
+    drawn = [
+        tuple(round(float(v), 4) for v in np.add(TUT_X0, d)) for d in rng.uniform(-3, 3, (12, 3))
+    ]
     return ([TUT_X0] if which == "heldout" else []) + drawn  # type: ignore[return-value]
 
 
@@ -100,7 +122,10 @@ class Recorder:
     def __call__(self, t: float, x: Any, y: Any, dqy: Any) -> Any:
         out = self.ctrl(t, x, y, dqy)
         self.e_hat.append(
-            [math.nan if m is None or m.last is None else float(m.last.e_hat) for m in self._nmpcs()]
+            [
+                math.nan if m is None or m.last is None else float(m.last.e_hat)
+                for m in self._nmpcs()
+            ]
         )
         return out
 
@@ -115,7 +140,9 @@ def _skill(e_hat: np.ndarray, target: np.ndarray, late: np.ndarray) -> float:
     return 1.0 - float(np.mean(err**2) / np.mean(per**2))
 
 
-def _summary(res: Any, rec: Recorder, settle: float, max_up: float, psi_out: list[int]) -> dict[str, Any]:
+def _summary(
+    res: Any, rec: Recorder, settle: float, max_up: float, psi_out: list[int]
+) -> dict[str, Any]:
     late = res.t >= settle
     up = np.asarray(res.parts["u_p"]).reshape(res.t.shape[0], -1)
     u = np.asarray(res.u).reshape(res.t.shape[0], -1)
@@ -148,7 +175,11 @@ def run_example1(job: tuple[tuple[float, float], str, dict[str, Any]]) -> dict[s
     res = simulate(plant, rec, master=master, t_final=10.0, dt=1e-3, memory="fast")
     late = res.t >= 2.0
     out = {"ic": ic, "variant": name, "rms": float(np.sqrt(np.mean(res.e[late, 0] ** 2)))}
-    out.update(_summary(res, rec, 2.0, float(cfg["controller"]["max_up"]), [_psi_output(cfg["controller"], 2)]))
+    out.update(
+        _summary(
+            res, rec, 2.0, float(cfg["controller"]["max_up"]), [_psi_output(cfg["controller"], 2)]
+        )
+    )
     return out
 
 
@@ -171,7 +202,11 @@ def run_example3(job: tuple[tuple[str, int], str, dict[str, Any]]) -> dict[str, 
         seed=seed,
     )
     scale = float(cfg["plant"]["params"]["scale"])
-    out = {"ic": (ref, seed), "variant": name, "rms": float(np.sqrt(np.mean(res.e[:, 0] ** 2))) * 1e3 / scale}
+    out = {
+        "ic": (ref, seed),
+        "variant": name,
+        "rms": float(np.sqrt(np.mean(res.e[:, 0] ** 2))) * 1e3 / scale,
+    }
     out.update(_summary(res, rec, 1.0, float(cfg["controller"]["max_up"]), [0]))
     return out
 
@@ -229,7 +264,9 @@ def paired(rows: list[dict[str, Any]], base: str = "no_up") -> dict[str, dict[st
         keys = [k for k in ref if k in runs]
         d = np.array([100.0 * (runs[k]["rms"] / ref[k]["rms"] - 1.0) for k in keys])
         n = d.size
-        half = float(stats.t.ppf(0.975, n - 1) * d.std(ddof=1) / math.sqrt(n)) if n > 1 else math.nan
+        half = (
+            float(stats.t.ppf(0.975, n - 1) * d.std(ddof=1) / math.sqrt(n)) if n > 1 else math.nan
+        )
         out[name] = {
             "n": n,
             "mean_rms": float(np.mean([runs[k]["rms"] for k in keys])),
@@ -238,16 +275,32 @@ def paired(rows: list[dict[str, Any]], base: str = "no_up") -> dict[str, dict[st
             "ci_hi": float(d.mean() + half),
             "improved": int(np.sum(d < 0)),
             "worst_pct": float(d.max()),
-            **{k: float(np.nanmean([runs[i][k] for i in keys])) for k in
-               ("sat", "up_rms", "up_chatter", "u_rms", "u_chatter", "skill")},
+            **{
+                k: float(np.nanmean([runs[i][k] for i in keys]))
+                for k in ("sat", "up_rms", "up_chatter", "u_rms", "u_chatter", "skill")
+            },
         }
     return out
 
 
 def _print(title: str, stats_: dict[str, dict[str, float]], oracle: str | None = None) -> None:
     print(f"\n## {title}")
-    hdr = ("variant", "n", "mean rms", "diff %", "95% CI", "improved", "worst %", "share",
-           "sat", "up rms", "up chat", "u rms", "u chat", "skill")
+    hdr = (
+        "variant",
+        "n",
+        "mean rms",
+        "diff %",
+        "95% CI",
+        "improved",
+        "worst %",
+        "share",
+        "sat",
+        "up rms",
+        "up chat",
+        "u rms",
+        "u chat",
+        "skill",
+    )
     print(" | ".join(hdr))
     o = stats_.get(oracle or "", {}).get("mean_diff_pct")
     for name, s in stats_.items():
@@ -293,8 +346,9 @@ def figure(path: str) -> None:
     ax[0].fill_between(L[:, 0], -0.2, 1.0, where=closed, color="0.8", label="gate closed")
     ax[0].set_ylim(-0.2, 1.02)
     ax[0].set_ylabel("skill of psi")
-    ax[0].set_title("skill = 1 - mse(psi) / mse(persistence), one step of e_2, window 0.1 s",
-                    fontsize=8)
+    ax[0].set_title(
+        "skill = 1 - mse(psi) / mse(persistence), one step of e_2, window 0.1 s", fontsize=8
+    )
     ax[0].legend(loc="lower right", fontsize=8)
     ax[1].plot(res.t, up, lw=0.6)
     ax[1].set_ylabel("u_p")
@@ -313,8 +367,35 @@ def figure(path: str) -> None:
     z.set_xlabel("t (s), the first 0.3 s")
     z.legend(loc="lower right", fontsize=8)
     fig.suptitle("Working predictive term, Example 1 at the paper's IC", fontsize=10)
+    late = L[:, 0] >= 2.0
+    opened = float(L[np.flatnonzero(L[:, 2] == 1)[0], 0])
+    print(
+        f"gate opens at {opened:.3f} s; closed in {100 * np.mean(closed[late]):.1f} % of the "
+        f"samples after 2 s"
+    )
     fig.savefig(path, dpi=90)
     print(f"wrote {path}")
+
+
+def residual() -> None:
+    """The residual r = f + d - f_hat of Example 1 at the paper's IC without u_p."""
+    cfg = example_config("example1")
+    cfg["controller"]["use_up"] = False
+    master = build_system(cfg["master"], key="master")
+    plant = build_system(cfg["plant"], key="plant")
+    ctrl = build_controller(cfg["controller"], master, plant)
+    res = simulate(plant, ctrl, master=master, t_final=10.0, dt=1e-3, memory="fast")
+    xd = np.vstack([res.x[:1], res.x[:-1]])  # tau = dt: x(t - tau) is the previous sample
+    f = np.array([plant.f(t, x, d[None, :]) for t, x, d in zip(res.t, res.x, xd, strict=True)])
+    r = f + np.array([plant.disturbance(t)[0] for t in res.t]) + res.parts["u_fhat"].reshape(-1)
+    late = res.t >= 2.0
+    spec = np.abs(np.fft.rfft(r[late] - r[late].mean())) ** 2
+    freq = np.fft.rfftfreq(int(late.sum()), 1e-3)
+    share = float(spec[freq < 1.0].sum() / spec.sum())
+    print(
+        f"residual after 2 s: RMS {np.sqrt(np.mean(r[late] ** 2)):.3g}, RMS of its change per "
+        f"sample {np.sqrt(np.mean(np.diff(r[late]) ** 2)):.3g}, power below 1 Hz {share:.2f}"
+    )
 
 
 def main() -> None:
@@ -323,14 +404,20 @@ def main() -> None:
     ap.add_argument("--only", default="ex1,ex3,tutorial")
     ap.add_argument("--variants", default="no_up,printed,working,oracle")
     ap.add_argument("--effort", default="", help="extra working rows with these wp_effort")
-    ap.add_argument("--max-up", default="", help="extra rows (no_up, working, oracle) at these Max_up")
+    ap.add_argument(
+        "--max-up", default="", help="extra rows (no_up, working, oracle) at these Max_up"
+    )
     ap.add_argument(
         "--extra", default="", help='more variants as JSON: {"name": {controller overrides}}'
     )
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--json", default="")
     ap.add_argument("--figure", default="")
+    ap.add_argument("--residual", action="store_true", help="Example 1's residual f + d - f_hat")
     args = ap.parse_args()
+    if args.residual:
+        residual()
+        return
     if args.figure:
         figure(args.figure)
         return
@@ -349,7 +436,9 @@ def main() -> None:
             jobs = [(ic, n, v) for ic in ics for n, v in variants.items()]
             for mu in filter(None, args.max_up.split(",")):
                 for n in ("no_up", "working", "oracle"):
-                    jobs += [(ic, f"{n}_maxup{mu}", {**VARIANTS[n], "max_up": float(mu)}) for ic in ics]
+                    jobs += [
+                        (ic, f"{n}_maxup{mu}", {**VARIANTS[n], "max_up": float(mu)}) for ic in ics
+                    ]
             rows = list(ex.map(run_example1, jobs))
             results["ex1_rows"] = rows
             st = paired(rows)
@@ -357,7 +446,9 @@ def main() -> None:
                 sub = [r for r in rows if r["variant"].endswith(f"_maxup{mu}")]
                 st.update({k: v for k, v in paired(sub, f"no_up_maxup{mu}").items()})
             results["ex1"] = st
-            _print(f"Example 1, {args.set} ICs ({len(ics)}), RMS of e1 over [2, 10] s", st, "oracle")
+            _print(
+                f"Example 1, {args.set} ICs ({len(ics)}), RMS of e1 over [2, 10] s", st, "oracle"
+            )
         if "ex3" in only:
             v3 = {n: v for n, v in variants.items() if n != "oracle"}
             for ref in ("multisine", "staircase"):
@@ -365,7 +456,10 @@ def main() -> None:
                 rows = list(ex.map(run_example3, jobs3))
                 results[f"ex3_{ref}_rows"] = rows
                 results[f"ex3_{ref}"] = paired(rows)
-                _print(f"Example 3 {ref}, noise seeds {EX3_SEEDS[args.set]}, RMS (mm)", results[f"ex3_{ref}"])
+                _print(
+                    f"Example 3 {ref}, noise seeds {EX3_SEEDS[args.set]}, RMS (mm)",
+                    results[f"ex3_{ref}"],
+                )
         if "tutorial" in only:
             vt = {n: v for n, v in variants.items() if n != "oracle"}
             jobst = [(x0, n, v) for x0 in tutorial_ics(args.set) for n, v in vt.items()]

@@ -19,7 +19,6 @@ from .predictive import (
     dynamic_matrix,
     predictive_increments,
 )
-from .working import CompensatorModel, WorkingInfo, WorkingPredictiveController
 from .synchronizing import (
     ChannelBank,
     ControllerConfig,
@@ -32,6 +31,7 @@ from .synchronizing import (
     channel_bank,
     check_compatible,
 )
+from .working import CompensatorModel, WorkingInfo, WorkingPredictiveController
 
 __all__ = [
     "ChannelBank",

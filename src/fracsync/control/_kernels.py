@@ -351,8 +351,9 @@ def _working_rollout(
     uc_prev = uc0
     bad = 0.0
     for k in range(out.shape[0]):
-        tot = _working_phi(dyl, dE, dul, e[n - 1], sy, su, se, m_flat, neg_a, gather, scale,
-                           x1, mu, zeta, Phi)
+        tot = _working_phi(
+            dyl, dE, dul, e[n - 1], sy, su, se, m_flat, neg_a, gather, scale, x1, mu, zeta, Phi
+        )
         if not (tot >= 0.0):
             bad = tot
         acc = 0.0
@@ -413,7 +414,14 @@ def working_step(
     Returns 0, or 1 if a prediction or the RLS error is not finite (the state may have moved).
     """
     n, na, nb, Np, Nc, M, win, ucode = (
-        ipar[0], ipar[1], ipar[2], ipar[3], ipar[4], ipar[5], ipar[6], ipar[7]
+        ipar[0],
+        ipar[1],
+        ipar[2],
+        ipar[3],
+        ipar[4],
+        ipar[5],
+        ipar[6],
+        ipar[7],
     )
     p = 1 + na + (n - 1) + nb
     Mp = M * p
@@ -496,12 +504,58 @@ def working_step(
     u_p = par[6] * u_p_prev
     if active:
         du = par[5]
-        bad = _working_rollout(e, dE, dyl, dul, du_held, u_c, theta, par, ucode, K, Pb,
-                               m_flat, neg_a, gather, scale, we, wdE, wdyl, wdul, x1, mu,
-                               zeta, wPhi, Ef)
-        bad2 = _working_rollout(e, dE, dyl, dul, du_held + du, u_c, theta, par, ucode, K, Pb,
-                                m_flat, neg_a, gather, scale, we, wdE, wdyl, wdul, x1, mu,
-                                zeta, wPhi, Es)
+        bad = _working_rollout(
+            e,
+            dE,
+            dyl,
+            dul,
+            du_held,
+            u_c,
+            theta,
+            par,
+            ucode,
+            K,
+            Pb,
+            m_flat,
+            neg_a,
+            gather,
+            scale,
+            we,
+            wdE,
+            wdyl,
+            wdul,
+            x1,
+            mu,
+            zeta,
+            wPhi,
+            Ef,
+        )
+        bad2 = _working_rollout(
+            e,
+            dE,
+            dyl,
+            dul,
+            du_held + du,
+            u_c,
+            theta,
+            par,
+            ucode,
+            K,
+            Pb,
+            m_flat,
+            neg_a,
+            gather,
+            scale,
+            we,
+            wdE,
+            wdyl,
+            wdul,
+            x1,
+            mu,
+            zeta,
+            wPhi,
+            Es,
+        )
         if bad != 0.0 or bad2 != 0.0:
             return 1
         for i in range(Np):
@@ -550,8 +604,9 @@ def working_step(
         dul[i] = dul[i - 1]
     dul[0] = du_t
     if ready:
-        tot = _working_phi(dyl, dE, dul, e[n - 1], sy, su, se, m_flat, neg_a, gather, scale,
-                           x1, mu, zeta, Phi)
+        tot = _working_phi(
+            dyl, dE, dul, e[n - 1], sy, su, se, m_flat, neg_a, gather, scale, x1, mu, zeta, Phi
+        )
         if not (tot >= 0.0):
             return 1
     kf[WK_HAS_PHI] = 1.0 if ready else 0.0

@@ -141,7 +141,8 @@ class ControllerConfig:
         ``wp_lags_e`` (lags of ``Delta e_n``), ``wp_lags_u`` (lags of ``Delta u``),
         ``wp_horizon`` (``Np``; default the rule ``T / dt``), ``wp_time_constant`` (``T`` in
         seconds; default ``1 / min |Re eig(A)|``), ``wp_input_gain`` (the plant's input gain in
-        the nominal model of the weights, 1 as eq. 7), ``wp_control_horizon`` (``Nc``), ``wp_effort``
+        the nominal model of the weights, 1 as eq. 7), ``wp_control_horizon`` (``Nc``),
+        ``wp_effort``
         (the factor on Bryson's effort weights), ``wp_skill_window`` (samples of the skill
         gate's window), ``wp_p0``, ``wp_forgetting`` (its RLS). The antecedent MFs use
         ``psi_sigma``, ``psi_input_sigma``, ``network`` and ``fuzzifier``.
@@ -294,8 +295,12 @@ class ControllerConfig:
                 raise ValueError(f"Nc must satisfy 1 <= Nc <= Np = {self.Np}, got {self.Nc}")
         if self.predictor not in ("working", "printed"):
             raise ValueError(f"predictor must be 'working' or 'printed', got {self.predictor!r}")
-        for name, lo in (("wp_lags_e", 1), ("wp_lags_u", 1), ("wp_control_horizon", 1),
-                         ("wp_skill_window", 1)):
+        for name, lo in (
+            ("wp_lags_e", 1),
+            ("wp_lags_u", 1),
+            ("wp_control_horizon", 1),
+            ("wp_skill_window", 1),
+        ):
             _int_field(name, getattr(self, name), lo)
         if self.wp_horizon is not None:
             _int_field("wp_horizon", self.wp_horizon, 1)
@@ -458,7 +463,7 @@ def build_working_psi(config: ControllerConfig) -> Any:
     lo, up = config.psi_sigma
     xlo, xup = config.psi_input_sigma
     single = config.fuzzifier == "singleton"
-    opts = {
+    opts: dict[str, Any] = {
         "recurrence": "none",
         "fuzzification": config.fuzzification,
         "normalization": config.normalization,
@@ -693,11 +698,12 @@ class SynchronizingController:
             f_hat = float(zeta.dot(self._theta))
         c1 = time.perf_counter()
         u_c = self._uc(e) if self._uc is not None else 0.0
-        if self._working:
-            u_rest = -f_hat + u_fb + dqy_n + u_c - float(f_known)
-            u_p = self.nmpc.step(e, u_c, u_rest)  # type: ignore[union-attr]
-        elif self.nmpc is not None:
-            u_p = self.nmpc.step(float(e[0]), u_c)  # type: ignore[arg-type]
+        nmpc = self.nmpc
+        if isinstance(nmpc, WorkingPredictiveController):
+            u_rest = -f_hat + u_fb + dqy_n + u_c - float(f_known)  # eq. (6) without u_p
+            u_p = nmpc.step(e, u_c, u_rest)
+        elif nmpc is not None:
+            u_p = nmpc.step(float(e[0]), u_c)
         else:
             u_p = 0.0
         c2 = time.perf_counter()
@@ -880,7 +886,7 @@ class IdealEstimator:
 
 
 class OracleResidual(IdealEstimator):
-    r"""The law (6) with ``u_p = -clip(f + d - f_hat, Max_up)``: the best ``u_p`` can do, a reference.
+    r"""The law (6) with ``u_p = -clip(f + d - f_hat, Max_up)``: a reference for ``u_p``.
 
     Not a controller one can build: it reads the slave's exact unknown ``f`` and disturbance
     ``d`` (as :class:`IdealEstimator` does) and sets the predictive term to minus the true
@@ -895,7 +901,8 @@ class OracleResidual(IdealEstimator):
         The law's configuration (chain form: ``channel`` unset).
     plant
         A chain-form slave with one input providing ``unknown(t, x, x_delayed)``, ``delays``
-        and ``x0`` and, optionally, ``disturbance(t)`` (e.g. :class:`fracsync.systems.DuffingSlave`).
+        and ``x0`` and, optionally, ``disturbance(t)`` (e.g.
+        :class:`fracsync.systems.DuffingSlave`).
     """
 
     def __init__(self, config: ControllerConfig, plant: Any) -> None:

@@ -63,9 +63,10 @@ The NMPC (eqs. 21-33 with the model above)
     .. math::  S = w\,\overline{g_0^2},\qquad R = w\,N_p^2\,\overline{g_0^2},
 
     where ``g_0`` is the nominal step response of ``e_1`` to ``u_p`` (eq. 7, with the input
-    gain ``b`` the user may state, 1 by default) and the bar the mean over the horizon: ``u_p`` is measured against its bound ``Max_up``, its moves against
-    ``Max_up / Np`` (the full range once per horizon), and ``e_1`` against the change
-    ``Max_up g_0`` a full-range ``u_p`` makes within the horizon (``Max_up`` cancels). ``w``
+    gain ``b`` the user may state, 1 by default) and the bar the mean over the horizon: ``u_p``
+    is measured against its bound ``Max_up``, its moves against ``Max_up / Np`` (the full
+    range once per horizon), and ``e_1`` against the change ``Max_up g_0`` a full-range
+    ``u_p`` makes within the horizon (``Max_up`` cancels). ``w``
     (``wp_effort``) scales both; see :func:`bryson_weights`. The horizon is one time constant
     of the nominal error dynamics, ``Np = T / dt`` with ``T = 1 / min |Re eig(A)|`` (or a
     time constant the user gives, e.g. of a plant slower than (7) says): :func:`horizon`.
@@ -165,7 +166,7 @@ def horizon(K: Any, dt: float, time_constant: float | None = None) -> int:
     horizons predicted worse and lowered the gain on the tuning set).
     """
     T = nominal_time_constant(K) if time_constant is None else _pos("time_constant", time_constant)
-    return max(1, int(round(T / _pos("dt", dt))))
+    return max(1, round(T / _pos("dt", dt)))
 
 
 def nominal_step_response(K: Any, order: float, dt: float, Np: int, b: float = 1.0) -> Array:
@@ -515,11 +516,7 @@ class WorkingPredictiveController:
         self._e = ev.copy()
         self._dE = dE
         ready = self._k >= max(self.na, self.nb)
-        active = (
-            ready
-            and self._n_scored >= self.skill_window
-            and bool(self._mse[0] < self._mse[1])
-        )
+        active = ready and self._n_scored >= self.skill_window and bool(self._mse[0] < self._mse[1])
         # 2.-4. the NMPC while the gate is open
         du_held = (u_rest + self._u_p - self._u_prev) if self._k > 0 else 0.0
         E_free = g = dU = np.zeros(0)
@@ -573,8 +570,16 @@ class WorkingPredictiveController:
             ]
         )
         self._kipar = np.array(
-            [self.n, self.na, self.nb, self.Np, self.Nc, self.M, self.skill_window,
-             _UC_CODES[uc.kind]],
+            [
+                self.n,
+                self.na,
+                self.nb,
+                self.Np,
+                self.Nc,
+                self.M,
+                self.skill_window,
+                _UC_CODES[uc.kind],
+            ],
             dtype=np.intp,
         )
         self._kK = self.K.copy()
@@ -583,8 +588,11 @@ class WorkingPredictiveController:
         # _kv: theta | Phi | dyl | dul | e | dE, then work buffers (kernel docstring)
         self._kv_len = 2 * Mp + self.na + self.nb + 2 * self.n
         self._kP = np.zeros((Mp, Mp))
-        self._kwork = np.zeros(_kernels.working_work_size(self.n, self.na, self.nb, self.Np,
-                                                          self.Nc, self.M, int(net._m_flat.size)))
+        self._kwork = np.zeros(
+            _kernels.working_work_size(
+                self.n, self.na, self.nb, self.Np, self.Nc, self.M, int(net._m_flat.size)
+            )
+        )
         self._kEf = np.zeros(self.Np)
         self._kg = np.zeros(self.Np)
         self._kdU = np.zeros(self.Nc)

@@ -300,9 +300,10 @@ def build_controller(
     controller on state ``channel`` of a plant whose other states are measured inputs of
     ``f_hat``, Example 3), ``"ideal_estimator"`` (eq. 6 with the plant's exact ``f``, a
     reference: :class:`~fracsync.control.IdealEstimator`), ``"oracle_up"`` (eq. 6 with
-    ``u_p = -clip(f + d - f_hat, Max_up)`` from the plant's exact ``f`` and ``d``, the reference
-    of the predictive term: :class:`~fracsync.control.OracleResidual`), or a baseline (``"sliding_mode"``,
-    ``"hps"``, ``"pid"``) whose parameters are ``baseline["params"]``.
+    ``u_p = -clip(f + d - f_hat, Max_up)`` from the plant's exact ``f`` and ``d``, the
+    reference of the predictive term: :class:`~fracsync.control.OracleResidual`), or a
+    baseline (``"sliding_mode"``, ``"hps"``, ``"pid"``) whose parameters are
+    ``baseline["params"]``.
     """
     from ..control import (
         ControllerConfig,
