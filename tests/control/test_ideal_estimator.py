@@ -63,3 +63,31 @@ def test_bad_plants_and_configs_are_refused() -> None:
         IdealEstimator(ControllerConfig(K=(300.0,), channel=0, state_dim=3), slave)
     with pytest.raises(ValueError, match="unknown"):
         IdealEstimator(ControllerConfig(), object())
+
+
+def test_oracle_u_p_is_minus_the_clipped_true_residual() -> None:
+    from fracsync.control import OracleResidual
+
+    master, slave = _pair()
+    cfg = ControllerConfig(H=((1000.0, 0.0), (0.0, 1.0)), gamma=1e6, f_recurrent_weight=0.95)
+    res = simulate(slave, OracleResidual(cfg, slave), master=master, t_final=0.3, dt=1e-3)
+    x = res.x
+    prev = np.vstack([x[:1], x[:-1]])
+    f = np.array([slave.f(t, xn, xd[None, :]) for t, xn, xd in zip(res.t, x, prev, strict=True)])
+    d = np.array([slave.disturbance(t)[0] for t in res.t])
+    r = f + d + res.parts["u_fhat"].reshape(-1)  # u_fhat = -f_hat: the learnt estimate stays
+    assert np.max(np.abs(res.parts["u_fhat"])) > 1.0
+    np.testing.assert_allclose(
+        res.parts["u_p"].reshape(-1), -np.clip(r, -10.0, 10.0), rtol=1e-13, atol=1e-12
+    )
+    assert np.any(np.abs(r) < 10.0) and np.any(np.abs(r) > 10.0)  # both branches of the clip
+    # the rest of the law is the controller's own
+    u = res.parts["u_fhat"] + res.parts["u_fb"] + res.parts["u_c"] + res.parts["u_p"]
+    assert np.all(np.isfinite(u))
+
+
+def test_oracle_kind_in_a_config() -> None:
+    base = example_config("example1")
+    cfg = merge_config(base, {"run": {"t_final": 0.05}, "controller": {"kind": "oracle_up"}})
+    res = run_closed_loop(cfg)
+    assert np.any(res.parts["u_p"] != 0.0)

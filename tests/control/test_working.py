@@ -301,3 +301,24 @@ def test_sign_compensator_is_predicted_by_its_one_sample_boundary_layer() -> Non
     e = np.array([0.0, 10.0 * uc.width / ctrl._Pb[1]])
     assert uc(e) == pytest.approx(-11.0)  # beyond the layer: the sign compensator itself
     assert uc(0.5 * e / 10.0) == pytest.approx(-5.5)  # inside: its mean, linear in s
+
+
+def test_the_predictor_gets_eq6_without_u_p_and_the_parts_add_up() -> None:
+    cfg = ControllerConfig(gamma=1e3)
+    ctrl = SynchronizingController(cfg)
+    seen: list[tuple[float, float]] = []
+    step = ctrl.nmpc.step
+
+    def spy(e: Any, u_c: float, u_rest: float) -> float:
+        seen.append((u_c, u_rest))
+        return step(e, u_c, u_rest)
+
+    ctrl.nmpc.step = spy  # type: ignore[method-assign]
+    rng = np.random.default_rng(2)
+    for k in range(200):
+        x, y, dqy = rng.normal(size=2), rng.normal(size=2), rng.normal(size=2)
+        out = ctrl.step(1e-3 * k, x, y, dqy)
+        u_c, u_rest = seen[-1]
+        assert u_c == out.u_c
+        assert u_rest == pytest.approx(out.u_fhat + out.u_fb + out.dqy_n + out.u_c, rel=1e-13)
+        assert out.u == pytest.approx(u_rest + out.u_p, rel=1e-13)
