@@ -504,60 +504,13 @@ def working_step(
     u_p = par[6] * u_p_prev
     if active:
         du = par[5]
-        bad = _working_rollout(
-            e,
-            dE,
-            dyl,
-            dul,
-            du_held,
-            u_c,
-            theta,
-            par,
-            ucode,
-            K,
-            Pb,
-            m_flat,
-            neg_a,
-            gather,
-            scale,
-            we,
-            wdE,
-            wdyl,
-            wdul,
-            x1,
-            mu,
-            zeta,
-            wPhi,
-            Ef,
-        )
-        bad2 = _working_rollout(
-            e,
-            dE,
-            dyl,
-            dul,
-            du_held + du,
-            u_c,
-            theta,
-            par,
-            ucode,
-            K,
-            Pb,
-            m_flat,
-            neg_a,
-            gather,
-            scale,
-            we,
-            wdE,
-            wdyl,
-            wdul,
-            x1,
-            mu,
-            zeta,
-            wPhi,
-            Es,
-        )
-        if bad != 0.0 or bad2 != 0.0:
-            return 1
+        for r in range(2):  # the free response (into Ef) and the stepped one (into Es)
+            out = Ef if r == 0 else Es
+            bad = _working_rollout(e, dE, dyl, dul, du_held + r * du, u_c, theta, par, ucode,
+                                   K, Pb, m_flat, neg_a, gather, scale, we, wdE, wdyl, wdul,
+                                   x1, mu, zeta, wPhi, out)  # fmt: skip
+            if bad != 0.0:
+                return 1
         for i in range(Np):
             g[i] = (Es[i] - Ef[i]) / du
         for i in range(Np):

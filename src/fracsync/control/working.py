@@ -104,6 +104,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .._jit import resolve_use_jit
+from .._validation import check_positive_finite as _pos
 from . import _kernels
 from .design import companion_matrix
 
@@ -121,16 +122,6 @@ Array = NDArray[np.float64]
 
 #: Codes of :attr:`CompensatorModel.kind` (also used by the compiled kernel).
 _UC_CODES = {"none": 0, "sign": 1, "tanh": 2, "saturation": 3}
-
-
-def _pos(name: str, value: Any) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a positive number, got {value!r}") from None
-    if not (math.isfinite(v) and v > 0.0):
-        raise ValueError(f"{name} must be positive and finite, got {value!r}")
-    return v
 
 
 def _int(name: str, value: Any, lo: int) -> int:
