@@ -500,7 +500,9 @@ class PredictiveController:
                 k,
             )
             if flag:
-                raise ValueError(f"psi's regressor or the RLS error is not finite (e={e!r})")
+                raise FloatingPointError(
+                    f"psi's regressor or the RLS error is not finite (e={e!r})"
+                )
             if learn:
                 self._theta = rls.theta
                 model.theta = self._theta
@@ -555,7 +557,9 @@ class PredictiveController:
                 self._kdU,
             )
             if info == 1:
-                raise ValueError("a firing total of psi is NaN (non-finite inputs or theta)")
+                raise FloatingPointError(
+                    "a firing total of psi is NaN (non-finite inputs or theta)"
+                )
             if info:  # pragma: no cover - R is SPD
                 raise np.linalg.LinAlgError(f"G^T Q G + R is not positive definite ({info - 2})")
             if new_g:

@@ -616,7 +616,7 @@ class WorkingPredictiveController:
             self._kdU,
         )
         if flag:
-            raise ValueError(f"psi's prediction or its RLS update is not finite (e={ev!r})")
+            raise FloatingPointError(f"psi's prediction or its RLS update is not finite (e={ev!r})")
         kf = self._kf
         active = bool(kf[_kernels.WK_ACTIVE])
         u_p = float(kf[_kernels.WK_UP])

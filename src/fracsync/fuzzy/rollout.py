@@ -250,7 +250,7 @@ class HeldInputRollout:
                 self._k_pos,
             )
             if flag:
-                raise ValueError("a firing total is NaN (non-finite inputs or theta)")
+                raise FloatingPointError("a firing total is NaN (non-finite inputs or theta)")
             return out
         steps, fire = self._plan[b - 1], self._fire[b - 1]
         L, H, ne, nh, F = self._L, self._H, self._ne, self._nh, self._F
@@ -294,7 +294,9 @@ class HeldInputRollout:
                 if tot > 0.0:
                     div(z, tot / scale, z)
                 elif tot != 0.0:
-                    raise ValueError(f"the firing total is {tot} (non-finite inputs or theta)")
+                    raise FloatingPointError(
+                        f"the firing total is {tot} (non-finite inputs or theta)"
+                    )
                 outs[r][j] = z.dot(theta)
             if j < last and ne:
                 # Memberships of the new predictions under every lag input.
