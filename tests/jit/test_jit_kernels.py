@@ -231,7 +231,7 @@ def test_rollout_paper_forms_lags_and_batches() -> None:
         hist, held = rng.normal(size=3), rng.normal(size=(b, 2))
         Y = ref.run(hist, held, theta).copy()
         assert _rel(jit.run(hist, held, theta), Y) <= RTOL
-    with pytest.raises(ValueError, match="NaN"):  # NaN predictions: a NaN total at step 2
+    with pytest.raises(FloatingPointError, match="NaN"):  # NaN predictions: a NaN total at step 2
         jit.run(hist, held, np.full(81, np.nan))
 
 

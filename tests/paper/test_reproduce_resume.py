@@ -58,11 +58,12 @@ def test_a_killed_reproduce_resumes_without_recomputing(tmp_path: Path) -> None:
 
 def test_force_recomputes_and_a_changed_config_is_not_reused(tmp_path: Path) -> None:
     first = rep.reproduce("example2", tmp_path, t_final=0.05, workers=1)
-    assert first["computed"] == first["runs"] == 2
+    n = len(rep._plan_example2(0.05))  # printed, working and the HPS baseline
+    assert first["computed"] == first["runs"] == n
     forced = rep.reproduce("example2", tmp_path, t_final=0.05, workers=1, force=True)
-    assert forced["computed"] == 2
+    assert forced["computed"] == n
     other = rep.reproduce("example2", tmp_path, t_final=0.06, workers=1)
-    assert other["computed"] == 2  # another horizon is another config
+    assert other["computed"] == n  # another horizon is another config
 
 
 @pytest.mark.reliability(
@@ -95,7 +96,8 @@ def test_quiet_prints_no_progress(tmp_path: Path, capsys: pytest.CaptureFixture[
     assert main([*args, "--workers", "1", "--quiet"]) == 0
     captured = capsys.readouterr()
     assert captured.err == ""
-    assert "2 runs (2 computed, 0 reused)" in captured.out
+    n = len(rep._plan_example2(0.05))
+    assert f"{n} runs ({n} computed, 0 reused)" in captured.out
     assert main([*args, "--workers", "1"]) == 0
     err = capsys.readouterr().err  # not a terminal here: one line per part
     assert err.count("\n") == 1 and "example2 done after" in err

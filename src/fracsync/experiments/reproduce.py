@@ -69,12 +69,30 @@ class Variant:
         return merge_config(base, self.overrides)
 
 
+#: The paper's method as printed (Section 4's psi and NMPC): Table 1's columns and Figs. 4-8
+#: reproduce it; the shipped examples run fracsync's working predictive term instead.
+PRINTED: Mapping[str, Any] = {"controller": {"predictor": "printed"}}
+
 EXAMPLE1_VARIANTS: tuple[Variant, ...] = (
-    Variant("rnt2fnn", "proposed: RNT2FNN f_hat + u_c + u_p (eq. 49)"),
+    Variant(
+        "rnt2fnn",
+        "the paper's method as printed: RNT2FNN f_hat + u_c + the printed u_p (eq. 49)",
+        PRINTED,
+    ),
     Variant(
         "rnt1fnn",
-        "type-1 networks (RNT1FNN), widths at the interval midpoints",
-        {"controller": {"network": "type1"}},
+        "the same with type-1 networks (RNT1FNN), widths at the interval midpoints",
+        merge_config(PRINTED, {"controller": {"network": "type1"}}),
+    ),
+    Variant(
+        "working",
+        "RNT2FNN with fracsync's working predictive term (the shipped default)",
+    ),
+    Variant(
+        "oracle_up",
+        "u_p = -clip(f + d - f_hat, Max_up) from the plant's exact f and d: the best a "
+        "predictive term within the bound can do (a reference)",
+        {"controller": {"kind": "oracle_up"}},
     ),
     Variant(
         "singleton",
@@ -86,7 +104,7 @@ EXAMPLE1_VARIANTS: tuple[Variant, ...] = (
         "memberships without recurrence (lambda = 0)",
         {"controller": {"f_recurrent_weight": 0.0}},
     ),
-    Variant("no_up", "without the predictive term u_p", {"controller": {"use_up": False}}),
+    Variant("no_up", "without any predictive term (u_p = 0)", {"controller": {"use_up": False}}),
     Variant("no_uc", "without the compensator u_c", {"controller": {"use_uc": False}}),
     Variant("fhat_zero", "without the estimator (f_hat = 0)", {"controller": {"use_fhat": False}}),
     Variant(
@@ -104,12 +122,13 @@ EXAMPLE1_VARIANTS: tuple[Variant, ...] = (
 #: Fig. 7: the slave tracks a square pulse (as a set-point sequence) with the same controller.
 EXAMPLE1_SQUARE = Variant(
     "square_pulse",
-    "tracking of a square pulse between 0 and 2 with period 4 s (Fig. 7)",
+    "tracking of a square pulse between 0 and 2 with period 4 s (Fig. 7), the printed method",
     {
+        **PRINTED,
         "reference": {
             "kind": "square",
             "params": {"low": 0.0, "high": 2.0, "period": 4.0, "duty": 0.5, "start": 1.0},
-        }
+        },
     },
 )
 
@@ -182,7 +201,7 @@ class Part:
 def _table1_rows(metrics: Mapping[str, Mapping[str, float]], names: Sequence[str]) -> list[dict]:
     rows = []
     for name in names:
-        pe1, pe2 = PAPER_TABLE1[name]
+        pe1, pe2 = PAPER_TABLE1.get(name, (None, None))  # fracsync's extra rows: no paper value
         rows.append(
             {
                 "method": name,
@@ -244,7 +263,7 @@ def _write_example1(
 
     target, base, settle = _prepare(out, "example1", "example1", t_final)
     metrics = _metrics(results, "example1/", settle)
-    table1 = _table1_rows(metrics, ("rnt2fnn", "rnt1fnn"))
+    table1 = _table1_rows(metrics, ("rnt2fnn", "rnt1fnn", "working", "oracle_up"))
     _write_csv(target / "table1.csv", table1, _TABLE1_COLS)
     ablation = [
         {"variant": v.name, "description": v.description, **metrics[v.name]}
@@ -399,7 +418,8 @@ PAPER_EXAMPLE2_RSS = (3.8893, 3.9253, 17.1248)
 def _plan_example2(t_final: float | None) -> dict[str, dict[str, Any]]:
     base = _shorten(example_config("example2"), t_final)
     return {
-        "example2/rnt2fnn": base,
+        "example2/rnt2fnn": merge_config(base, PRINTED),  # the paper's method (Figs. 9-12)
+        "example2/working": base,  # as shipped: the working predictive term
         "example2/hps": merge_config(base, {"controller": {"kind": "hps"}}),
     }
 
@@ -420,17 +440,21 @@ def _write_example2(
     ours = results["example2/rnt2fnn"]
     hps = results["example2/hps"]
     mo, mh = ours.metrics(settle_time=settle), hps.metrics(settle_time=settle)
+    mw = results["example2/working"].metrics(settle_time=settle)
     rows = []
     for i in (1, 2, 3):
         rows.append(
             {
                 "channel": f"e{i}",
                 "mse_rnt2fnn": mo[f"mse_e{i}"],
+                "mse_working": mw[f"mse_e{i}"],
                 "mse_hps": mh[f"mse_e{i}"],
                 "rss_rnt2fnn": mo[f"rss_e{i}"],
+                "rss_working": mw[f"rss_e{i}"],
                 "rss_hps": mh[f"rss_e{i}"],
                 "paper_rss": PAPER_EXAMPLE2_RSS[i - 1],
                 "max_after_settle_rnt2fnn": mo[f"max_e{i}"],
+                "max_after_settle_working": mw[f"max_e{i}"],
                 "max_after_settle_hps": mh[f"max_e{i}"],
             }
         )
@@ -461,7 +485,7 @@ def _write_example2(
         ),
         target / "fig12.png",
     )
-    metrics = {"rnt2fnn": mo, "hps": mh}
+    metrics = {"rnt2fnn": mo, "working": mw, "hps": mh}
     write_text_atomic(target / "metrics.json", dumps(metrics, indent=2, sort_keys=True))
     write_config(
         target / "config.toml",

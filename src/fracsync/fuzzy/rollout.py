@@ -232,8 +232,9 @@ class HeldInputRollout:
 
         Raises
         ------
-        ValueError
-            If a firing total is NaN (as :meth:`FuzzyNetwork.regressor` does).
+        FloatingPointError
+            If a firing total is NaN (non-finite inputs or theta): the loop treats it
+            as a divergence.
         """
         b = held.shape[0]
         if self.use_jit:

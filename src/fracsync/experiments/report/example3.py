@@ -59,6 +59,9 @@ def example3_section(s: Mapping[str, Any]) -> list[str]:
                 "use_up",
                 "max_up",
                 "psi_e_scale",
+                "predictor",
+                "wp_time_constant",
+                "wp_input_gain",
             ],
         )
     ]

@@ -10,6 +10,22 @@ from ._md import choices, md_table
 __all__ = ["baselines_section", "example1_section", "example2_section", "table1_section"]
 
 
+#: The working predictive term's choices (docs/method.md, "The working predictive term").
+_WORKING_KEYS = (
+    "predictor",
+    "wp_lags_e",
+    "wp_lags_u",
+    "wp_horizon",
+    "wp_time_constant",
+    "wp_input_gain",
+    "wp_control_horizon",
+    "wp_effort",
+    "wp_skill_window",
+    "wp_p0",
+    "wp_forgetting",
+)
+
+
 def _what_the_mse_measures(m: Mapping[str, Mapping[str, float]]) -> str:
     """What the whole-run MSE is made of (measured on these runs), and where rankings are."""
     text = (
@@ -126,6 +142,7 @@ def example1_section(s: Mapping[str, Any]) -> list[str]:
                 "psi_sigma",
                 "psi_input_sigma",
                 "memory",
+                *_WORKING_KEYS,
             ],
         )
     ]
@@ -161,6 +178,7 @@ def example2_section(s: Mapping[str, Any]) -> list[str]:
                 "mse_rnt2fnn",
                 "mse_hps",
                 "rss_rnt2fnn",
+                "rss_working",
                 "rss_hps",
                 "paper_rss",
                 "max_after_settle_rnt2fnn",
@@ -185,7 +203,17 @@ def example2_section(s: Mapping[str, Any]) -> list[str]:
     ]
     out += [
         choices(
-            s["config"], ["K", "H", "gamma", "f_recurrent_weight", "f_centers", "f_sigma", "memory"]
+            s["config"],
+            [
+                "K",
+                "H",
+                "gamma",
+                "f_recurrent_weight",
+                "f_centers",
+                "f_sigma",
+                "memory",
+                *_WORKING_KEYS,
+            ],
         )
     ]
     return out

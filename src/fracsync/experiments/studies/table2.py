@@ -125,6 +125,8 @@ def table2_config(params: Mapping[str, Any]) -> dict[str, Any]:
         tau = kappa * dt
         over["master"] = {"params": {"tau": tau}}
         over["plant"] = {"params": {"tau": tau}}
+    # Table 2 reproduces the paper's method: its psi and NMPC as printed
+    over["controller"] = {"predictor": "printed"}
     return merge_config(cfg, over)
 
 
