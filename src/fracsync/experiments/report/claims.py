@@ -22,8 +22,10 @@ __all__ = ["HEADLINES", "Headline", "claims_section", "headline_lines"]
 LABELS: dict[str, str] = {
     "t2_noup": "the type-2 loop (RNT2FNN) without u_p",
     "t1_noup": "the type-1 loop (RNT1FNN) without u_p",
-    "t2_shipped": "the type-2 loop with u_p (as shipped)",
-    "t1_shipped": "the type-1 loop as shipped",
+    "t2_shipped": "the type-2 loop with the working u_p (as shipped)",
+    "t1_shipped": "the type-1 loop as shipped (working u_p)",
+    "t2_printed": "the type-2 loop with the paper's u_p (printed)",
+    "t1_printed": "the type-1 loop as printed",
     "t2_singleton_noup": "the type-2 loop with a singleton fuzzifier, without u_p",
     "ours": "ours (RNT2FNN, as shipped)",
     "smc_tuned": "the sliding mode of Lin & Lee (reconstructed, tuned)",
@@ -47,7 +49,9 @@ def _label(name: str) -> str:
 class Headline:
     """A claim of the paper and the comparison that tests it.
 
-    ``paper_side`` is the variant (``a`` or ``b`` of the comparison) the paper says is better.
+    ``paper_side`` is the variant (``a`` or ``b`` of the comparison) the paper says is better;
+    ``ours`` marks a claim of fracsync's own (a correction of the paper), stated as holding or
+    not rather than as reproduced.
     """
 
     claim: str
@@ -56,6 +60,7 @@ class Headline:
     b: str
     paper_side: str
     metrics: tuple[str, ...] = ("win_rms_e1", "win_rms_e2")
+    ours: bool = False
 
 
 #: The paper's claims tested on the held-out populations, in the order the report states them.
@@ -88,8 +93,18 @@ HEADLINES: tuple[Headline, ...] = (
         "(Section 4).",
         "ex1_types",
         "t2_noup",
+        "t2_printed",
+        "t2_printed",
+    ),
+    Headline(
+        "fracsync's working predictive term (its default; not the paper's structure: a "
+        "first-order model of the error increments under the whole input) improves the "
+        "steady synchronization over no u_p.",
+        "ex1_types",
+        "t2_noup",
         "t2_shipped",
         "t2_shipped",
+        ours=True,
     ),
     Headline(
         "The proposed controller synchronizes Example 2 well beside the hybrid projective "
@@ -125,14 +140,15 @@ def _metric_name(metric: str) -> str:
     return f"`{metric}`"
 
 
-def _status(rows: Sequence[Mapping[str, Any]], side: str) -> str:
+def _status(rows: Sequence[Mapping[str, Any]], side: str, ours: bool = False) -> str:
     """``reproduced`` (every metric for the paper's side), ``not reproduced`` (any metric for
-    the other side), else ``not shown``."""
+    the other side), else ``not shown``; for fracsync's own claims ``holds`` / ``does not
+    hold``."""
     winners = [r.get("winner", "") for r in rows]
     if any(w and w != side for w in winners):
-        return "Not reproduced"
+        return "Does not hold" if ours else "Not reproduced"
     if winners and all(w == side for w in winners):
-        return "Reproduced"
+        return "Holds" if ours else "Reproduced"
     return "Not shown"
 
 
@@ -150,7 +166,7 @@ def headline_lines(summary: Mapping[str, Any]) -> list[str]:
         found = [r for m in h.metrics if (r := find(rows, h.spec, h.a, h.b, m)) is not None]
         if not found:
             continue
-        status = _status(found, h.paper_side)
+        status = _status(found, h.paper_side, h.ours)
         first = found[0]
         parts = []
         for r in found:

@@ -1,0 +1,58 @@
+"""The report's headline lines: one verdict per claim, read from the claims rows."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import pytest
+
+from fracsync.experiments.report.claims import HEADLINES, Headline, headline_lines
+
+
+def _row(h: Headline, metric: str, winner: str, d: float = -0.05) -> dict[str, Any]:
+    return {
+        "spec": h.spec,
+        "a": h.a,
+        "b": h.b,
+        "metric": metric,
+        "stratum": "all",
+        "winner": winner,
+        "mean_rel_diff": d,
+        "ci_low": d - 0.01,
+        "ci_high": d + 0.01,
+        "wins_b": 9,
+        "wins_a": 3,
+        "n": 12,
+        "population": "pop",
+        "window": "[2, 10]",
+    }
+
+
+def _lines(rows: list[dict[str, Any]]) -> list[str]:
+    return [ln for ln in headline_lines({"rows": rows}) if ln.startswith("- **")]
+
+
+@pytest.mark.parametrize("h", HEADLINES, ids=lambda h: f"{h.spec}:{h.a}-{h.b}")
+def test_each_headline_reads_its_own_rows(h: Headline) -> None:
+    other = h.b if h.paper_side == h.a else h.a
+    for winners, paper, ours in (
+        ([h.paper_side] * len(h.metrics), "Reproduced", "Holds"),
+        ([other] + [""] * (len(h.metrics) - 1), "Not reproduced", "Does not hold"),
+        ([""] * len(h.metrics), "Not shown", "Not shown"),
+    ):
+        rows = [_row(h, m, w) for m, w in zip(h.metrics, winners, strict=True)]
+        (line,) = _lines(rows)
+        assert line.startswith(f"- **{ours if h.ours else paper}.** {h.claim}")
+        assert "-5.0 % [-6.0, -4.0] %" in line and "lower in 9 of 12 draws" in line
+
+
+def test_a_headline_without_rows_is_left_out_and_strata_are_ignored() -> None:
+    h = HEADLINES[0]
+    assert _lines([]) == []
+    stratum = {**_row(h, h.metrics[0], h.paper_side), "stratum": "run.noise=0.1"}
+    assert _lines([stratum]) == []
+
+
+def test_the_up_claims_test_the_printed_and_the_working_term_separately() -> None:
+    up = [h for h in HEADLINES if "u_p" in h.claim or "predictive term" in h.claim]
+    assert {(h.b, h.ours) for h in up} == {("t2_printed", False), ("t2_shipped", True)}
