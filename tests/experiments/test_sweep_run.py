@@ -95,7 +95,8 @@ def test_failed_and_diverged_runs_are_recorded_and_the_sweep_goes_on(
     assert status[(-1e4, 0.5)][0] == "diverged"
     assert "non-finite or exceeded" in status[(-1e4, 0.5)][1]
     for lam in (1.0, -1e4, 2.0):
-        assert status[(lam, 1.5)] == ("failed", "ValueError: order must lie in (0, 1], got 1.5")
+        message = "ValueError: order must be a number in (0, 1], got 1.5"
+        assert status[(lam, 1.5)] == ("failed", message)
     assert res.counts == {"ok": 2, "failed": 3, "diverged": 1, "timed_out": 0, "flagged": 0}
     rows = _read_csv(res.summary_path)
     assert rows[1]["status"] == "failed" and rows[1]["y_final"] == "nan"

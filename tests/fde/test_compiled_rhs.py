@@ -200,7 +200,7 @@ def test_bad_inputs_and_sizes_are_refused_with_a_message() -> None:
         FractionalStepper(PAIR, 0.9, [1.0, 2.0], dt=0.01, delays=[0.01])
     with pytest.raises(ValueError, match="compiled for 4 states and 1 delays"):
         FractionalStepper(PAIR, 0.9, Y0, dt=0.01)
-    with pytest.raises(ValueError, match="params must be finite"):
+    with pytest.raises(ValueError, match="params must be a sequence of finite numbers"):
         compile_rhs(_decay, dim=2, params=[math.inf])
     with pytest.raises(ValueError, match="dim must be an integer >= 1"):
         compile_rhs(_decay, dim=0)

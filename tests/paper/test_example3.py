@@ -48,7 +48,7 @@ def test_factory_builds_the_scaled_plant_and_checks_keys() -> None:
         eha_plant(Fc=1.0)
     with pytest.raises(ConfigError, match=r"plant\.params"):
         build_system({"system": "eha", "params": {"nonsense": 1}})
-    with pytest.raises(ConfigError, match="V_max must be positive"):
+    with pytest.raises(ConfigError, match="V_max must be a positive"):
         build_system({"system": "eha", "params": {"V_max": -1.0}})
 
 

@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from .._validation import check_positive_finite
+from .._validation import check_callable, check_finite, check_positive_finite, expected
 from .delay import DelaySpec
 from .stepper import FractionalStepper, Solution
 
@@ -71,15 +70,11 @@ def solve(
     >>> abs(sol.y[-1, 0] - 0.12011304499569668) < 1e-5
     True
     """
-    if not callable(rhs):
-        raise ValueError(f"rhs must be callable, got {rhs!r}")
+    check_callable("rhs", rhs)
     h = check_positive_finite("dt", dt)
-    try:
-        tf = float(t_final)
-    except (TypeError, ValueError):
-        raise ValueError(f"t_final must be a finite number, got {t_final!r}") from None
-    if not math.isfinite(tf) or tf < h * (1 - 1e-12):
-        raise ValueError(f"t_final must be finite and >= dt = {h!r}, got {t_final!r}")
+    tf = check_finite("t_final", t_final)
+    if tf < h * (1 - 1e-12):
+        raise expected("t_final", f"finite and >= dt = {h!r}", t_final)
     n_steps = round(tf / h)
 
     def closed(t: float, y: Array, yd: Array, u: Any) -> Any:

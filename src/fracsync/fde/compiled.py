@@ -46,6 +46,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .._jit import announce_compile, jit_available
+from .._validation import check_positive_int, finite_tuple
 
 __all__ = ["CompiledRhs", "RhsBlock", "RhsKernel", "compile_rhs", "stack_rhs"]
 
@@ -98,10 +99,10 @@ class RhsKernel:
         if (source is None) == (build is None):
             raise ValueError("give exactly one of source= and build=")
         self.source = source
-        self.dim = _size("dim", dim, minimum=1)
-        self.n_delays = _size("n_delays", n_delays)
-        self.n_inputs = _size("n_inputs", n_inputs)
-        self.n_params = _size("n_params", n_params)
+        self.dim = check_positive_int("dim", dim)
+        self.n_delays = check_positive_int("n_delays", n_delays, minimum=0)
+        self.n_inputs = check_positive_int("n_inputs", n_inputs, minimum=0)
+        self.n_params = check_positive_int("n_params", n_params, minimum=0)
         self.cache = bool(cache)
         self._build = build
         self._cfunc: Any = None
@@ -217,8 +218,8 @@ class CompiledRhs:
             raise ValueError(f"python must be callable, got {python!r}")
         self.python = python
         self.blocks = tuple(blocks)
-        self.dim = _size("dim", dim, minimum=1)
-        self.n_delays = _size("n_delays", n_delays)
+        self.dim = check_positive_int("dim", dim)
+        self.n_delays = check_positive_int("n_delays", n_delays, minimum=0)
         if not self.blocks:
             raise ValueError("a CompiledRhs needs at least one block")
         covered = np.zeros(self.dim, dtype=int)
@@ -280,19 +281,8 @@ class CompiledRhs:
         return K, np.concatenate(P)
 
 
-def _size(name: str, value: Any, minimum: int = 0) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
-        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
-    return int(value)
-
-
 def _params(params: Any) -> Array:
-    try:
-        p = np.array(params, dtype=np.float64).reshape(-1)
-    except (TypeError, ValueError):
-        raise ValueError(f"params must be numbers, got {params!r}") from None
-    if not np.all(np.isfinite(p)):
-        raise ValueError(f"params must be finite, got {params!r}")
+    p = np.array(finite_tuple("params", params, allow_empty=True), dtype=np.float64)
     p.setflags(write=False)
     return p
 
@@ -381,7 +371,11 @@ def compile_rhs(
     if not callable(func):
         raise ValueError(f"func must be callable, got {func!r}")
     p = _params(params)
-    d, nd, nu = _size("dim", dim, 1), _size("n_delays", n_delays), _size("n_inputs", n_inputs)
+    d, nd, nu = (
+        check_positive_int("dim", dim),
+        check_positive_int("n_delays", n_delays, minimum=0),
+        check_positive_int("n_inputs", n_inputs, minimum=0),
+    )
     py_func = getattr(func, "py_func", func)
 
     def build() -> Any:

@@ -16,6 +16,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .._validation import check_callable, check_positive_finite
+
 __all__ = ["DelayBuffer", "DelaySpec", "TimeVaryingDelay"]
 
 Array = NDArray[np.float64]
@@ -40,11 +42,8 @@ class TimeVaryingDelay:
     max_delay: float
 
     def __post_init__(self) -> None:
-        if not callable(self.func):
-            raise ValueError("TimeVaryingDelay.func must be callable")
-        m = float(self.max_delay)
-        if not math.isfinite(m) or m <= 0:
-            raise ValueError(f"TimeVaryingDelay.max_delay must be positive and finite, got {m!r}")
+        check_callable("TimeVaryingDelay.func", self.func)
+        check_positive_finite("TimeVaryingDelay.max_delay", self.max_delay)
 
 
 DelaySpec = float | Callable[[float], float] | TimeVaryingDelay

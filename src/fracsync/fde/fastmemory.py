@@ -80,6 +80,12 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.special import gammaln, loggamma
 
+from .._validation import (
+    check_order,
+    check_positive_finite,
+    check_positive_int,
+    check_scalar_order,
+)
 from .weights import abm_weights
 
 __all__ = ["FastMemory", "FastMemoryView", "KernelSOE", "kernel_soe"]
@@ -274,9 +280,7 @@ def kernel_soe(order: float, lower: float, upper: float, tol: float) -> KernelSO
     >>> soe.error <= 1e-10 and soe.n_nodes < 80
     True
     """
-    q, lo, hi, eps = float(order), float(lower), float(upper), float(tol)
-    if not 0.0 < q <= 1.0:
-        raise ValueError(f"order must lie in (0, 1], got {order!r}")
+    q, lo, hi, eps = check_scalar_order(order), float(lower), float(upper), float(tol)
     if not (0.0 < lo < hi < math.inf):
         raise ValueError(f"need 0 < lower < upper < inf, got {lower!r}, {upper!r}")
     if not (TOL_MIN <= eps <= 0.1):
@@ -519,14 +523,9 @@ class FastMemory:
         window: int = WINDOW,
         horizon: float = HORIZON,
     ) -> None:
-        self._orders = np.atleast_1d(np.asarray(orders, dtype=np.float64))
-        if self._orders.ndim != 1 or np.any(self._orders <= 0) or np.any(self._orders > 1):
-            raise ValueError(f"orders must be a vector of values in (0, 1], got {orders!r}")
-        if int(window) != window or window < 1:
-            raise ValueError(f"window must be a positive integer, got {window!r}")
-        self._dt = float(dt)
-        if not (math.isfinite(self._dt) and self._dt > 0.0):
-            raise ValueError(f"dt must be a positive finite number, got {dt!r}")
+        self._orders = check_order(orders, int(np.size(orders)), name="orders")
+        check_positive_int("window", window)
+        self._dt = check_positive_finite("dt", dt)
         d = self._d = self._orders.shape[0]
         w_len = self._W = int(window)
         self._R = 2 * w_len  # W entries always exact, W more waiting to be folded

@@ -27,7 +27,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .._jit import resolve_use_jit
-from .._validation import as_finite_vector, check_order, check_positive_finite
+from .._validation import (
+    as_finite_vector,
+    check_choice,
+    check_order,
+    check_positive_finite,
+    check_positive_int,
+)
 from . import _kernels
 from .fastmemory import FastMemory, FastMemoryView
 from .weights import abm_weights
@@ -90,10 +96,8 @@ class HeldInputIntegrator:
             raise ValueError("y0 must have at least one component, got an empty array")
         self._orders = check_order(order, d)
         self._uniform = bool(np.all(self._orders == self._orders[0]))
-        if memory not in ("exact", "fast"):
-            raise ValueError(f"memory must be 'exact' or 'fast', got {memory!r}")
-        if isinstance(capacity, bool) or int(capacity) != capacity or capacity < 1:
-            raise ValueError(f"capacity must be a positive integer, got {capacity!r}")
+        check_choice("memory", memory, ("exact", "fast"))
+        check_positive_int("capacity", capacity)
         if tol is not None:
             check_positive_finite("tol", tol)
         self.memory_kind = memory

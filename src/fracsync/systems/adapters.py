@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+
+from .._validation import check_finite, expected, finite_tuple
 
 __all__ = ["ScaledSampledPlant"]
 
@@ -46,18 +47,26 @@ class ScaledSampledPlant:
     _offset: Array = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
-        self._scale = np.atleast_1d(np.asarray(self.scale, dtype=np.float64))
-        self._offset = np.atleast_1d(np.asarray(self.offset, dtype=np.float64))
-        if not (np.all(np.isfinite(self._scale)) and np.all(self._scale != 0)):
-            raise ValueError(f"scale must be finite and non-zero, got {self.scale!r}")
-        if not np.all(np.isfinite(self._offset)):
-            raise ValueError(f"offset must be finite, got {self.offset!r}")
-        if self.start is not None and not math.isfinite(float(self.start)):
-            raise ValueError(f"start must be finite, got {self.start!r}")
+        self._scale = np.array(finite_tuple("scale", self.scale))
+        self._offset = np.array(finite_tuple("offset", self.offset))
+        if not np.all(self._scale != 0):
+            raise expected("scale", "finite and non-zero", self.scale)
+        if self.start is not None:
+            check_finite("start", self.start)
 
     @property
     def dt_control(self) -> float:
         return float(self.plant.dt_control)
+
+    @property
+    def output_names(self) -> tuple[str, ...] | None:
+        """The plant's labels of what it measures (the units are the scaled ones)."""
+        return getattr(self.plant, "output_names", None)
+
+    @property
+    def input_names(self) -> tuple[str, ...] | None:
+        """The plant's labels of its inputs."""
+        return getattr(self.plant, "input_names", None)
 
     def _show(self, y: Any) -> Array:
         return (np.asarray(y, dtype=np.float64).reshape(-1) - self._offset) * self._scale

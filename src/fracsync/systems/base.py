@@ -1,4 +1,4 @@
-"""Common pieces of the plant and master models: protocols, validation, generic forms.
+"""Common pieces of the plant and master models: protocols and the generic forms.
 
 Two structures occur in the paper:
 
@@ -9,7 +9,9 @@ Two structures occur in the paper:
     One input per state, as in Example 2 (eqs. 52/53): ``D^q x_i = F_i(x, x_delayed) + d_i + u_i``.
     Each channel is then controlled as a chain of length one.
 
-All models are frozen dataclasses. ``rhs(t, x, x_delayed, u)`` follows the convention of
+All models are frozen dataclasses deriving from :class:`~fracsync.systems._model.Model`,
+which checks and normalises every field by its name (no model writes a ``__post_init__``).
+``rhs(t, x, x_delayed, u)`` follows the convention of
 :class:`fracsync.fde.FractionalStepper`: ``x`` has shape ``(dim,)`` and ``x_delayed`` shape
 ``(len(delays), dim)`` with row ``k`` equal to ``x(t - delays[k])``.
 
@@ -23,7 +25,6 @@ compiled once per process (about a second), not cached on disk.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, ClassVar, Literal, Protocol, runtime_checkable
@@ -32,8 +33,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .._jit import jit_available
-from ..fde import TimeVaryingDelay
 from ..fde.compiled import CompiledRhs, single_rhs
+from ._model import Model
 
 __all__ = [
     "ChainMaster",
@@ -89,75 +90,7 @@ class Slave(System, Protocol):
     def disturbance(self, t: float) -> Array: ...
 
 
-# -- validation ------------------------------------------------------------------------------
-def _check_order(order: Any) -> float:
-    try:
-        q = float(order)
-    except (TypeError, ValueError):
-        raise ValueError(f"order must be a number in (0, 1], got {order!r}") from None
-    if not (math.isfinite(q) and 0.0 < q <= 1.0):
-        raise ValueError(f"order must lie in (0, 1], got {order!r}")
-    return q
-
-
-def _check_delays(delays: Any) -> tuple[Any, ...]:
-    if isinstance(delays, (int, float, TimeVaryingDelay)):
-        delays = (delays,)
-    try:
-        items = tuple(delays)
-    except TypeError:
-        raise ValueError(f"delays must be a sequence of positive numbers, got {delays!r}") from None
-    return tuple(_check_tau(tau, "delays") for tau in items)
-
-
-def _check_tau(tau: Any, name: str = "tau") -> Any:
-    """A positive float, or a :class:`~fracsync.fde.TimeVaryingDelay` (kept as is)."""
-    if isinstance(tau, TimeVaryingDelay):
-        return tau
-    try:
-        v = float(tau)
-    except (TypeError, ValueError):
-        raise ValueError(
-            f"{name} must be a positive number or a TimeVaryingDelay, got {tau!r}"
-        ) from None
-    if not (math.isfinite(v) and v > 0.0):
-        raise ValueError(f"{name} must be positive and finite, got {tau!r}")
-    return v
-
-
-def _check_x0(x0: Any, dim: int) -> tuple[float, ...]:
-    try:
-        arr = np.asarray(x0, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise ValueError(f"x0 must be a vector of {dim} numbers, got {x0!r}") from None
-    if arr.shape != (dim,) or not np.all(np.isfinite(arr)):
-        raise ValueError(f"x0 must be a finite vector of length {dim}, got {x0!r}")
-    return tuple(float(v) for v in arr)
-
-
-def _check_dim(n: Any) -> int:
-    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
-        raise ValueError(f"n must be a positive integer, got {n!r}")
-    return int(n)
-
-
-def _check_callable(name: str, fn: Any, *, optional: bool = False) -> None:
-    if fn is None and optional:
-        return
-    if not callable(fn):
-        raise ValueError(f"{name} must be callable, got {fn!r}")
-
-
-def _check_finite(name: str, value: Any) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a finite number, got {value!r}") from None
-    if not math.isfinite(v):
-        raise ValueError(f"{name} must be a finite number, got {value!r}")
-    return v
-
-
+# -- inputs -----------------------------------------------------------------------------------
 def _input_scalar(u: Any) -> float:
     """A scalar input from ``None`` (uncontrolled), a number or a length-1 array."""
     if u is None:
@@ -249,7 +182,7 @@ def master_derivative(
 
 # -- generic forms -----------------------------------------------------------------------------
 @dataclass(frozen=True)
-class ChainMaster:
+class ChainMaster(Model):
     r"""A chain-of-integrators master, eq. (3).
 
     ``D^q y_i = y_{i+1}`` for ``i < n`` and ``D^q y_n = g(t, y, y_delayed)``.
@@ -270,6 +203,9 @@ class ChainMaster:
         Initial state (defaults to zeros).
     d
         Optional disturbance ``d(t) -> float`` added to the last equation.
+    state_names
+        Labels of the states (default ``x1 .. xn``): the columns of
+        :meth:`fracsync.sim.Result.to_dataframe` and the axes of its plots.
     """
 
     g: Callable[[float, Array, Array], float]
@@ -278,16 +214,10 @@ class ChainMaster:
     delays: tuple[float, ...] = ()
     x0: tuple[float, ...] | None = None
     d: Callable[[float], float] | None = None
+    state_names: tuple[str, ...] | None = None
 
-    def __post_init__(self) -> None:
-        _check_callable("g", self.g)
-        _check_callable("d", self.d, optional=True)
-        n = _check_dim(self.n)
-        object.__setattr__(self, "n", n)
-        object.__setattr__(self, "order", _check_order(self.order))
-        object.__setattr__(self, "delays", _check_delays(self.delays))
-        object.__setattr__(self, "x0", _check_x0((0.0,) * n if self.x0 is None else self.x0, n))
-
+    functions: ClassVar[tuple[str, ...]] = ("g",)
+    optional: ClassVar[tuple[str, ...]] = ("d",)
     structure: ClassVar[Structure] = "chain"
 
     @property
@@ -309,7 +239,7 @@ class ChainMaster:
 
 
 @dataclass(frozen=True)
-class ChainSlave:
+class ChainSlave(Model):
     r"""A chain-of-integrators slave, eq. (4).
 
     ``D^q x_i = x_{i+1}`` for ``i < n`` and
@@ -323,9 +253,11 @@ class ChainSlave:
         As for :class:`ChainMaster`.
     d
         Disturbance ``d(t) -> float`` (default none).
-    known
+    known_part
         An optional known part ``known(t, x, x_delayed) -> float`` that a controller may cancel
         exactly; the paper has none (everything is in ``f``).
+    state_names, input_names
+        Labels of the states (default ``x1 .. xn``) and of the input (default ``u1``).
     """
 
     f: Callable[[float, Array, Array], float]
@@ -335,17 +267,11 @@ class ChainSlave:
     x0: tuple[float, ...] | None = None
     d: Callable[[float], float] | None = None
     known_part: Callable[[float, Array, Array], float] | None = None
+    state_names: tuple[str, ...] | None = None
+    input_names: tuple[str, ...] | None = None
 
-    def __post_init__(self) -> None:
-        _check_callable("f", self.f)
-        _check_callable("d", self.d, optional=True)
-        _check_callable("known_part", self.known_part, optional=True)
-        n = _check_dim(self.n)
-        object.__setattr__(self, "n", n)
-        object.__setattr__(self, "order", _check_order(self.order))
-        object.__setattr__(self, "delays", _check_delays(self.delays))
-        object.__setattr__(self, "x0", _check_x0((0.0,) * n if self.x0 is None else self.x0, n))
-
+    functions: ClassVar[tuple[str, ...]] = ("f",)
+    optional: ClassVar[tuple[str, ...]] = ("d", "known_part")
     structure: ClassVar[Structure] = "chain"
     n_inputs: ClassVar[int] = 1
 
@@ -382,7 +308,7 @@ class ChainSlave:
 
 
 @dataclass(frozen=True)
-class ChannelMaster:
+class ChannelMaster(Model):
     r"""A master with one equation per channel: ``D^q y = F(t, y, y_delayed) + d(t)``.
 
     Parameters
@@ -395,6 +321,8 @@ class ChannelMaster:
         As for :class:`ChainMaster`.
     d
         Optional disturbance ``d(t) -> array (dim,)``.
+    state_names
+        Labels of the states (default ``x1 .. xn``).
     """
 
     F: Callable[[float, Array, Array], Any]
@@ -403,16 +331,10 @@ class ChannelMaster:
     delays: tuple[float, ...] = ()
     x0: tuple[float, ...] | None = None
     d: Callable[[float], Any] | None = None
+    state_names: tuple[str, ...] | None = None
 
-    def __post_init__(self) -> None:
-        _check_callable("F", self.F)
-        _check_callable("d", self.d, optional=True)
-        n = _check_dim(self.dim)
-        object.__setattr__(self, "dim", n)
-        object.__setattr__(self, "order", _check_order(self.order))
-        object.__setattr__(self, "delays", _check_delays(self.delays))
-        object.__setattr__(self, "x0", _check_x0((0.0,) * n if self.x0 is None else self.x0, n))
-
+    functions: ClassVar[tuple[str, ...]] = ("F",)
+    optional: ClassVar[tuple[str, ...]] = ("d",)
     structure: ClassVar[Structure] = "channels"
 
     def disturbance(self, t: float) -> Array:
@@ -432,7 +354,7 @@ class ChannelMaster:
 
 
 @dataclass(frozen=True)
-class ChannelSlave:
+class ChannelSlave(Model):
     r"""A slave with one input per channel: ``D^q x = known + F(t, x, x_d) + d(t) + u``.
 
     Parameters
@@ -445,6 +367,8 @@ class ChannelSlave:
         Optional disturbance ``d(t) -> array (dim,)``.
     known_part
         Optional known part ``known(t, x, x_delayed) -> array (dim,)``.
+    state_names, input_names
+        Labels of the states (default ``x1 .. xn``) and inputs (default ``u1 .. un``).
     """
 
     F: Callable[[float, Array, Array], Any]
@@ -454,17 +378,11 @@ class ChannelSlave:
     x0: tuple[float, ...] | None = None
     d: Callable[[float], Any] | None = None
     known_part: Callable[[float, Array, Array], Any] | None = None
+    state_names: tuple[str, ...] | None = None
+    input_names: tuple[str, ...] | None = None
 
-    def __post_init__(self) -> None:
-        _check_callable("F", self.F)
-        _check_callable("d", self.d, optional=True)
-        _check_callable("known_part", self.known_part, optional=True)
-        n = _check_dim(self.dim)
-        object.__setattr__(self, "dim", n)
-        object.__setattr__(self, "order", _check_order(self.order))
-        object.__setattr__(self, "delays", _check_delays(self.delays))
-        object.__setattr__(self, "x0", _check_x0((0.0,) * n if self.x0 is None else self.x0, n))
-
+    functions: ClassVar[tuple[str, ...]] = ("F",)
+    optional: ClassVar[tuple[str, ...]] = ("d", "known_part")
     structure: ClassVar[Structure] = "channels"
 
     @property

@@ -9,7 +9,7 @@ reports as :class:`~fracsync.SimulationDiverged`) and have a compiled right-hand
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import Any, ClassVar
 
 import numpy as np
@@ -18,16 +18,8 @@ from .._jit import jit_available
 from ..fde import TimeVaryingDelay
 from ..fde.compiled import CompiledRhs, single_rhs
 from . import _equations as eq
-from .base import (
-    Array,
-    Structure,
-    _chain_rhs,
-    _check_finite,
-    _check_order,
-    _check_tau,
-    _check_x0,
-    _input_scalar,
-)
+from ._model import Model
+from .base import Array, Structure, _chain_rhs, _input_scalar
 
 __all__ = ["DuffingMaster", "DuffingSlave"]
 
@@ -44,14 +36,8 @@ def _duffing(p: Any, t: float, x: Array, x_delayed: Array) -> Any:
     return _second(t, x[0], x[1], xd[0], xd[1], p.a3, p.a1, p.c, p.b1, p.b2, p.b3, p.F, p.omega)
 
 
-def _validate_coefficients(obj: Any, skip: tuple[str, ...]) -> None:
-    for f in fields(obj):
-        if f.name not in skip:
-            object.__setattr__(obj, f.name, _check_finite(f.name, getattr(obj, f.name)))
-
-
 @dataclass(frozen=True)
-class DuffingMaster:
+class DuffingMaster(Model):
     r"""Duffing-Holmes master with delay, eq. (46) (Lin and Lee, 2011).
 
     .. math::
@@ -71,6 +57,8 @@ class DuffingMaster:
         Caputo order ``q`` (paper: 0.98).
     x0
         Initial state ``(y1(0), y2(0))`` (paper: ``(0, 0)``).
+    state_names
+        Labels of the states (default ``x1, x2``).
     """
 
     a3: float = 1.0 / 2.5**2
@@ -84,15 +72,10 @@ class DuffingMaster:
     tau: float | TimeVaryingDelay = 0.001
     order: float = 0.98
     x0: tuple[float, ...] = (0.0, 0.0)
+    state_names: tuple[str, ...] | None = None
 
     structure: ClassVar[Structure] = "chain"
     dim: ClassVar[int] = 2
-
-    def __post_init__(self) -> None:
-        _validate_coefficients(self, ("tau", "order", "x0"))
-        object.__setattr__(self, "tau", _check_tau(self.tau))
-        object.__setattr__(self, "order", _check_order(self.order))
-        object.__setattr__(self, "x0", _check_x0(self.x0, 2))
 
     @property
     def delays(self) -> tuple[Any, ...]:
@@ -121,7 +104,7 @@ class DuffingMaster:
 
 
 @dataclass(frozen=True)
-class DuffingSlave:
+class DuffingSlave(Model):
     r"""Duffing-Holmes slave with delay and disturbance, eq. (47).
 
     .. math::
@@ -145,6 +128,8 @@ class DuffingSlave:
         Delay (0.001; or a :class:`~fracsync.fde.TimeVaryingDelay`) and Caputo order (0.98).
     x0
         Initial state ``(x1(0), x2(0))`` (paper: ``(1, -1)``).
+    state_names, input_names
+        Labels of the states (default ``x1, x2``) and of the input (default ``u1``).
     """
 
     a3: float = 2.2 / 2.5**2
@@ -160,16 +145,12 @@ class DuffingSlave:
     tau: float | TimeVaryingDelay = 0.001
     order: float = 0.98
     x0: tuple[float, ...] = (1.0, -1.0)
+    state_names: tuple[str, ...] | None = None
+    input_names: tuple[str, ...] | None = None
 
     structure: ClassVar[Structure] = "chain"
     dim: ClassVar[int] = 2
     n_inputs: ClassVar[int] = 1
-
-    def __post_init__(self) -> None:
-        _validate_coefficients(self, ("tau", "order", "x0"))
-        object.__setattr__(self, "tau", _check_tau(self.tau))
-        object.__setattr__(self, "order", _check_order(self.order))
-        object.__setattr__(self, "x0", _check_x0(self.x0, 2))
 
     @property
     def delays(self) -> tuple[Any, ...]:

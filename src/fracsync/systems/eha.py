@@ -51,6 +51,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .._jit import py_func, resolve_use_jit
+from .._validation import (
+    check_choice,
+    check_finite,
+    check_nonnegative,
+    check_positive_finite,
+    check_positive_int,
+    expected,
+)
 from . import _eha_equations as eq
 
 __all__ = [
@@ -78,6 +86,11 @@ _STATE_NAMES = {
         "pump_speed",
     ),
 }
+
+
+#: Parameters that may be 0 (losses, friction, contact, relief flow); the rest of the
+#: physical constants must be positive, ``F_load`` and ``P_0`` only finite.
+_EHA_NONNEGATIVE = ("B", "L", "K_f", "K_w", "F_c", "F_s", "k_stop", "c_stop", "K_relief")
 
 
 @dataclass(frozen=True)
@@ -148,26 +161,19 @@ class EHAParameters:
     chamber_volume: float | None = None
 
     def __post_init__(self) -> None:
+        positive = ("D_p", "A", "V_0", "beta_e", "M", "J_pm", "K_c", "R_c", "L_c", "x_max")
+        positive += ("V_max", "eps", "v_s", "P_relief")
         for name, value in self.__dict__.items():
             if name == "chamber_volume" and value is None:
                 continue
-            v = float(value)
-            if not math.isfinite(v):
-                raise ValueError(f"EHAParameters.{name} must be finite, got {value!r}")
+            label = f"EHAParameters.{name}"
+            if name in positive or name == "chamber_volume":
+                v = check_positive_finite(label, value)
+            elif name in _EHA_NONNEGATIVE:
+                v = check_nonnegative(label, value)
+            else:
+                v = check_finite(label, value)
             object.__setattr__(self, name, v)
-        positive: tuple[str, ...] = ("D_p", "A", "V_0", "beta_e", "M", "J_pm", "K_c", "R_c")
-        positive += ("L_c", "x_max", "V_max", "eps", "v_s", "P_relief")
-        for name in positive:
-            if getattr(self, name) <= 0.0:
-                raise ValueError(
-                    f"EHAParameters.{name} must be positive, got {getattr(self, name)!r}"
-                )
-        nonneg = ("B", "L", "K_f", "K_w", "F_c", "F_s", "k_stop", "c_stop", "K_relief")
-        for name in nonneg:
-            if getattr(self, name) < 0.0:
-                raise ValueError(f"EHAParameters.{name} must be >= 0, got {getattr(self, name)!r}")
-        if self.chamber_volume is not None and self.chamber_volume <= 0.0:
-            raise ValueError(f"chamber_volume must be positive, got {self.chamber_volume!r}")
         if self.A * self.x_max / 2.0 >= self.V_chamber:
             raise ValueError(
                 "A * x_max / 2 must be below the chamber volume (a chamber would have no volume)"
@@ -235,7 +241,7 @@ def eha_rhs(
         return np.array(_rhs_reduced(x, V, params.vector()))
     if model == "two-chamber":
         return np.array(_rhs_two_chamber(x, V, params.vector()))
-    raise ValueError(f"model must be 'reduced' or 'two-chamber', got {model!r}")
+    raise expected("model", "'reduced' or 'two-chamber'", model)
 
 
 def default_state(
@@ -250,7 +256,7 @@ def default_state(
         return np.array([pos, 0.0, 0.0, 0.0, 0.0])
     if model == "two-chamber":
         return np.array([pos, 0.0, params.P_0, params.P_0, 0.0, 0.0])
-    raise ValueError(f"model must be 'reduced' or 'two-chamber', got {model!r}")
+    raise expected("model", "'reduced' or 'two-chamber'", model)
 
 
 def linearize(
@@ -373,18 +379,13 @@ class EHAPlant:
     ) -> None:
         self.params = EHAParameters() if params is None else params
         if not isinstance(self.params, EHAParameters):
-            raise ValueError(f"params must be EHAParameters, got {params!r}")
-        dt = float(dt_control)
-        if not (math.isfinite(dt) and dt > 0.0):
-            raise ValueError(f"dt_control must be positive, got {dt_control!r}")
-        if model not in _STATE_NAMES:
-            raise ValueError(f"model must be 'reduced' or 'two-chamber', got {model!r}")
-        if method not in ("rk4", "Radau", "LSODA", "BDF"):
-            raise ValueError(f"method must be 'rk4', 'Radau', 'LSODA' or 'BDF', got {method!r}")
+            raise expected("params", "EHAParameters", params)
+        dt = check_positive_finite("dt_control", dt_control)
+        check_choice("model", model, tuple(_STATE_NAMES))
+        check_choice("method", method, ("rk4", "Radau", "LSODA", "BDF"))
         if substeps is None:
             substeps = max(1, math.ceil(100 * dt / 1e-3))
-        if isinstance(substeps, bool) or int(substeps) != substeps or substeps < 1:
-            raise ValueError(f"substeps must be a positive integer, got {substeps!r}")
+        check_positive_int("substeps", substeps)
         self.dt_control = dt
         self.substeps = int(substeps)
         self.method = method
@@ -408,8 +409,13 @@ class EHAPlant:
         self.reset()
 
     # -- state ---------------------------------------------------------------------------------
+    #: Labels of what :meth:`step` returns and of the input, for :class:`fracsync.sim.Result`.
+    output_names: tuple[str, ...] = ("position", "velocity")
+    input_names: tuple[str, ...] = ("voltage",)
+
     @property
     def state_names(self) -> tuple[str, ...]:
+        """Labels of the full state (:attr:`state`)."""
         return _STATE_NAMES[self.model]
 
     @property
@@ -448,9 +454,7 @@ class EHAPlant:
         else:
             x = np.array(x0, dtype=np.float64)
             if x.shape != (len(self.state_names),) or not np.all(np.isfinite(x)):
-                raise ValueError(
-                    f"x0 must be a finite state of length {len(self.state_names)}, got {x0!r}"
-                )
+                raise expected("x0", f"a finite state of length {len(self.state_names)}", x0)
         self._x = x
         self._spare = np.empty_like(x)
         self._n = 0
@@ -462,7 +466,7 @@ class EHAPlant:
         """Hold ``voltage`` for one control sample; return the measured ``[position, velocity]``."""
         v = voltage if type(voltage) is float else float(voltage)
         if not math.isfinite(v):
-            raise ValueError(f"voltage must be finite, got {voltage!r}")
+            raise expected("voltage", "finite", voltage)
         V = min(max(v, -self._V_max), self._V_max)
         if self.method != "rk4":
             x = self._ivp(self._x, V)

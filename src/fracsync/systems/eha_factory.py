@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 from typing import Any
 
+from .._validation import check_scalar_order
 from .adapters import ScaledSampledPlant
 from .eha import EHAParameters, EHAPlant
 
@@ -83,9 +84,7 @@ def eha_plant(**params: Any) -> ScaledSampledPlant:
     par = EHAParameters(**physical)
     integ = {k: v for k, v in params.items() if k in _PLANT_KEYS}
     plant = EHAPlant(par, **integ)
-    order = float(params.get("order", 0.98))
-    if not 0.0 < order <= 1.0:
-        raise ValueError(f"order must lie in (0, 1], got {params.get('order')!r}")
+    order = check_scalar_order(params.get("order", 0.98))
     offset = params.get("offset")
     if offset is None:
         offset = (0.5 * par.x_max, 0.0)

@@ -9,7 +9,7 @@ have a compiled right-hand side (``compiled_rhs()``), the same equations compile
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import Any, ClassVar
 
 import numpy as np
@@ -18,15 +18,8 @@ from .._jit import jit_available
 from ..fde import TimeVaryingDelay
 from ..fde.compiled import CompiledRhs, single_rhs
 from . import _equations as eq
-from .base import (
-    Array,
-    Structure,
-    _check_finite,
-    _check_order,
-    _check_tau,
-    _check_x0,
-    _input_vector,
-)
+from ._model import Model
+from .base import Array, Structure, _input_vector
 
 __all__ = ["LiuSlave", "WangMaster"]
 
@@ -35,34 +28,8 @@ _liu = eq.liu
 _liu_disturbance = eq.liu_disturbance
 
 
-def _check_triple(name: str, value: Any) -> tuple[float, float, float]:
-    try:
-        vals = tuple(float(v) for v in value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be three numbers, got {value!r}") from None
-    if len(vals) != 3 or not all(math.isfinite(v) for v in vals):
-        raise ValueError(f"{name} must be three finite numbers, got {value!r}")
-    return vals[0], vals[1], vals[2]
-
-
-def _validate(obj: Any, triples: tuple[str, ...]) -> None:
-    for f in fields(obj):
-        name = f.name
-        value = getattr(obj, name)
-        if name == "tau":
-            object.__setattr__(obj, name, _check_tau(value))
-        elif name == "order":
-            object.__setattr__(obj, name, _check_order(value))
-        elif name == "x0":
-            object.__setattr__(obj, name, _check_x0(value, 3))
-        elif name in triples:
-            object.__setattr__(obj, name, _check_triple(name, value))
-        else:
-            object.__setattr__(obj, name, _check_finite(name, value))
-
-
 @dataclass(frozen=True)
-class WangMaster:
+class WangMaster(Model):
     r"""The time-delay master of Example 2, eq. (52) (Wang et al. 2014).
 
     .. math::
@@ -83,6 +50,8 @@ class WangMaster:
         Delay (0.01; or a :class:`~fracsync.fde.TimeVaryingDelay`) and Caputo order (0.92).
     x0
         Initial state (paper: ``(0.1, 4, 0.5)``).
+    state_names
+        Labels of the states (default ``x1 .. x3``).
     """
 
     a: float = 3.0
@@ -93,12 +62,11 @@ class WangMaster:
     tau: float | TimeVaryingDelay = 0.01
     order: float = 0.92
     x0: tuple[float, ...] = (0.1, 4.0, 0.5)
+    state_names: tuple[str, ...] | None = None
 
     structure: ClassVar[Structure] = "channels"
     dim: ClassVar[int] = 3
-
-    def __post_init__(self) -> None:
-        _validate(self, ("dist_amp", "dist_freq"))
+    triples: ClassVar[tuple[str, ...]] = ("dist_amp", "dist_freq")
 
     @property
     def delays(self) -> tuple[Any, ...]:
@@ -124,7 +92,7 @@ class WangMaster:
 
 
 @dataclass(frozen=True)
-class LiuSlave:
+class LiuSlave(Model):
     r"""The Liu fractional-order time-delay slave of Example 2, eq. (53) (Wang et al. 2014).
 
     .. math::
@@ -145,6 +113,8 @@ class LiuSlave:
         Delay (0.01; or a :class:`~fracsync.fde.TimeVaryingDelay`) and Caputo order (0.92).
     x0
         Initial state (paper: ``(1.2, 2.4, 11)``).
+    state_names, input_names
+        Labels of the states (default ``x1 .. x3``) and inputs (default ``u1 .. u3``).
     """
 
     a: float = 10.0
@@ -156,13 +126,13 @@ class LiuSlave:
     tau: float | TimeVaryingDelay = 0.01
     order: float = 0.92
     x0: tuple[float, ...] = (1.2, 2.4, 11.0)
+    state_names: tuple[str, ...] | None = None
+    input_names: tuple[str, ...] | None = None
 
     structure: ClassVar[Structure] = "channels"
     dim: ClassVar[int] = 3
+    triples: ClassVar[tuple[str, ...]] = ("dist_amp", "dist_freq")
     n_inputs: ClassVar[int] = 3
-
-    def __post_init__(self) -> None:
-        _validate(self, ("dist_amp", "dist_freq"))
 
     @property
     def delays(self) -> tuple[Any, ...]:

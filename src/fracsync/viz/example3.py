@@ -100,7 +100,8 @@ def plot_eha_loop(config: Mapping[str, Any]) -> Any:
         2.2,
         2.0,
         1.3,
-        f"EHA, clip +-200 V\ncompiled RK4, 100 substeps per 1 ms sample\n(docs/eha.md)\nshown in 1/{scale:g} m",
+        "EHA, clip +-200 V\ncompiled RK4, 100 substeps\nper 1 ms sample (docs/eha.md)\n"
+        f"shown in 1/{scale:g} m",
         "#ddd",
     )
     _arrow(ax, (1.6, 4.0), (3.95, 4.0), "r")
