@@ -88,8 +88,12 @@ _STATE_NAMES = {
 }
 
 
-#: Parameters that may be 0 (losses, friction, contact, relief flow); the rest of the
-#: physical constants must be positive, ``F_load`` and ``P_0`` only finite.
+#: Parameters that must be positive, and those that may be 0 (losses, friction, contact,
+#: relief flow); ``F_load`` and ``P_0`` need only be finite.
+_EHA_POSITIVE = (
+    *("D_p", "A", "V_0", "beta_e", "M", "J_pm", "K_c", "R_c", "L_c", "x_max"),
+    *("V_max", "eps", "v_s", "P_relief", "chamber_volume"),
+)
 _EHA_NONNEGATIVE = ("B", "L", "K_f", "K_w", "F_c", "F_s", "k_stop", "c_stop", "K_relief")
 
 
@@ -161,13 +165,11 @@ class EHAParameters:
     chamber_volume: float | None = None
 
     def __post_init__(self) -> None:
-        positive = ("D_p", "A", "V_0", "beta_e", "M", "J_pm", "K_c", "R_c", "L_c", "x_max")
-        positive += ("V_max", "eps", "v_s", "P_relief")
         for name, value in self.__dict__.items():
             if name == "chamber_volume" and value is None:
                 continue
             label = f"EHAParameters.{name}"
-            if name in positive or name == "chamber_volume":
+            if name in _EHA_POSITIVE:
                 v = check_positive_finite(label, value)
             elif name in _EHA_NONNEGATIVE:
                 v = check_nonnegative(label, value)
