@@ -1,7 +1,8 @@
 """The package reads as its layers: nothing imports upward, and every layer imports on its own.
 
 The order (docs/architecture.md): the private base modules (``fracsync._*``) < ``fde`` <
-``systems`` < ``fuzzy`` < ``control`` < ``sim`` < ``viz`` < ``experiments`` < ``cli``. A
+``systems`` < ``fuzzy`` < ``control`` < ``viz`` < ``sim`` < ``experiments`` < ``cli``
+(``viz`` draws duck-typed results and sits below ``sim`` so that ``Result.plot`` can call it). A
 module may import from its own layer and the ones below, never from one above. Function-level
 imports count too (they hide the graph, not remove the dependency).
 """
@@ -17,7 +18,7 @@ from pathlib import Path
 import pytest
 
 SRC = Path(__file__).resolve().parents[1] / "src" / "fracsync"
-LAYERS = ("_base", "fde", "systems", "fuzzy", "control", "sim", "viz", "experiments", "cli")
+LAYERS = ("_base", "fde", "systems", "fuzzy", "control", "viz", "sim", "experiments", "cli")
 
 
 def _layer(parts: tuple[str, ...]) -> str:

@@ -20,7 +20,7 @@ from fracsync.experiments.closedloop import (
 )
 from fracsync.experiments.example3 import example3_metrics, plan_example3
 from fracsync.experiments.reproduce import reproduce
-from fracsync.sim.signals import MultiSine, Staircase
+from fracsync.sim import MultiSine, Staircase
 from fracsync.systems import eha_plant
 from fracsync.systems.eha import EHAPlant
 

@@ -76,7 +76,7 @@ _EXAMPLES = ("example1", "example2", "example3")
 #: Systems named in a config but built by a factory (sampled plants, not in the catalogue).
 _FACTORIES = {"eha": "fracsync.systems.eha_factory:eha_plant"}
 
-#: Reference kinds of :mod:`fracsync.sim.signals` (Example 3).
+#: More reference kinds of :mod:`fracsync.sim.references` (Example 3's).
 _SIGNALS = {"multisine": "MultiSine", "staircase": "Staircase"}
 
 #: Keys of ``[run]`` every example has (the random time-varying delay, off by default; the
@@ -286,9 +286,9 @@ def build_reference(section: Mapping[str, Any], *, source: str = "<config>") -> 
         if kind == "sinusoid":
             return Sinusoid(**params)
         if kind in _SIGNALS:
-            from ..sim import signals
+            from ..sim import references
 
-            return getattr(signals, _SIGNALS[kind])(**params)
+            return getattr(references, _SIGNALS[kind])(**params)
         if isinstance(kind, str) and ":" in kind:
             func = _import_attr(kind, source=source, key="reference.kind")
             return CallableReference(func, **params)

@@ -1,21 +1,32 @@
-"""The closed loop ``simulate(...) -> Result``, references, noise, metrics.
+"""The closed loop ``simulate(...) -> Result``, reference signals, noise, metrics.
 
 Knows nothing of the command line or files other than a result's own ``save``.
 """
 
-from .loop import Controller, System, simulate
+from .loop import Controller, Plant, SampledPlant, simulate
 from .metrics import control_metrics, error_metrics
-from .references import CallableReference, Reference, Sinusoid, SquarePulse, caputo_l1
+from .references import (
+    CallableReference,
+    MultiSine,
+    Reference,
+    Sinusoid,
+    SquarePulse,
+    Staircase,
+    caputo_l1,
+)
 from .result import Result
 
 __all__ = [
     "CallableReference",
     "Controller",
+    "MultiSine",
+    "Plant",
     "Reference",
     "Result",
+    "SampledPlant",
     "Sinusoid",
     "SquarePulse",
-    "System",
+    "Staircase",
     "caputo_l1",
     "control_metrics",
     "error_metrics",

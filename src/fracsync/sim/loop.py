@@ -23,15 +23,19 @@ from .._validation import check_positive_finite
 from ..fde import FractionalStepper
 from ..fde.compiled import CompiledRhs, stack_rhs
 from .references import Reference
-from .result import Result
+from .result import Result, plant_labels
 
-__all__ = ["Controller", "System", "simulate"]
+__all__ = ["Controller", "Plant", "SampledPlant", "simulate"]
 
 Array = NDArray[np.float64]
 
 
-class System(Protocol):
-    """What the loop needs of a plant or master model (see :mod:`fracsync.systems`)."""
+class Plant(Protocol):
+    """What the loop needs of a fractional plant or master model (see :mod:`fracsync.systems`).
+
+    Optional: ``state_names`` and ``input_names`` (labels of the result's columns and axes),
+    ``history`` (the state before ``t = 0``) and ``compiled_rhs()``.
+    """
 
     @property
     def order(self) -> Any: ...
@@ -43,6 +47,22 @@ class System(Protocol):
     def delays(self) -> Sequence[Any]: ...
 
     def rhs(self, t: float, x: Array, x_delayed: Array, u: Any) -> Array: ...
+
+
+class SampledPlant(Protocol):
+    """A plant that advances one control sample itself (:class:`~fracsync.systems.eha.EHAPlant`).
+
+    :func:`simulate` takes one in place of a :class:`Plant`: ``reset()`` returns the first
+    measurement, ``step(u)`` holds ``u`` over one sample ``dt_control`` and returns the next.
+    Optional: ``output_names`` and ``input_names`` (labels of the measurement and the input).
+    """
+
+    @property
+    def dt_control(self) -> float: ...
+
+    def reset(self) -> Any: ...
+
+    def step(self, u: Any) -> Any: ...
 
 
 class Controller(Protocol):
@@ -147,12 +167,12 @@ class _Sampled:
 
 
 def simulate(
-    plant: System,
+    plant: Plant,
     controller: Controller | Callable[..., tuple[Any, Mapping[str, Any]]],
     *,
     t_final: float,
     dt: float,
-    master: System | None = None,
+    master: Plant | None = None,
     reference: Reference | None = None,
     noise: float | Sequence[float] = 0.0,
     seed: int | np.random.SeedSequence | None = None,
@@ -226,6 +246,7 @@ def simulate(
     else:
         x0 = np.asarray(plant.x0, dtype=np.float64)
     d = x0.shape[0]
+    labels = plant_labels(plant, d)
     sigma = np.broadcast_to(np.asarray(noise, dtype=np.float64), (d,)).copy()
     if np.any(~np.isfinite(sigma)) or np.any(sigma < 0):
         raise ValueError(f"noise must be finite and >= 0, got {noise!r}")
@@ -323,6 +344,7 @@ def simulate(
             u=(U[:upto].copy() if U is not None else np.zeros((upto, 0))),
             parts={k: v[:upto].copy() for k, v in parts.items()},
             info={**(info or {}), "diverged": True},
+            **labels,
         )
 
     # A diverging loop overflows on its way to being reported as SimulationDiverged (with the
@@ -395,4 +417,4 @@ def simulate(
     if isinstance(ctrl_timing, Mapping):
         meta["timing"]["controller_parts_s"] = dict(ctrl_timing)
     # Contiguous copies of the logs (once per run): the Result owns its arrays.
-    return Result(t=t, x=np.ascontiguousarray(X), y=Y.copy(), u=U, parts=parts, info=meta)
+    return Result(t=t, x=np.ascontiguousarray(X), y=Y.copy(), u=U, parts=parts, info=meta, **labels)

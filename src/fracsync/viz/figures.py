@@ -35,6 +35,22 @@ def _plt() -> Any:
     return plt
 
 
+def _names(result: Any, attr: str, prefix: str, n: int) -> list[str]:
+    """The result's labels ``attr`` (``state_names``, ...), or ``<prefix>1 .. <prefix>n``."""
+    names = getattr(result, attr, None)
+    return (
+        list(names)
+        if names is not None and len(names) == n
+        else [f"{prefix}{i + 1}" for i in range(n)]
+    )
+
+
+def _math(name: str, prefix: str) -> str:
+    """``$x_{1}$`` for a default label ``x1``; a label of the user's as it is."""
+    tail = name[len(prefix) :]
+    return f"${prefix}_{{{tail}}}$" if name.startswith(prefix) and tail.isdigit() else name
+
+
 def save_figure(fig: Any, path: str | os.PathLike[str], *, dpi: int = 110) -> Path:
     """Save ``fig`` to ``path`` atomically (directories created) and close it.
 
@@ -52,14 +68,19 @@ def save_figure(fig: Any, path: str | os.PathLike[str], *, dpi: int = 110) -> Pa
 def plot_synchronization(
     result: Any, *, labels: Sequence[str] | None = None, title: str | None = None
 ) -> Any:
-    """Master (dashed) and slave (solid) states against time, one panel per state."""
+    """Master (dashed) and slave (solid) states against time, one panel per state.
+
+    The panels are labelled by the result's ``state_names`` (``labels`` overrides them).
+    """
     plt = _plt()
     d = result.x.shape[1]
+    states = list(labels) if labels else _names(result, "state_names", "x", d)
+    refs = _names(result, "reference_names", "y", d)
     fig, axes = plt.subplots(d, 1, figsize=(8, 2.2 * d + 0.6), sharex=True, squeeze=False)
     for i, ax in enumerate(axes[:, 0]):
-        name = labels[i] if labels else f"{i + 1}"
-        ax.plot(result.t, result.y[:, i], "--", lw=1.4, label=f"master $y_{{{name}}}$")
-        ax.plot(result.t, result.x[:, i], lw=1.0, label=f"slave $x_{{{name}}}$")
+        ax.plot(result.t, result.y[:, i], "--", lw=1.4, label=f"master {_math(refs[i], 'y')}")
+        ax.plot(result.t, result.x[:, i], lw=1.0, label=f"slave {_math(states[i], 'x')}")
+        ax.set_ylabel(_math(states[i], "x"))
         ax.legend(loc="upper right", fontsize=8)
         ax.grid(alpha=0.3)
     axes[-1, 0].set_xlabel("t [s]")
@@ -96,11 +117,12 @@ def plot_errors(
     """
     plt = _plt()
     d = result.x.shape[1]
+    names = _names(result, "error_names", "e", d)
     fig, axes = plt.subplots(d, 1, figsize=(8, 2.0 * d + 0.6), sharex=True, squeeze=False)
     e = result.e
     for i, ax in enumerate(axes[:, 0]):
         ax.plot(result.t, e[:, i], lw=0.9)
-        ax.set_ylabel(f"$e_{{{i + 1}}}$")
+        ax.set_ylabel(_math(names[i], "e"))
         ax.grid(alpha=0.3)
         if limits is not None:
             ax.set_ylim(-limits[i], limits[i])
@@ -122,11 +144,13 @@ def plot_control(
     plt = _plt()
     names = [p for p in (parts or list(result.parts)) if p in result.parts]
     m = result.u.shape[1]
+    inputs = _names(result, "input_names", "u", m)
     rows = m + (1 if names else 0)
     fig, axes = plt.subplots(rows, 1, figsize=(8, 2.2 * rows + 0.6), sharex=True, squeeze=False)
     for i in range(m):
         axes[i, 0].plot(result.t[:-1], result.u[:-1, i], lw=0.8)
-        axes[i, 0].set_ylabel(f"$u_{{{i + 1}}}$" if m > 1 else "$u$")
+        label = "$u$" if m == 1 and inputs[0] == "u1" else _math(inputs[i], "u")
+        axes[i, 0].set_ylabel(label)
         axes[i, 0].grid(alpha=0.3)
     if names:
         ax = axes[-1, 0]
@@ -147,13 +171,17 @@ def plot_control(
 def plot_tracking(result: Any, *, component: int = 0, title: str | None = None) -> Any:
     """Reference and output of one component (top) and its tracking error (bottom)."""
     plt = _plt()
+    d = result.x.shape[1]
+    state = _names(result, "state_names", "x", d)[component]
+    error = _names(result, "error_names", "e", d)[component]
     fig, (a, b) = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
     a.plot(result.t, result.y[:, component], "--", lw=1.4, label="reference")
     a.plot(result.t, result.x[:, component], lw=1.0, label="output")
+    a.set_ylabel(_math(state, "x"))
     a.legend(loc="upper right", fontsize=8)
     a.grid(alpha=0.3)
     b.plot(result.t, result.e[:, component], lw=0.9)
-    b.set_ylabel("error")
+    b.set_ylabel("error" if error == f"e{component + 1}" else error)
     b.set_xlabel("t [s]")
     b.grid(alpha=0.3)
     if title:
@@ -209,6 +237,7 @@ def plot_comparison(
         sharey="row",
         squeeze=False,
     )
+    errors = _names(first, "error_names", "e", first.x.shape[1])
     for j, name in enumerate(names):
         res = results[name]
         for i, c in enumerate(comps):
@@ -216,7 +245,7 @@ def plot_comparison(
             ax.plot(res.t, res.e[:, c], lw=0.9)
             ax.grid(alpha=0.3)
             if j == 0:
-                ax.set_ylabel(f"$e_{{{c + 1}}}$")
+                ax.set_ylabel(_math(errors[c], "e"))
         axes[0, j].set_title(name, fontsize=9)
         axes[-1, j].set_xlabel("t [s]")
     if title:
