@@ -3,20 +3,24 @@
 - :mod:`~fracsync.control.design`: companion matrix (8), Matignon's check, Lyapunov ``P`` (37);
 - :mod:`~fracsync.control.compensators`: ``u_c`` of eq. (44) and smooth variants;
 - :mod:`~fracsync.control.predictive`: the NMPC ``u_p`` of Section 4 (eqs. 18-35);
-- :mod:`~fracsync.control.synchronizing`: the law (6) with (40), (44) and ``u_p``.
+- :mod:`~fracsync.control.synchronizing`: the law (6) with (40), (44) and ``u_p``;
+  :class:`ChannelBank` (one law per channel, called as one controller) and
+  :func:`make_channel_bank` (builds one for a ``"channels"`` pair, Example 2 of the paper);
+- :mod:`~fracsync.control.baselines`: the baselines the paper compares against, and a PID.
+
+``__all__`` lists what a user of the controller needs. The predictive controller's pieces
+(``PsiInputs``, ``dynamic_matrix``, ``predictive_increments``, ``PredictionInfo``) and the
+pair check ``check_compatible`` stay importable from here and from their modules, but are
+internals.
 """
 
 from .compensators import SignCompensator, SmoothCompensator
 from .design import check_matignon, companion_matrix, input_vector, lyapunov_P, matignon_margin
-from .predictive import (
-    Learner,
-    PredictionInfo,
-    PredictiveController,
-    PsiInputs,
-    RegressorModel,
-    dynamic_matrix,
-    predictive_increments,
-)
+from .predictive import Learner, PredictiveController, RegressorModel
+from .predictive import PredictionInfo as PredictionInfo
+from .predictive import PsiInputs as PsiInputs
+from .predictive import dynamic_matrix as dynamic_matrix
+from .predictive import predictive_increments as predictive_increments
 from .synchronizing import (
     ChannelBank,
     ControllerConfig,
@@ -25,9 +29,10 @@ from .synchronizing import (
     SynchronizingController,
     build_f_network,
     build_psi_network,
-    channel_bank,
-    check_compatible,
 )
+from .synchronizing import channel_bank as channel_bank  # the factory's former name
+from .synchronizing import channel_bank as make_channel_bank
+from .synchronizing import check_compatible as check_compatible
 
 __all__ = [
     "ChannelBank",
@@ -35,22 +40,17 @@ __all__ = [
     "ControllerConfig",
     "IdealEstimator",
     "Learner",
-    "PredictionInfo",
     "PredictiveController",
-    "PsiInputs",
     "RegressorModel",
     "SignCompensator",
     "SmoothCompensator",
     "SynchronizingController",
     "build_f_network",
     "build_psi_network",
-    "channel_bank",
-    "check_compatible",
     "check_matignon",
     "companion_matrix",
-    "dynamic_matrix",
     "input_vector",
     "lyapunov_P",
+    "make_channel_bank",
     "matignon_margin",
-    "predictive_increments",
 ]

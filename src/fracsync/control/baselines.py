@@ -24,7 +24,11 @@ The baselines:
     drive's voltage limit, for the electro-hydrostatic actuator of Example 3.
 
 What could and could not be recovered of the two published methods, and how every default
-below was tuned, is written down in ``docs/baselines.md``.
+below was tuned, is written down in ``docs/baselines.md``. They run in
+:func:`fracsync.sim.simulate` like the paper's controller (the PID on the sampled EHA plant of
+Example 3 too); the numerics are the library's own: the sliding surface's fractional integral
+is :class:`fracsync.fde.integrator.HeldInputIntegrator`, the fuzzy rule base an
+:class:`fracsync.fuzzy.RNT1FNN`.
 """
 
 from __future__ import annotations
@@ -37,92 +41,66 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .._validation import (
+    check_choice,
+    check_nonnegative,
+    check_positive_finite,
+    check_scalar_order,
+    finite_tuple,
+)
+from ..fde.integrator import HeldInputIntegrator
+from ..fuzzy import RNT1FNN
+
 __all__ = [
     "PID",
-    "EHARun",
-    "FractionalIntegral",
     "HPSParameters",
     "LinLeeFuzzySMC",
     "LinLeeParameters",
     "PIDParameters",
     "WangHPS",
-    "fuzzy_basis",
-    "run_eha_tracking",
 ]
 
 Array = NDArray[np.float64]
-
-
-def _positive(name: str, value: Any, *, allow_zero: bool = False) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a number, got {value!r}") from None
-    if not math.isfinite(v) or v < 0.0 or (v == 0.0 and not allow_zero):
-        raise ValueError(f"{name} must be {'>= 0' if allow_zero else '> 0'}, got {value!r}")
-    return v
-
-
-def _floats(name: str, value: Any, n: int | None = None) -> tuple[float, ...]:
-    try:
-        out = tuple(float(v) for v in np.atleast_1d(np.asarray(value, dtype=np.float64)))
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be numbers, got {value!r}") from None
-    if (n is not None and len(out) != n) or not all(math.isfinite(v) for v in out):
-        raise ValueError(f"{name} must be {n or 'some'} finite numbers, got {value!r}")
-    return out
 
 
 # -- a fractional integral on the sample grid ----------------------------------------------------
 class FractionalIntegral:
     r"""Riemann-Liouville integral ``I^alpha v(t_n)`` of a sampled signal, with exact memory.
 
-    Product rectangle rule with the signal held at its right-end value over each interval:
-    ``I^alpha v(t_n) = sum_{j=1}^{n} w_{n-j+1} v_j`` with
-    ``w_m = dt^alpha / Gamma(alpha + 1) * (m^alpha - (m - 1)^alpha)``; ``I^alpha v(t_0) = 0``.
-    First-order accurate, exact for piecewise-constant signals; O(n) per sample.
+    The product rectangle rule with the signal held at its right-end value over each
+    interval, ``I^alpha v(t_n) = sum_{j=1}^{n} B[n-j+1] v_j`` (``I^alpha v(t_0) = 0``), which
+    is :class:`~fracsync.fde.integrator.HeldInputIntegrator` fed ``v_j`` as the input held
+    over ``[t_{j-1}, t_j)``: first-order accurate, exact for piecewise-constant signals, O(n)
+    per sample. The integral of the sliding surface of :class:`LinLeeFuzzySMC`.
 
     Parameters
     ----------
     alpha
-        Order, > 0 (``alpha = 1`` is the running rectangle-rule integral).
+        Order in (0, 1] (``alpha = 1`` is the running rectangle-rule integral).
     dt
         Sample spacing.
+    capacity
+        Expected number of samples (storage grows beyond it).
     """
 
     def __init__(self, alpha: float, dt: float, *, capacity: int = 1024) -> None:
-        self.alpha = _positive("alpha", alpha)
-        self.dt = _positive("dt", dt)
-        self._cap = max(16, int(capacity))
-        self._w = self._weights(self._cap)
+        self.alpha = check_scalar_order(alpha, "alpha")
+        self.dt = check_positive_finite("dt", dt)
+        self._capacity = max(16, int(capacity))
+        self._v = np.empty(1)
         self.reset()
 
-    def _weights(self, m_max: int) -> Array:
-        m = np.arange(2, m_max + 1, dtype=np.float64)
-        a = self.alpha
-        # m^a - (m-1)^a without cancellation for large m.
-        diff = np.concatenate(([1.0], -(m**a) * np.expm1(a * np.log1p(-1.0 / m))))
-        return self.dt**a / math.gamma(a + 1.0) * diff
-
     def reset(self) -> None:
-        self._v = np.empty(self._cap)
-        self._n = 0
+        self._integral = HeldInputIntegrator(self.alpha, [0.0], dt=self.dt, capacity=self._capacity)
+        self._started = False
 
     def update(self, value: float) -> float:
         """Append ``v(t_n)`` (``n = 0, 1, ...``) and return ``I^alpha v(t_n)``."""
-        n = self._n
-        if n >= self._v.shape[0]:
-            grown = np.empty(2 * self._v.shape[0])
-            grown[:n] = self._v[:n]
-            self._v = grown
-        if n >= self._w.shape[0]:
-            self._w = self._weights(2 * self._w.shape[0])
-        self._v[n] = float(value)
-        self._n = n + 1
-        if n == 0:
+        if not self._started:  # v_0 meets no interval
+            self._started = True
             return 0.0
-        # Samples v_1..v_n meet weights w_n..w_1.
-        return float(np.dot(self._v[1 : n + 1], self._w[n - 1 :: -1][:n]))
+        self._v[0] = value
+        return float(self._integral.step_scaled(self._v, 1.0)[0])
 
 
 # -- Lin & Lee (2011): adaptive fuzzy sliding-mode control ---------------------------------------
@@ -164,24 +142,16 @@ class LinLeeParameters:
     dt: float = 1e-3
 
     def __post_init__(self) -> None:
-        k = _floats("k", self.k, 2)
+        k = finite_tuple("k", self.k, 2)
         if k[0] <= 0 or k[1] <= 0:
             raise ValueError(f"k must be positive (a Hurwitz surface), got {self.k!r}")
         object.__setattr__(self, "k", k)
-        object.__setattr__(self, "gamma", _positive("gamma", self.gamma, allow_zero=True))
-        object.__setattr__(self, "eta", _positive("eta", self.eta, allow_zero=True))
-        object.__setattr__(self, "phi", _positive("phi", self.phi, allow_zero=True))
-        c = _floats("centres", self.centres)
-        if not c:
-            raise ValueError("centres must not be empty")
-        object.__setattr__(self, "centres", c)
-        object.__setattr__(self, "width", _positive("width", self.width))
-        object.__setattr__(self, "theta_max", _positive("theta_max", self.theta_max))
-        q = float(self.order)
-        if not (0.0 < q <= 1.0):
-            raise ValueError(f"order must lie in (0, 1], got {self.order!r}")
-        object.__setattr__(self, "order", q)
-        object.__setattr__(self, "dt", _positive("dt", self.dt))
+        for name in ("gamma", "eta", "phi"):
+            object.__setattr__(self, name, check_nonnegative(name, getattr(self, name)))
+        object.__setattr__(self, "centres", finite_tuple("centres", self.centres))
+        for name in ("width", "theta_max", "dt"):
+            object.__setattr__(self, name, check_positive_finite(name, getattr(self, name)))
+        object.__setattr__(self, "order", check_scalar_order(self.order))
 
 
 def fuzzy_basis(x: Array, centres: Array, width: float) -> Array:
@@ -190,6 +160,10 @@ def fuzzy_basis(x: Array, centres: Array, width: float) -> Array:
     ``xi_l(x) = prod_i mu_{p_i}(x_i) / sum_l prod_i mu_{p_i}(x_i)`` over the rules
     ``itertools.product(range(N), repeat=len(x))`` (last input varying fastest). When no rule
     fires numerically the basis is uniform (never NaN).
+
+    An independent statement of the rule base :class:`LinLeeFuzzySMC` evaluates with an
+    :class:`~fracsync.fuzzy.RNT1FNN` (no recurrence, singleton inputs): the tests hold the two
+    equal wherever a rule fires (the network then returns zeros, not the uniform basis).
     """
     x = np.asarray(x, dtype=np.float64)
     mu = np.exp(-0.5 * ((x[:, None] - centres[None, :]) / width) ** 2)  # (n_inputs, N)
@@ -212,7 +186,9 @@ class LinLeeFuzzySMC:
     * fractional sliding surface
       ``s = D^{q-1} e_2 + int_0^t (k_2 e_2 + k_1 e_1) dt`` (``D^{q-1} = I^{1-q}``), so that
       ``ds/dt = D^q e_2 + k_2 e_2 + k_1 e_1`` and ``s = 0`` imposes ``D^q e = A e``;
-    * fuzzy estimate ``f_hat = theta^T xi(x)`` (Gaussian grid rule base on ``x_1, x_2``);
+    * fuzzy estimate ``f_hat = theta^T xi(x)`` (Gaussian grid rule base on ``x_1, x_2``: an
+      :class:`~fracsync.fuzzy.RNT1FNN` without recurrence, singleton inputs; ``xi = 0`` when no
+      rule fires, so that ``f_hat = 0`` and ``theta`` stays);
     * control ``u = D^q y_2 - f_hat - k_1 e_1 - k_2 e_2 - eta sat(s / phi)``;
     * adaptive law ``d theta/dt = gamma s xi(x)`` (from ``V = s^2/2 + |theta~|^2/(2 gamma)``),
       with projection onto ``|theta| <= theta_max``, integrated by forward Euler per sample.
@@ -235,7 +211,9 @@ class LinLeeFuzzySMC:
     def __init__(self, params: LinLeeParameters | None = None) -> None:
         self.params = LinLeeParameters() if params is None else params
         p = self.params
-        self._c = np.asarray(p.centres, dtype=np.float64)
+        c = np.asarray(p.centres, dtype=np.float64)
+        self._c = c
+        self._basis = RNT1FNN(np.stack([c, c]), p.width, recurrence="none")
         self._frac = FractionalIntegral(1.0 - p.order, p.dt) if p.order < 1.0 else None
         self.reset()
 
@@ -260,7 +238,7 @@ class LinLeeFuzzySMC:
         e2 = float(x[1] - y[1])
         frac = e2 if self._frac is None else self._frac.update(e2)
         s = frac + self._integral
-        xi = fuzzy_basis(x[:2], self._c, p.width)
+        xi = self._basis.regressor(x[:2])
         f_hat = float(self._theta @ xi)
         if p.phi > 0.0:
             sw = -p.eta * max(-1.0, min(1.0, s / p.phi))
@@ -303,14 +281,14 @@ class HPSParameters:
     dt: float = 1e-3
 
     def __post_init__(self) -> None:
-        g = _floats("gains", self.gains)
+        g = finite_tuple("gains", self.gains)
         if any(v <= 0 for v in g):
             raise ValueError(f"gains must be positive, got {self.gains!r}")
-        a = _floats("alpha", self.alpha, len(g))
+        a = finite_tuple("alpha", self.alpha, len(g))
         object.__setattr__(self, "gains", g)
         object.__setattr__(self, "alpha", a)
-        object.__setattr__(self, "dt", _positive("dt", self.dt))
-        object.__setattr__(self, "tau", _positive("tau", self.tau))
+        object.__setattr__(self, "dt", check_positive_finite("dt", self.dt))
+        object.__setattr__(self, "tau", check_positive_finite("tau", self.tau))
         kappa = self.tau / self.dt
         if abs(kappa - round(kappa)) > 1e-9 * max(1.0, kappa) or round(kappa) < 1:
             raise ValueError(f"tau must be a positive multiple of dt, got tau={self.tau!r}")
@@ -427,13 +405,10 @@ class PIDParameters:
 
     def __post_init__(self) -> None:
         for name in ("Kp", "Ki", "Kd", "Kt"):
-            object.__setattr__(self, name, _positive(name, getattr(self, name), allow_zero=True))
+            object.__setattr__(self, name, check_nonnegative(name, getattr(self, name)))
         for name in ("N", "u_max", "dt"):
-            object.__setattr__(self, name, _positive(name, getattr(self, name)))
-        if self.derivative_on not in ("measurement", "error"):
-            raise ValueError(
-                f"derivative_on must be 'measurement' or 'error', got {self.derivative_on!r}"
-            )
+            object.__setattr__(self, name, check_positive_finite(name, getattr(self, name)))
+        check_choice("derivative_on", self.derivative_on, ("measurement", "error"))
 
 
 class PID:
@@ -483,7 +458,11 @@ class PID:
         return u, {"P": p.Kp * e, "I": self._I, "D": self._D, "u_unsat": u_raw}
 
 
-# -- a small loop for the integer-order EHA plant ------------------------------------------------
+# -- superseded: a loop of its own for the EHA plant --------------------------------------------
+# fracsync.sim.simulate runs the PID on the EHA (a sampled plant) as it runs every controller;
+# tests/sim/test_one_loop.py holds this loop equal to it bit for bit. It stays, out of
+# __all__, until the last code written against it (tests/control/test_baselines.py) moves to
+# simulate; new code should not use it.
 @dataclass(frozen=True)
 class EHARun:
     """Samples of :func:`run_eha_tracking`: times, reference, position, velocity, voltage."""
@@ -510,10 +489,10 @@ def run_eha_tracking(
 ) -> EHARun:
     """Track ``reference(t)`` with the EHA plant under ``controller`` (ZOH, one call per sample).
 
-    The controller sees ``x = [position, velocity]`` and ``y = [r(t), 0]`` (``dqy = 0``: the
-    PID needs no reference derivatives). A small stand-alone loop for the integer-order
-    :class:`fracsync.systems.eha.EHAPlant` (``fracsync.sim.simulate`` also accepts sampled
-    plants), used by the tests and the tuning in docs/baselines.md.
+    Superseded by :func:`fracsync.sim.simulate` with the plant and
+    ``reference=CallableReference(r, derivatives="setpoint")``, which gives the same samples
+    bit for bit. The controller sees ``x = [position, velocity]`` and ``y = [r(t), 0]``
+    (``dqy = 0``: the PID needs no reference derivatives).
 
     Parameters
     ----------
