@@ -49,16 +49,11 @@ class SweepError(RuntimeError):
 
 @dataclass(frozen=True)
 class _Task:
-    """What a worker needs to run one point (picklable, no reference to the spec)."""
+    """What a worker needs to run one point: the point and how (picklable, no spec)."""
 
+    point: RunPoint
     experiment: str
     module: str
-    run_id: str
-    index: int
-    repeat: int
-    params: Mapping[str, Any]
-    config: Mapping[str, Any]
-    seed: np.random.SeedSequence
     save_trajectories: bool
     metric_bound: float = METRIC_BOUND
     timeout: float | None = None
@@ -120,6 +115,7 @@ def _beyond(metrics: Mapping[str, Any], bound: float) -> str:
 
 
 def _run_one(task: _Task) -> _Outcome:
+    point = task.point
     start = time.perf_counter()
     status, error, tb = "ok", "", ""
     metrics: dict[str, float] = {}
@@ -127,7 +123,7 @@ def _run_one(task: _Task) -> _Outcome:
     try:
         exp = get_experiment(task.experiment, task.module)
         with _alarm(task.timeout):
-            out = exp(copy.deepcopy(dict(task.config)), task.seed)
+            out = exp(copy.deepcopy(dict(point.config)), point.seed)
         metrics = dict(out.metrics)
         if task.save_trajectories:
             trajectories = dict(out.trajectories)
@@ -141,15 +137,15 @@ def _run_one(task: _Task) -> _Outcome:
     except Exception as exc:  # any failure of one run is data, not a reason to stop the sweep
         status, error, tb = "failed", f"{type(exc).__name__}: {exc}", traceback.format_exc()
     record = {
-        "run_id": task.run_id,
-        "index": task.index,
-        "repeat": task.repeat,
+        "run_id": point.run_id,
+        "index": point.index,
+        "repeat": point.repeat,
         "experiment": task.experiment,
-        "params": dict(task.params),
+        "params": dict(point.params),
         "status": status,
         "error": error,
         "metrics": metrics,
-        "seed": {"entropy": task.seed.entropy, "spawn_key": list(task.seed.spawn_key)},
+        "seed": {"entropy": point.seed.entropy, "spawn_key": list(point.seed.spawn_key)},
         "elapsed_s": time.perf_counter() - start,
         "host": socket.gethostname(),
         "pid": os.getpid(),
@@ -357,19 +353,7 @@ def _execute(
     if chunk_size is None:
         chunk_size = 1 if serial else max(1, min(16, len(pending) // (4 * n_workers)))
     tasks = [
-        _Task(
-            exp.name,
-            exp.module,
-            p.run_id,
-            p.index,
-            p.repeat,
-            p.params,
-            p.config,
-            p.seed,
-            spec.save_trajectories,
-            spec.metric_bound,
-            timeout,
-        )
+        _Task(p, exp.name, exp.module, spec.save_trajectories, spec.metric_bound, timeout)
         for p in pending
     ]
     chunks = iter([tasks[i : i + chunk_size] for i in range(0, len(tasks), chunk_size)])
@@ -401,7 +385,7 @@ def _execute(
         failure: tuple[list[_Task], Exception] | None = None
         while in_flight:
             done, _ = wait(list(in_flight), return_when=FIRST_COMPLETED)
-            for future in sorted(done, key=lambda f: in_flight[f][0].index):
+            for future in sorted(done, key=lambda f: in_flight[f][0].point.index):
                 chunk = in_flight.pop(future)
                 try:
                     outcomes = future.result()
@@ -425,7 +409,7 @@ def _execute(
         if failure is not None:
             bad, error = failure
             raise SweepError(
-                f"the executor failed on runs {bad[0].index}..{bad[-1].index} "
+                f"the executor failed on runs {bad[0].point.index}..{bad[-1].point.index} "
                 f"({type(error).__name__}: {error}); {len(records)} of {n_total} runs are "
                 "finished and kept, rerun the same command to resume"
             ) from error
