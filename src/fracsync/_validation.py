@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Collection, Sequence
-from typing import Any, TypeVar
+from typing import Any, TypeGuard, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -41,7 +41,7 @@ def expected(name: str, what: str, value: Any) -> ValueError:
     return ValueError(f"{name} must be {what}, got {value!r}")
 
 
-def is_int(value: Any) -> bool:
+def is_int(value: Any) -> TypeGuard[int]:
     """Whether ``value`` is an integer (a Python or numpy int, not a bool)."""
     return isinstance(value, (int, np.integer)) and not isinstance(value, bool)
 

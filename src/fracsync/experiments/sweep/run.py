@@ -22,6 +22,7 @@ import numpy as np
 
 from ..._atomic import TMP_PREFIX
 from ..._errors import ConfigError, SimulationDiverged
+from ..._validation import is_int, is_real
 from ..pool import SerialExecutor, default_workers, open_pool
 from ..registry import (
     Experiment,
@@ -38,7 +39,7 @@ from .records import (
     _write_outcome,
     _write_summary,
 )
-from .spec import METRIC_BOUND, RunPoint, SweepSpec, _is_int, _is_real, load_spec
+from .spec import METRIC_BOUND, RunPoint, SweepSpec, load_spec
 
 __all__ = ["SweepError", "provenance", "run_sweep"]
 
@@ -239,11 +240,11 @@ def run_sweep(
     """
     if not isinstance(spec, SweepSpec):
         spec = load_spec(spec)
-    if workers is not None and (not _is_int(workers) or workers < 1):
+    if workers is not None and (not is_int(workers) or workers < 1):
         raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
-    if chunk_size is not None and (not _is_int(chunk_size) or chunk_size < 1):
+    if chunk_size is not None and (not is_int(chunk_size) or chunk_size < 1):
         raise ValueError(f"chunk_size must be an integer >= 1, got {chunk_size!r}")
-    if timeout is not None and not (_is_real(timeout) and timeout > 0):
+    if timeout is not None and not (is_real(timeout) and timeout > 0):
         raise ValueError(f"timeout must be a positive number of seconds, got {timeout!r}")
     points = spec.points() if points is None else list(points)
     if len({p.run_id for p in points}) != len(points):

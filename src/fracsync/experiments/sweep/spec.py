@@ -27,6 +27,7 @@ import numpy as np
 import tomli_w
 
 from ..._errors import ConfigError
+from ..._validation import is_int, is_real
 from ..registry import (
     Experiment,
     check_value,
@@ -289,13 +290,13 @@ class _Validator:
         root_seed = raw.get("root_seed")
         if root_seed is None:
             raise self.fail("root_seed", "missing; expected an integer >= 0 (e.g. root_seed = 0)")
-        if not _is_int(root_seed) or root_seed < 0:
+        if not is_int(root_seed) or root_seed < 0:
             raise self.fail("root_seed", f"expected an integer >= 0, got {root_seed!r}")
         save = raw.get("save_trajectories", False)
         if not isinstance(save, bool):
             raise self.fail("save_trajectories", f"expected true or false, got {save!r}")
         bound = raw.get("metric_bound", METRIC_BOUND)
-        if not _is_real(bound) or bound <= 0:
+        if not is_real(bound) or bound <= 0:
             raise self.fail("metric_bound", f"expected a positive number, got {bound!r}")
         base = self.base(exp, self.table(raw, "base"))
         grid = self.grid(exp, self.table(raw, "grid"))
@@ -308,7 +309,7 @@ class _Validator:
             if key != "seeds":
                 raise self.fail(f"repeat.{key}", "unknown key; expected only 'seeds'")
         seeds = repeat.get("seeds", 1)
-        if not _is_int(seeds) or seeds < 1:
+        if not is_int(seeds) or seeds < 1:
             raise self.fail("repeat.seeds", f"expected an integer >= 1, got {seeds!r}")
         n_grid = math.prod(len(v) for _, v in grid)
         n_runs = n_grid * max(n_random, 1) * int(seeds)
@@ -422,7 +423,7 @@ class _Validator:
             return 0, ()
         if n is None:
             raise self.fail("random.n", "missing; expected the number of samples (integer >= 1)")
-        if not _is_int(n) or n < 1:
+        if not is_int(n) or n < 1:
             raise self.fail("random.n", f"expected an integer >= 1, got {n!r}")
         return int(n), dists
 
@@ -448,13 +449,13 @@ class _Validator:
             )
         pair_ok = isinstance(args, list) and len(args) == 2
         if kind == "integers":
-            if not (pair_ok and all(_is_int(v) for v in args) and args[0] <= args[1]):
+            if not (pair_ok and all(is_int(v) for v in args) and args[0] <= args[1]):
                 raise self.fail(
                     key, f"integers: expected [lo, hi], integers with lo <= hi, got {args!r}"
                 )
             self.value(default, args[0], key, "integers draw")
             return Distribution(kind, (int(args[0]), int(args[1])))
-        if not (pair_ok and all(_is_real(v) for v in args) and args[0] <= args[1]):
+        if not (pair_ok and all(is_real(v) for v in args) and args[0] <= args[1]):
             raise self.fail(
                 key, f"{kind}: expected [a, b], finite numbers with a <= b, got {args!r}"
             )
@@ -462,11 +463,3 @@ class _Validator:
             raise self.fail(key, f"loguniform: expected 0 < a <= b, got {args!r}")
         self.value(default, float(args[0]), key, f"{kind} draw")
         return Distribution(kind, (float(args[0]), float(args[1])))
-
-
-def _is_int(v: Any) -> bool:
-    return isinstance(v, int) and not isinstance(v, bool)
-
-
-def _is_real(v: Any) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
