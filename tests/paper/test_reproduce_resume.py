@@ -15,6 +15,7 @@ from fracsync import ConfigError
 from fracsync.cli import main
 from fracsync.experiments import reproduce as rep
 from fracsync.experiments.progress import LineProgress
+from fracsync.experiments.registry import merge_config
 
 T_FINAL = "0.2"
 
@@ -142,7 +143,7 @@ def test_a_config_that_does_not_build_fails_before_any_run(
 
     def plan(t_final: float | None) -> dict[str, Any]:
         configs = good.plan(t_final)
-        bad = rep.merge_config(configs["example2/hps"], {"run": {"dt": -1e-3}})
+        bad = merge_config(configs["example2/hps"], {"run": {"dt": -1e-3}})
         return {**configs, "example2/bad": bad}
 
     monkeypatch.setitem(rep.PARTS, "example2", rep.Part("example2", plan, good.write))
