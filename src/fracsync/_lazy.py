@@ -20,16 +20,17 @@ def lazy_exports(
 ) -> tuple[Callable[[str], Any], Callable[[], list[str]]]:
     """``(__getattr__, __dir__)`` for ``package`` exporting ``{name: submodule}`` lazily.
 
-    ``submodule`` is relative to ``package`` (``".stepper"``) or absolute. A loaded name is
-    cached in the package's namespace, so the lookup happens once.
+    ``submodule`` is relative to ``package`` (``".stepper"``) or absolute; ``"module:attr"``
+    exports the module's ``attr`` under ``name`` (an alias). A loaded name is cached in the
+    package's namespace, so the lookup happens once.
     """
 
     def __getattr__(name: str) -> Any:
         try:
-            module = names[name]
+            module, _, attr = names[name].partition(":")
         except KeyError:
             raise AttributeError(f"module {package!r} has no attribute {name!r}") from None
-        value = getattr(importlib.import_module(module, package), name)
+        value = getattr(importlib.import_module(module, package), attr or name)
         pkg = importlib.import_module(package)
         setattr(pkg, name, value)
         return value
