@@ -29,6 +29,10 @@ below was tuned, is written down in ``docs/baselines.md``. They run in
 Example 3 too); the numerics are the library's own: the sliding surface's fractional integral
 is :class:`fracsync.fde.integrator.HeldInputIntegrator`, the fuzzy rule base an
 :class:`fracsync.fuzzy.RNT1FNN`.
+
+(Over 500 lines only while the superseded EHA loop at its end, ``run_eha_tracking``, is still
+here for old code; the three baselines, one protocol and one page of documentation, are read
+together.)
 """
 
 from __future__ import annotations

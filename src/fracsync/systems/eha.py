@@ -39,6 +39,10 @@ voltage held: by default with fixed-step RK4 at 100 substeps per millisecond (in
 stability limit for that damper), compiled when numba is installed, or, as the reference, by
 ``scipy.integrate.solve_ivp``. See ``docs/eha.md`` for the measured choice. The equations
 themselves are written once, in :mod:`fracsync.systems._eha_equations`.
+
+(A little over 500 lines, kept whole on purpose: one physical model, read together -- its
+parameters and their physics, the right-hand side, the linearisation checked against the
+published transfer function, and the sampled plant that integrates it.)
 """
 
 from __future__ import annotations
