@@ -28,6 +28,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from .._validation import check_finite, expected
+
 __all__ = [
     "TIE_RTOL",
     "VERDICTS",
@@ -158,8 +160,8 @@ def paired_stats(
     """
     from scipy import stats
 
-    if not (0.0 < float(level) < 1.0):
-        raise ValueError(f"level must lie in (0, 1), got {level!r}")
+    if not (0.0 < check_finite("level", level) < 1.0):
+        raise expected("level", "a number in (0, 1)", level)
     d, used = relative_differences(a, b)
     av = np.asarray(a, dtype=np.float64).reshape(-1)[used]
     bv = np.asarray(b, dtype=np.float64).reshape(-1)[used]

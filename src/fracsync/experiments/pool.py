@@ -20,6 +20,8 @@ from collections.abc import Callable, Iterator
 from concurrent.futures import Executor, Future, ProcessPoolExecutor
 from typing import Any
 
+from .._validation import check_positive_int
+
 __all__ = [
     "BLAS_ENV",
     "SerialExecutor",
@@ -135,8 +137,7 @@ def open_pool(n_workers: int) -> tuple[Executor, Callable[[bool], None]]:
     ``close(abort=True)`` terminates the workers at once (their results would be lost anyway).
     The BLAS variables stay set until ``close``: workers start when tasks are submitted.
     """
-    if isinstance(n_workers, bool) or not isinstance(n_workers, int) or n_workers < 1:
-        raise ValueError(f"n_workers must be an integer >= 1, got {n_workers!r}")
+    check_positive_int("n_workers", n_workers)
     env = single_thread_env()
     env.__enter__()
     pool = ProcessPoolExecutor(

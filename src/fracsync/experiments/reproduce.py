@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import Any
 
 from .._errors import ConfigError
+from .._validation import check_positive_int, expected, is_real
 from ..sim import Result
 from ._files import write_config
 from .closedloop import build_closed_loop, run_closed_loop
@@ -104,8 +105,7 @@ def _check_workers(workers: int | None, n_jobs: int) -> int:
     """The pool size for ``n_jobs`` runs: ``workers`` (checked) or the usable CPUs."""
     if workers is None:
         return max(1, min(n_jobs, default_workers()))
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-        raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
+    check_positive_int("workers", workers)
     return max(1, min(n_jobs, workers))
 
 
@@ -157,8 +157,8 @@ def plan_reproduction(target: str, t_final: float | None = None) -> Plan:
         raise ValueError(
             f"unknown target {target!r}; available: {', '.join(sorted(TARGETS))}"
         ) from None
-    if t_final is not None and not (isinstance(t_final, (int, float)) and t_final > 0):
-        raise ValueError(f"t_final must be a positive number of seconds, got {t_final!r}")
+    if t_final is not None and not (is_real(t_final) and t_final > 0):
+        raise expected("t_final", "a positive number of seconds", t_final)
     parts = tuple(PARTS[name] for name in names if name not in STUDY_TARGETS)
     runs: dict[str, dict[str, Any]] = {}
     part_runs: dict[str, tuple[str, ...]] = {}

@@ -15,6 +15,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .._validation import expected, finite_tuple
+
 __all__ = [
     "control_metrics",
     "effort_metrics",
@@ -89,9 +91,9 @@ def window_mask(t: Array, window: tuple[float, float]) -> NDArray[np.bool_]:
         If the window is not ``t0 < t1`` (finite) or holds no sample.
     """
     t = np.asarray(t, dtype=np.float64)
-    t0, t1 = (float(v) for v in window)
-    if not (np.isfinite(t0) and np.isfinite(t1) and t0 < t1):
-        raise ValueError(f"window must be (t0, t1) with t0 < t1, finite, got {window!r}")
+    t0, t1 = finite_tuple("window", window, 2)
+    if not t0 < t1:
+        raise expected("window", "(t0, t1) with t0 < t1", window)
     slack = 1e-9 * (float(t[1] - t[0]) if t.shape[0] > 1 else 1.0)
     mask = (t >= t0 - slack) & (t <= t1 + slack)
     if not np.any(mask):

@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 
+from .._validation import expected
 from ..fuzzy import FuzzyNetwork
 from ..fuzzy.membership import gaussian
 
@@ -64,7 +65,7 @@ def plot_footprint(
     idx = list(range(net.n_inputs)) if inputs is None else [int(i) for i in inputs]
     for i in idx:
         if not 0 <= i < net.n_inputs:
-            raise ValueError(f"inputs must be indices in [0, {net.n_inputs}), got {i}")
+            raise expected("inputs", f"indices in [0, {net.n_inputs})", i)
     if ax is None:
         fig, grid = plt.subplots(
             len(idx), 1, figsize=(6.5, 2.4 * len(idx) + 0.5), squeeze=False, layout="constrained"
@@ -73,7 +74,7 @@ def plot_footprint(
     else:
         axes = list(ax) if isinstance(ax, (list, tuple, np.ndarray)) else [ax]
         if len(axes) != len(idx):
-            raise ValueError(f"ax must hold one Axes per plotted input ({len(idx)})")
+            raise expected("ax", f"one Axes per plotted input ({len(idx)})", ax)
         fig = axes[0].figure
     m = net.centers
     s_lo, s_up = net.sigma

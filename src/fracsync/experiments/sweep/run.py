@@ -22,7 +22,7 @@ import numpy as np
 
 from ..._atomic import TMP_PREFIX
 from ..._errors import ConfigError, SimulationDiverged
-from ..._validation import is_int, is_real
+from ..._validation import check_positive_int, expected, is_real
 from ..pool import SerialExecutor, default_workers, open_pool
 from ..registry import (
     Experiment,
@@ -240,12 +240,12 @@ def run_sweep(
     """
     if not isinstance(spec, SweepSpec):
         spec = load_spec(spec)
-    if workers is not None and (not is_int(workers) or workers < 1):
-        raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
-    if chunk_size is not None and (not is_int(chunk_size) or chunk_size < 1):
-        raise ValueError(f"chunk_size must be an integer >= 1, got {chunk_size!r}")
+    if workers is not None:
+        check_positive_int("workers", workers)
+    if chunk_size is not None:
+        check_positive_int("chunk_size", chunk_size)
     if timeout is not None and not (is_real(timeout) and timeout > 0):
-        raise ValueError(f"timeout must be a positive number of seconds, got {timeout!r}")
+        raise expected("timeout", "a positive number of seconds", timeout)
     points = spec.points() if points is None else list(points)
     if len({p.run_id for p in points}) != len(points):
         raise ValueError("points must have distinct run_ids")
