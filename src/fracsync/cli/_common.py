@@ -10,7 +10,14 @@ from typing import Any
 
 from .._errors import ConfigError
 
-__all__ = ["add_executor_arguments", "guarded", "positive_float", "positive_int"]
+__all__ = [
+    "add_executor_arguments",
+    "engine_options",
+    "guarded",
+    "positive_float",
+    "positive_int",
+    "run_counts",
+]
 
 
 def positive_int(text: str) -> int:
@@ -64,6 +71,28 @@ def add_executor_arguments(p: argparse.ArgumentParser, *, force_help: str) -> No
         type=positive_float,
         metavar="S",
         help="seconds a run may take; a longer one is recorded as timed_out",
+    )
+
+
+def engine_options(args: argparse.Namespace) -> dict[str, Any]:
+    """The sweep engine's keyword arguments from the flags of :func:`add_executor_arguments`."""
+    return {
+        "workers": args.workers,
+        "scheduler": args.scheduler,
+        "chunk_size": args.chunk_size,
+        "progress": not args.quiet,
+        "force": args.force,
+        "retry_failed": args.retry_failed,
+        "timeout": args.timeout,
+    }
+
+
+def run_counts(result: Any, where: Path) -> str:
+    """``N runs: k ok, j failed (m computed now) -> where``: a finished sweep in one line."""
+    c = result.counts
+    others = "".join(f", {c[s]} {s.replace('_', ' ')}" for s in c if s != "ok" and c[s])
+    return (
+        f"{result.n_runs} runs: {c['ok']} ok{others} ({result.n_executed} computed now) -> {where}"
     )
 
 

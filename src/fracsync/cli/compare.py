@@ -11,7 +11,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from ._common import add_executor_arguments, guarded
+from ._common import add_executor_arguments, engine_options, guarded, run_counts
 
 __all__ = ["add_compare_parser", "compare_command"]
 
@@ -50,26 +50,12 @@ def compare_command(args: argparse.Namespace) -> int:
         "compare",
         args.out,
         lambda: run_compare(
-            args.spec,
-            args.out,
-            workers=args.workers,
-            scheduler=args.scheduler,
-            chunk_size=args.chunk_size,
-            progress=not args.quiet,
-            force=args.force,
-            retry_failed=args.retry_failed,
-            figures=not args.no_figures,
-            timeout=args.timeout,
+            args.spec, args.out, figures=not args.no_figures, **engine_options(args)
         ),
     )
     if status is not None:
         return status
     if not args.quiet:
         print((result.out_dir / "compare.md").read_text(encoding="utf-8"))
-        c = result.counts
-        others = "".join(f", {c[s]} {s.replace('_', ' ')}" for s in c if s != "ok" and c[s])
-        print(
-            f"{result.n_runs} runs: {c['ok']} ok{others} "
-            f"({result.n_executed} computed now) -> {result.out_dir / 'compare.csv'}"
-        )
+        print(run_counts(result, result.out_dir / "compare.csv"))
     return 0

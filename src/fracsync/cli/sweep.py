@@ -10,7 +10,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from ._common import add_executor_arguments, guarded
+from ._common import add_executor_arguments, engine_options, guarded, run_counts
 
 __all__ = ["add_sweep_parser", "sweep_command"]
 
@@ -41,27 +41,10 @@ def sweep_command(args: argparse.Namespace) -> int:
     from ..experiments.sweep import run_sweep
 
     result, status = guarded(
-        "sweep",
-        args.out,
-        lambda: run_sweep(
-            args.spec,
-            args.out,
-            workers=args.workers,
-            scheduler=args.scheduler,
-            chunk_size=args.chunk_size,
-            progress=not args.quiet,
-            force=args.force,
-            retry_failed=args.retry_failed,
-            timeout=args.timeout,
-        ),
+        "sweep", args.out, lambda: run_sweep(args.spec, args.out, **engine_options(args))
     )
     if status is not None:
         return status
     if not args.quiet:
-        c = result.counts
-        others = "".join(f", {c[s]} {s.replace('_', ' ')}" for s in c if s != "ok" and c[s])
-        print(
-            f"{result.n_runs} runs: {c['ok']} ok{others} "
-            f"({result.n_executed} computed now) -> {result.summary_path}"
-        )
+        print(run_counts(result, result.summary_path))
     return 0

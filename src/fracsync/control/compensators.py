@@ -15,6 +15,8 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from .._validation import check_choice, check_nonnegative, check_positive_finite
+
 __all__ = ["SignCompensator", "SmoothCompensator"]
 
 Array = NDArray[np.float64]
@@ -38,18 +40,33 @@ def _surface_weights(P: Any, b: Any) -> tuple[Array, Array, Array]:
     return Pm, bv, c
 
 
-def _positive(name: str, value: Any) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a positive number, got {value!r}") from None
-    if not (math.isfinite(v) and v > 0.0):
-        raise ValueError(f"{name} must be positive and finite, got {value!r}")
-    return v
+@dataclass(frozen=True, eq=False)
+class _SurfaceCompensator:
+    """What both compensators share: the surface ``s = e^T P b`` and the gain (their bound)."""
+
+    P: Array
+    b: Array
+    gain: float
+
+    def __post_init__(self) -> None:
+        P, b, c = _surface_weights(self.P, self.b)
+        object.__setattr__(self, "P", P)
+        object.__setattr__(self, "b", b)
+        object.__setattr__(self, "gain", check_positive_finite("gain", self.gain))
+        object.__setattr__(self, "_c", c)
+
+    @property
+    def bound(self) -> float:
+        """``max |u_c|``."""
+        return self.gain
+
+    def surface(self, e: Any) -> float:
+        """``s = e^T P b``, the quantity that also drives the adaptive law (40)."""
+        return float(np.dot(self._c, e))  # type: ignore[attr-defined]
 
 
 @dataclass(frozen=True, eq=False)
-class SignCompensator:
+class SignCompensator(_SurfaceCompensator):
     r"""``u_c = -gain * sign(e^T P b)``, eq. (44) (eq. 50 in Example 1: gain 11).
 
     Parameters
@@ -62,37 +79,12 @@ class SignCompensator:
         ``Max_up + Max_eps`` (> 0); see :meth:`from_bounds`.
     """
 
-    P: Array
-    b: Array
-    gain: float
-
-    def __post_init__(self) -> None:
-        P, b, c = _surface_weights(self.P, self.b)
-        object.__setattr__(self, "P", P)
-        object.__setattr__(self, "b", b)
-        object.__setattr__(self, "gain", _positive("gain", self.gain))
-        object.__setattr__(self, "_c", c)
-
     @classmethod
     def from_bounds(cls, P: Any, b: Any, max_up: float, max_eps: float) -> SignCompensator:
         """The compensator of eq. (44): ``gain = Max_up + Max_eps``."""
-        mu = _positive("max_up", max_up)
-        try:
-            me = float(max_eps)
-        except (TypeError, ValueError):
-            raise ValueError(f"max_eps must be a number >= 0, got {max_eps!r}") from None
-        if not (math.isfinite(me) and me >= 0.0):
-            raise ValueError(f"max_eps must be finite and >= 0, got {max_eps!r}")
-        return cls(P, b, mu + me)
-
-    @property
-    def bound(self) -> float:
-        """``max |u_c|``."""
-        return self.gain
-
-    def surface(self, e: Any) -> float:
-        """``s = e^T P b``, the quantity that also drives the adaptive law (40)."""
-        return float(np.dot(self._c, e))  # type: ignore[attr-defined]
+        return cls(
+            P, b, check_positive_finite("max_up", max_up) + check_nonnegative("max_eps", max_eps)
+        )
 
     def __call__(self, e: Any) -> float:
         s = float(np.dot(self._c, e))  # type: ignore[attr-defined]
@@ -100,7 +92,7 @@ class SignCompensator:
 
 
 @dataclass(frozen=True, eq=False)
-class SmoothCompensator:
+class SmoothCompensator(_SurfaceCompensator):
     r"""A chattering-free form of eq. (44): ``u_c = -gain * phi(e^T P b / width)``.
 
     ``phi`` is ``tanh`` (Example 3: ``-100 tanh(e/10)``, i.e. gain 100, width 10, with
@@ -118,31 +110,14 @@ class SmoothCompensator:
         ``"tanh"`` or ``"saturation"``.
     """
 
-    P: Array
-    b: Array
-    gain: float
     width: float = 1.0
     shape: Literal["tanh", "saturation"] = "tanh"
 
     def __post_init__(self) -> None:
-        P, b, c = _surface_weights(self.P, self.b)
-        object.__setattr__(self, "P", P)
-        object.__setattr__(self, "b", b)
-        object.__setattr__(self, "gain", _positive("gain", self.gain))
-        object.__setattr__(self, "width", _positive("width", self.width))
-        if self.shape not in ("tanh", "saturation"):
-            raise ValueError(f"shape must be 'tanh' or 'saturation', got {self.shape!r}")
-        object.__setattr__(self, "_c", c)
+        super().__post_init__()
+        object.__setattr__(self, "width", check_positive_finite("width", self.width))
+        check_choice("shape", self.shape, ("tanh", "saturation"))
         object.__setattr__(self, "_scale", 1.0 / self.width)
-
-    @property
-    def bound(self) -> float:
-        """``max |u_c|``."""
-        return self.gain
-
-    def surface(self, e: Any) -> float:
-        """``s = e^T P b``."""
-        return float(np.dot(self._c, e))  # type: ignore[attr-defined]
 
     def __call__(self, e: Any) -> float:
         r = float(np.dot(self._c, e)) * self._scale  # type: ignore[attr-defined]

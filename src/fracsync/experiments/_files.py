@@ -1,13 +1,16 @@
-"""Output helpers shared by ``reproduce``, the studies and the report: CSV, TOML, JSON, Markdown.
+"""File helpers shared by ``reproduce``, the studies, the specs and the report.
 
-Files are written to a temporary name in the same folder and renamed, so an interrupted run
-never leaves a half-written table.
+Written: CSV, TOML, JSON, Markdown, each to a temporary name in the same folder and renamed,
+so an interrupted run never leaves a half-written table. Read: a spec's TOML
+(:func:`read_toml`), every problem a :class:`~fracsync.ConfigError` naming the file.
 """
 
 from __future__ import annotations
 
 import csv
 import io
+import os
+import tomllib
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -15,6 +18,7 @@ from typing import Any
 import tomli_w
 
 from .._atomic import atomic_write, write_text_atomic
+from .._errors import ConfigError
 from .._json import jsonable
 from .registry import merge_config
 
@@ -22,11 +26,35 @@ __all__ = [
     "atomic_write",
     "jsonable",
     "md_table",
+    "read_toml",
     "shorten",
     "write_config",
     "write_csv",
     "write_text_atomic",
 ]
+
+
+def read_toml(path: str | os.PathLike[str], what: str) -> tuple[str, dict[str, Any]]:
+    """The text of the TOML file ``path`` (a ``what``, e.g. "sweep spec") and its content.
+
+    Raises
+    ------
+    ConfigError
+        Naming the file: it cannot be read, is not UTF-8 text, or is not valid TOML.
+    """
+    source = str(path)
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ConfigError(f"cannot read the {what}: {exc.strerror or exc}", source=source) from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError(
+            f"not UTF-8 text (byte {exc.start}): a {what} is a TOML file", source=source
+        ) from None
+    try:
+        return text, tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"not valid TOML: {exc}", source=source) from None
 
 
 def _csv_cell(v: Any) -> Any:

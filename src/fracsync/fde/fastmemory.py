@@ -43,12 +43,7 @@ References
 S. Jiang, J. Zhang, Q. Zhang, Z. Zhang, "Fast evaluation of the Caputo fractional derivative
 and its applications to fractional diffusion equations", Commun. Comput. Phys. 21 (2017).
 D. Baffet, J. S. Hesthaven, "A kernel compression scheme for fractional differential
-equations", SIAM J. Numer. Anal. 55 (2017).
-W. McLean, "Exponential sum approximations for t^(-beta)", in Contemporary Computational
-Mathematics, Springer (2018).
-G. Beylkin, L. Monzon, "Approximation by exponential sums revisited", Appl. Comput. Harmon.
-Anal. 28 (2010).
-G. H. Golub, J. H. Welsch, "Calculation of Gauss quadrature rules", Math. Comp. 23 (1969).
+equations", SIAM J. Numer. Anal. 55 (2017). (The SOE's own references: :mod:`.soe`.)
 """
 
 from __future__ import annotations

@@ -26,10 +26,7 @@ dyadic intervals instead of steps 1-4).
 
 References
 ----------
-S. Jiang, J. Zhang, Q. Zhang, Z. Zhang, "Fast evaluation of the Caputo fractional derivative
-and its applications to fractional diffusion equations", Commun. Comput. Phys. 21 (2017).
-D. Baffet, J. S. Hesthaven, "A kernel compression scheme for fractional differential
-equations", SIAM J. Numer. Anal. 55 (2017).
+Jiang, Zhang, Zhang & Zhang (2017), as in :mod:`.fastmemory`, and
 W. McLean, "Exponential sum approximations for t^(-beta)", in Contemporary Computational
 Mathematics, Springer (2018).
 G. Beylkin, L. Monzon, "Approximation by exponential sums revisited", Appl. Comput. Harmon.

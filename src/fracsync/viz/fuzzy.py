@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 from collections.abc import Sequence
 from typing import Any
 
@@ -11,20 +10,9 @@ import numpy as np
 from .._validation import expected
 from ..fuzzy import FuzzyNetwork
 from ..fuzzy.membership import gaussian
+from .figures import _plt
 
 __all__ = ["plot_footprint"]
-
-
-def _plt() -> Any:
-    try:
-        import matplotlib
-
-        if os.environ.get("DISPLAY", "") == "" and "MPLBACKEND" not in os.environ:
-            matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError as exc:  # pragma: no cover - depends on the environment
-        raise ImportError("plot_footprint needs matplotlib: pip install matplotlib") from exc
-    return plt
 
 
 def plot_footprint(

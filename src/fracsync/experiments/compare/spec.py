@@ -14,7 +14,6 @@ import itertools
 import json
 import math
 import os
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -313,18 +312,11 @@ def load_compare_spec(spec: str | os.PathLike[str] | Mapping[str, Any]) -> Compa
         except TypeError as exc:
             raise ConfigError(f"cannot be written as TOML: {exc}", source=source) from None
     else:
+        from .._files import read_toml
+
         source = str(spec)
         folder = Path(spec).resolve().parent
-        try:
-            text = Path(spec).read_text(encoding="utf-8")
-        except OSError as exc:
-            raise ConfigError(
-                f"cannot read the compare spec: {exc.strerror or exc}", source=source
-            ) from None
-        try:
-            raw = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as exc:
-            raise ConfigError(f"not valid TOML: {exc}", source=source) from None
+        text, raw = read_toml(spec, "compare spec")
     from .reader import SpecReader
 
     return SpecReader(source, folder).read(raw, text)

@@ -17,10 +17,8 @@ import itertools
 import json
 import math
 import os
-import tomllib
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -249,21 +247,10 @@ def load_spec(spec: str | os.PathLike[str] | Mapping[str, Any]) -> SweepSpec:
         raw, source = copy.deepcopy(dict(spec)), "<dict>"
         text = None
     else:
+        from .._files import read_toml
+
         source = str(spec)
-        try:
-            text = Path(spec).read_text(encoding="utf-8")
-        except OSError as exc:
-            raise ConfigError(
-                f"cannot read the sweep spec: {exc.strerror or exc}", source=source
-            ) from None
-        except UnicodeDecodeError as exc:
-            raise ConfigError(
-                f"not UTF-8 text (byte {exc.start}): a sweep spec is a TOML file", source=source
-            ) from None
-        try:
-            raw = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as exc:
-            raise ConfigError(f"not valid TOML: {exc}", source=source) from None
+        text, raw = read_toml(spec, "sweep spec")
     parsed = _Validator(source).spec(raw)
     if text is None:
         try:
