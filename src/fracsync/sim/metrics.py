@@ -110,14 +110,7 @@ def window_error_metrics(t: Array, e: Array, *, window: tuple[float, float]) -> 
         ``win_rms_ei = sqrt(mean e_i^2)`` and ``win_max_ei = max |e_i|`` over the samples of
         :func:`window_mask` (``e1``, ``e2``, ...).
     """
-    mask = window_mask(t, window)
-    e = np.asarray(e, dtype=np.float64).reshape(np.shape(t)[0], -1)[mask]
-    out: dict[str, float] = {}
-    for i in range(e.shape[1]):
-        col = e[:, i]
-        out[f"win_rms_e{i + 1}"] = float(np.sqrt(np.mean(col**2)))
-        out[f"win_max_e{i + 1}"] = float(np.max(np.abs(col)))
-    return out
+    return _rms_and_max(t, e, window, "e")
 
 
 def effort_metrics(
@@ -168,14 +161,7 @@ def residual_metrics(t: Array, residual: Array, *, window: tuple[float, float]) 
     dict
         ``win_rms_residi`` and ``win_max_residi``.
     """
-    mask = window_mask(t, window)
-    r = np.asarray(residual, dtype=np.float64).reshape(np.shape(t)[0], -1)[mask]
-    out: dict[str, float] = {}
-    for i in range(r.shape[1]):
-        col = r[:, i]
-        out[f"win_rms_resid{i + 1}"] = float(np.sqrt(np.mean(col**2)))
-        out[f"win_max_resid{i + 1}"] = float(np.max(np.abs(col)))
-    return out
+    return _rms_and_max(t, residual, window, "resid")
 
 
 def unknown_along(plant: Any, t: Array, x: Array) -> Array | None:
@@ -227,3 +213,15 @@ def estimate_from_parts(parts: Mapping[str, Any]) -> Array | None:
         if key in parts:
             return np.asarray(parts[key], dtype=np.float64)
     return None
+
+
+def _rms_and_max(t: Any, values: Any, window: tuple[float, float], name: str) -> dict[str, float]:
+    """``win_rms_<name>i`` and ``win_max_<name>i`` of every column of ``values`` in ``window``."""
+    mask = window_mask(t, window)
+    v = np.asarray(values, dtype=np.float64).reshape(np.shape(t)[0], -1)[mask]
+    out: dict[str, float] = {}
+    for i in range(v.shape[1]):
+        col = v[:, i]
+        out[f"win_rms_{name}{i + 1}"] = float(np.sqrt(np.mean(col**2)))
+        out[f"win_max_{name}{i + 1}"] = float(np.max(np.abs(col)))
+    return out
