@@ -20,7 +20,7 @@ from fracsync.experiments.closedloop import (
 )
 from fracsync.experiments.example3 import example3_metrics, plan_example3
 from fracsync.experiments.reproduce import reproduce
-from fracsync.sim.signals import MultiSine, Staircase
+from fracsync.sim import MultiSine, Staircase
 from fracsync.systems import eha_plant
 from fracsync.systems.eha import EHAPlant
 
@@ -48,7 +48,7 @@ def test_factory_builds_the_scaled_plant_and_checks_keys() -> None:
         eha_plant(Fc=1.0)
     with pytest.raises(ConfigError, match=r"plant\.params"):
         build_system({"system": "eha", "params": {"nonsense": 1}})
-    with pytest.raises(ConfigError, match="V_max must be positive"):
+    with pytest.raises(ConfigError, match="V_max must be a positive"):
         build_system({"system": "eha", "params": {"V_max": -1.0}})
 
 

@@ -14,7 +14,9 @@ import pytest
 from fracsync import ConfigError
 from fracsync.cli import main
 from fracsync.experiments import reproduce as rep
+from fracsync.experiments.example2 import plan_example2
 from fracsync.experiments.progress import LineProgress
+from fracsync.experiments.registry import merge_config
 
 T_FINAL = "0.2"
 
@@ -58,7 +60,7 @@ def test_a_killed_reproduce_resumes_without_recomputing(tmp_path: Path) -> None:
 
 def test_force_recomputes_and_a_changed_config_is_not_reused(tmp_path: Path) -> None:
     first = rep.reproduce("example2", tmp_path, t_final=0.05, workers=1)
-    n = len(rep._plan_example2(0.05))  # printed, working and the HPS baseline
+    n = len(plan_example2(0.05))  # printed, working and the HPS baseline
     assert first["computed"] == first["runs"] == n
     forced = rep.reproduce("example2", tmp_path, t_final=0.05, workers=1, force=True)
     assert forced["computed"] == n
@@ -96,7 +98,7 @@ def test_quiet_prints_no_progress(tmp_path: Path, capsys: pytest.CaptureFixture[
     assert main([*args, "--workers", "1", "--quiet"]) == 0
     captured = capsys.readouterr()
     assert captured.err == ""
-    n = len(rep._plan_example2(0.05))
+    n = len(plan_example2(0.05))
     assert f"{n} runs ({n} computed, 0 reused)" in captured.out
     assert main([*args, "--workers", "1"]) == 0
     err = capsys.readouterr().err  # not a terminal here: one line per part
@@ -164,7 +166,7 @@ def test_a_config_that_does_not_build_fails_before_any_run(
 
     def plan(t_final: float | None) -> dict[str, Any]:
         configs = good.plan(t_final)
-        bad = rep.merge_config(configs["example2/hps"], {"run": {"dt": -1e-3}})
+        bad = merge_config(configs["example2/hps"], {"run": {"dt": -1e-3}})
         return {**configs, "example2/bad": bad}
 
     monkeypatch.setitem(rep.PARTS, "example2", rep.Part("example2", plan, good.write))

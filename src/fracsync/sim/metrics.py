@@ -15,6 +15,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .._validation import expected, finite_tuple
+
 __all__ = [
     "control_metrics",
     "effort_metrics",
@@ -89,9 +91,9 @@ def window_mask(t: Array, window: tuple[float, float]) -> NDArray[np.bool_]:
         If the window is not ``t0 < t1`` (finite) or holds no sample.
     """
     t = np.asarray(t, dtype=np.float64)
-    t0, t1 = (float(v) for v in window)
-    if not (np.isfinite(t0) and np.isfinite(t1) and t0 < t1):
-        raise ValueError(f"window must be (t0, t1) with t0 < t1, finite, got {window!r}")
+    t0, t1 = finite_tuple("window", window, 2)
+    if not t0 < t1:
+        raise expected("window", "(t0, t1) with t0 < t1", window)
     slack = 1e-9 * (float(t[1] - t[0]) if t.shape[0] > 1 else 1.0)
     mask = (t >= t0 - slack) & (t <= t1 + slack)
     if not np.any(mask):
@@ -108,14 +110,7 @@ def window_error_metrics(t: Array, e: Array, *, window: tuple[float, float]) -> 
         ``win_rms_ei = sqrt(mean e_i^2)`` and ``win_max_ei = max |e_i|`` over the samples of
         :func:`window_mask` (``e1``, ``e2``, ...).
     """
-    mask = window_mask(t, window)
-    e = np.asarray(e, dtype=np.float64).reshape(np.shape(t)[0], -1)[mask]
-    out: dict[str, float] = {}
-    for i in range(e.shape[1]):
-        col = e[:, i]
-        out[f"win_rms_e{i + 1}"] = float(np.sqrt(np.mean(col**2)))
-        out[f"win_max_e{i + 1}"] = float(np.max(np.abs(col)))
-    return out
+    return _rms_and_max(t, e, window, "e")
 
 
 def effort_metrics(
@@ -166,14 +161,7 @@ def residual_metrics(t: Array, residual: Array, *, window: tuple[float, float]) 
     dict
         ``win_rms_residi`` and ``win_max_residi``.
     """
-    mask = window_mask(t, window)
-    r = np.asarray(residual, dtype=np.float64).reshape(np.shape(t)[0], -1)[mask]
-    out: dict[str, float] = {}
-    for i in range(r.shape[1]):
-        col = r[:, i]
-        out[f"win_rms_resid{i + 1}"] = float(np.sqrt(np.mean(col**2)))
-        out[f"win_max_resid{i + 1}"] = float(np.max(np.abs(col)))
-    return out
+    return _rms_and_max(t, residual, window, "resid")
 
 
 def unknown_along(plant: Any, t: Array, x: Array) -> Array | None:
@@ -225,3 +213,15 @@ def estimate_from_parts(parts: Mapping[str, Any]) -> Array | None:
         if key in parts:
             return np.asarray(parts[key], dtype=np.float64)
     return None
+
+
+def _rms_and_max(t: Any, values: Any, window: tuple[float, float], name: str) -> dict[str, float]:
+    """``win_rms_<name>i`` and ``win_max_<name>i`` of every column of ``values`` in ``window``."""
+    mask = window_mask(t, window)
+    v = np.asarray(values, dtype=np.float64).reshape(np.shape(t)[0], -1)[mask]
+    out: dict[str, float] = {}
+    for i in range(v.shape[1]):
+        col = v[:, i]
+        out[f"win_rms_{name}{i + 1}"] = float(np.sqrt(np.mean(col**2)))
+        out[f"win_max_{name}{i + 1}"] = float(np.max(np.abs(col)))
+    return out

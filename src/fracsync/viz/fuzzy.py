@@ -2,28 +2,17 @@
 
 from __future__ import annotations
 
-import os
 from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 
+from .._validation import expected
 from ..fuzzy import FuzzyNetwork
 from ..fuzzy.membership import gaussian
+from .figures import _plt
 
 __all__ = ["plot_footprint"]
-
-
-def _plt() -> Any:
-    try:
-        import matplotlib
-
-        if os.environ.get("DISPLAY", "") == "" and "MPLBACKEND" not in os.environ:
-            matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError as exc:  # pragma: no cover - depends on the environment
-        raise ImportError("plot_footprint needs matplotlib: pip install matplotlib") from exc
-    return plt
 
 
 def plot_footprint(
@@ -64,7 +53,7 @@ def plot_footprint(
     idx = list(range(net.n_inputs)) if inputs is None else [int(i) for i in inputs]
     for i in idx:
         if not 0 <= i < net.n_inputs:
-            raise ValueError(f"inputs must be indices in [0, {net.n_inputs}), got {i}")
+            raise expected("inputs", f"indices in [0, {net.n_inputs})", i)
     if ax is None:
         fig, grid = plt.subplots(
             len(idx), 1, figsize=(6.5, 2.4 * len(idx) + 0.5), squeeze=False, layout="constrained"
@@ -73,7 +62,7 @@ def plot_footprint(
     else:
         axes = list(ax) if isinstance(ax, (list, tuple, np.ndarray)) else [ax]
         if len(axes) != len(idx):
-            raise ValueError(f"ax must hold one Axes per plotted input ({len(idx)})")
+            raise expected("ax", f"one Axes per plotted input ({len(idx)})", ax)
         fig = axes[0].figure
     m = net.centers
     s_lo, s_up = net.sigma
