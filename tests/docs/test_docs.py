@@ -210,7 +210,9 @@ def _toml_repr(v: Any) -> str:
 
 
 def test_cli_page_lists_every_config_table_and_run_key() -> None:
-    from fracsync.experiments.closedloop import _BASELINES, _EXAMPLES, example_config
+    from fracsync.experiments.closedloop import _BASELINES
+    from fracsync.experiments.config import EXAMPLES as _EXAMPLES
+    from fracsync.experiments.config import example_config
 
     text = (ROOT / "docs" / "cli.md").read_text()
     for name in _EXAMPLES:

@@ -25,7 +25,8 @@ from pathlib import Path
 from typing import Any
 
 from ._files import write_csv
-from .progress import Progress
+from .compare.stats import CLAIM_COLUMNS
+from .progress import Progress, run_counter
 
 __all__ = [
     "CLAIMS_COLUMNS",
@@ -47,16 +48,7 @@ CLAIM_SPECS: tuple[str, ...] = (
 
 #: The columns of ``claims.csv`` (the first ten are the claims row of ``compare.csv``).
 CLAIMS_COLUMNS: tuple[str, ...] = (
-    "claim",
-    "metric",
-    "population",
-    "n",
-    "mean_rel_diff",
-    "ci_low",
-    "ci_high",
-    "wins_a",
-    "wins_b",
-    "verdict",
+    *CLAIM_COLUMNS,
     "winner",
     "ratio",
     "spec",
@@ -130,13 +122,7 @@ def run_claims(
     for name, spec in specs.items():
         if force:  # compute everything again
             shutil.rmtree(target / name, ignore_errors=True)
-        seen = [0]
-
-        def on_run(done: int, _total: int, seen: list[int] = seen) -> None:
-            if progress is not None and done > seen[0]:
-                progress.advance("claims", done - seen[0])
-            seen[0] = max(seen[0], done)
-
+        on_run = run_counter(progress, "claims")
         res = run_compare(
             spec,
             target / name,

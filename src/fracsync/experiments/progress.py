@@ -15,9 +15,17 @@ from __future__ import annotations
 import shutil
 import sys
 import time
+from collections.abc import Callable
 from typing import Any, TextIO
 
-__all__ = ["LineProgress", "NullProgress", "Progress", "TerminalProgress", "make_progress"]
+__all__ = [
+    "LineProgress",
+    "NullProgress",
+    "Progress",
+    "TerminalProgress",
+    "make_progress",
+    "run_counter",
+]
 
 
 class Progress:
@@ -41,6 +49,23 @@ class Progress:
 
 
 NullProgress = Progress
+
+
+def run_counter(progress: Progress | None, part: str) -> Callable[[int, int], None]:
+    """An ``on_run(done, total)`` callback of one sweep that advances ``part`` by what is new.
+
+    A sweep reports its running count of finished runs; several sweeps may feed one part, so
+    each gets its own counter (``done`` never moves the part backwards).
+    """
+    seen = 0
+
+    def on_run(done: int, _total: int) -> None:
+        nonlocal seen
+        if progress is not None and done > seen:
+            progress.advance(part, done - seen)
+        seen = max(seen, done)
+
+    return on_run
 
 
 class LineProgress(Progress):

@@ -14,6 +14,7 @@ from typing import Any
 
 from ..._errors import ConfigError
 from ..._validation import is_int, is_real
+from ..config import EXAMPLES as _EXAMPLES
 from ..registry import (
     check_value,
     get_experiment,
@@ -49,7 +50,6 @@ _TOP_KEYS = (
     "score",
 )
 _VARIANT_META = ("knows", "label")
-_EXAMPLES = ("example1", "example2", "example3")
 
 
 class SpecReader(PopulationReader):

@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 
 from ..._atomic import write_text_atomic
-from ..progress import Progress
+from ..progress import Progress, run_counter
 from ..sweep import SweepResult, load_spec, run_sweep
 
 __all__ = ["mean_ci", "run_sweeps"]
@@ -78,13 +78,7 @@ def run_sweeps(
     results: dict[str, SweepResult] = {}
     n_runs = n_exec = 0
     for name, spec, chunk in loaded:
-        seen = [0]
-
-        def on_run(done: int, _total: int, seen: list[int] = seen) -> None:
-            if progress is not None and done > seen[0]:
-                progress.advance(study, done - seen[0])
-            seen[0] = max(seen[0], done)
-
+        on_run = run_counter(progress, study)
         res = run_sweep(
             spec,
             target / name,

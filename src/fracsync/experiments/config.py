@@ -1,0 +1,188 @@
+"""The experiment file layer: read a TOML file, the shipped examples' defaults, and check a
+user's config against its base.
+
+A config names a base (``experiment = "example1"``, the default) and overrides any of its
+values; :func:`resolve_config` checks every key against that base before anything is built:
+an unknown key, a wrong type or a controller sampling at another step than the loop is a
+:class:`~fracsync.ConfigError` naming the file, the key and what was expected. The objects a
+config describes are built by :mod:`fracsync.experiments.closedloop`.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import math
+import tomllib
+from collections.abc import Mapping
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .._errors import ConfigError
+from .registry import check_value, merge_config
+
+__all__ = ["EXAMPLES", "example_config", "load_toml", "resolve_config"]
+
+#: Tables whose keys are not fixed by the base config (checked by the object they build).
+_FREE_TABLES = (
+    "master.params",
+    "plant.params",
+    "reference.params",
+    "baseline.params",
+    "baseline.model_params",
+)
+
+
+#: The shipped examples (``fracsync/experiments/data/<name>.toml``).
+EXAMPLES = ("example1", "example2", "example3")
+
+
+#: Keys of ``[run]`` every example has (the random time-varying delay, off by default; the
+#: actuator limit, none by default).
+_RUN_DEFAULTS: dict[str, Any] = {
+    "tau_random": False,
+    "tau_kappa": [1, 199],
+    "tau_hold": 0.1,
+    "u_max": math.inf,
+}
+
+
+#: Keys of ``[baseline]`` every example has: what a model-based baseline (the HPS) knows.
+_BASELINE_DEFAULTS: dict[str, Any] = {"model": "plant", "model_params": {}, "params": {}}
+
+
+#: Values of ``baseline.model``.
+_BASELINE_MODELS = ("plant", "none")
+
+
+def load_toml(path: str | Path) -> dict[str, Any]:
+    """Read a TOML file; a syntax error becomes a :class:`ConfigError` naming the file."""
+    p = Path(path)
+    try:
+        text = p.read_bytes().decode("utf-8")
+    except FileNotFoundError:
+        raise ConfigError("file not found", source=str(p)) from None
+    except OSError as exc:  # a folder, no permission, ...
+        raise ConfigError(f"cannot read it: {exc.strerror or exc}", source=str(p)) from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError(
+            f"not UTF-8 text (byte {exc.start}): an experiment file is TOML", source=str(p)
+        ) from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"not valid TOML: {exc}", source=str(p)) from None
+
+
+def _controller_defaults() -> dict[str, Any]:
+    from ..control import ControllerConfig
+
+    out: dict[str, Any] = {"kind": "synchronizing"}
+    for f in dataclasses.fields(ControllerConfig):
+        # the declared default, not the instance's value (__post_init__ fills some in)
+        out[f.name] = _tomlish(f.default)
+    return out
+
+
+def _tomlish(v: Any) -> Any:
+    if isinstance(v, tuple):
+        return [_tomlish(x) for x in v]
+    if isinstance(v, np.ndarray):
+        return v.tolist()
+    return v
+
+
+def example_config(name: str) -> dict[str, Any]:
+    """The full default config of a shipped example (its TOML over the generic defaults)."""
+    if name not in EXAMPLES:
+        raise ConfigError(f"unknown example {name!r}; available: {', '.join(EXAMPLES)}")
+    text = resources.files("fracsync.experiments").joinpath("data", f"{name}.toml").read_text()
+    data = tomllib.loads(text)
+    base = {
+        "run": dict(_RUN_DEFAULTS),
+        "controller": _controller_defaults(),
+        "baseline": copy.deepcopy(_BASELINE_DEFAULTS),
+    }
+    return merge_config(base, data)
+
+
+def _check_against(
+    base: Mapping[str, Any], user: Mapping[str, Any], source: str, prefix: str = ""
+) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key, value in user.items():
+        path = f"{prefix}{key}"
+        if path in _FREE_TABLES:
+            if not isinstance(value, Mapping):
+                raise ConfigError("expected a table of parameters", source=source, key=path)
+            out[key] = dict(value)
+            continue
+        if key not in base:
+            known = ", ".join(sorted(base)) or "(none)"
+            raise ConfigError(f"unknown key; expected one of: {known}", source=source, key=path)
+        default = base[key]
+        if isinstance(default, Mapping):
+            if not isinstance(value, Mapping):
+                raise ConfigError("expected a table", source=source, key=path)
+            out[key] = _check_against(default, value, source, path + ".")
+            continue
+        converted, problem = check_value(default, value)
+        if (
+            path in _SCALAR_OR_MATRIX
+            and isinstance(value, (int, float, list))
+            and not isinstance(value, bool)
+        ):
+            problem = None
+        if problem is not None and not _compatible_list(default, value):
+            raise ConfigError(f"expected {problem}, got {value!r}", source=source, key=path)
+        out[key] = converted
+    return out
+
+
+#: Weights that are a positive number (times the identity) or a matrix, whatever the base has.
+_SCALAR_OR_MATRIX = ("controller.H", "controller.Q", "controller.R")
+
+
+def _compatible_list(default: Any, value: Any) -> bool:
+    # A scalar default may take a matrix (H = [[...]]) or a list; the object validates it.
+    return isinstance(value, list) and not isinstance(default, (bool, str))
+
+
+def resolve_config(user: Mapping[str, Any], *, source: str = "<config>") -> dict[str, Any]:
+    """Validate ``user`` against its base (``experiment = "..."``, default ``example1``).
+
+    Returns the complete config: the base with the user's values merged in.
+    """
+    user = dict(user)
+    base_name = user.pop("experiment", "example1")
+    if not isinstance(base_name, str):
+        raise ConfigError("expected the name of a shipped example", source=source, key="experiment")
+    try:
+        base = example_config(base_name)
+    except ConfigError as exc:
+        raise ConfigError(str(exc), source=source, key="experiment") from None
+    checked = _check_against(base, user, source)
+    # A user-defined system (or another reference kind) brings its own parameters: drop the
+    # base's.
+    for table, name_key in (("master", "system"), ("plant", "system"), ("reference", "kind")):
+        sys_name = checked.get(table, {}).get(name_key)
+        if sys_name is not None and sys_name != base.get(table, {}).get(name_key):
+            base.setdefault(table, {})["params"] = {}
+    merged = merge_config(base, checked)
+    # The controller samples at the loop's step: follow run.dt unless both are given.
+    run_dt = merged.get("run", {}).get("dt")
+    ctrl = merged.get("controller", {})
+    if run_dt is not None and "dt" in ctrl:
+        if "dt" not in checked.get("controller", {}):
+            ctrl["dt"] = float(run_dt)
+        elif abs(float(ctrl["dt"]) - float(run_dt)) > 1e-12 * float(run_dt):
+            raise ConfigError(
+                f"the controller samples at {ctrl['dt']!r} but the loop steps at run.dt = "
+                f"{run_dt!r}; they must agree",
+                source=source,
+                key="controller.dt",
+            )
+    return merged
