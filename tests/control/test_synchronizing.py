@@ -121,6 +121,35 @@ def test_ablations_and_network_kinds() -> None:
     assert abs(big.step(0.0, x, y, 0.0).u_c) == 50.0
 
 
+def test_compensator_width_rule() -> None:
+    """uc_width = None: w = 2 (P b)_n G dt^q / Gamma(1 + q), from the design's own P (eq. 37)."""
+    from fracsync.control import companion_matrix, input_vector, lyapunov_P
+
+    ex1 = ControllerConfig(K=(900.0, 30.0), H=((1000.0, 0.0), (0.0, 1.0)), order=0.98)
+    assert ex1.uc_width is None
+    assert ex1.compensator_width == pytest.approx(8.962e-4, rel=1e-4)
+    tut = ControllerConfig(K=(300.0,), H=1.0, order=0.95)
+    # n = 1: P = H / (2 k), so (P b)_n = 1 / 600 and w = 2 G dt^q / (600 Gamma(1 + q))
+    assert tut.compensator_width == pytest.approx(
+        2.0 * 11.0 * 1e-3**0.95 / (600.0 * math.gamma(1.95)), rel=1e-12
+    )
+    assert tut.compensator_width == pytest.approx(5.286e-5, rel=1e-3)
+    # other gains, step, order and compensator gain move w as the formula says
+    cfg = ControllerConfig(K=(400.0, 40.0), H=2.0, order=0.9, dt=5e-4, max_up=4.0, max_eps=2.0)
+    pb = lyapunov_P(companion_matrix(cfg.K), cfg.H) @ input_vector(2)
+    want = 2.0 * pb[-1] * 6.0 * 5e-4**0.9 / math.gamma(1.9)
+    assert cfg.compensator_width == pytest.approx(want, rel=1e-12)
+    assert cfg.replace(uc_width=0.25).compensator_width == 0.25
+    # the controller uses it: one sample's u_c is -G tanh(s / w)
+    x, y = np.array([1e-4, -2e-4]), np.zeros(2)
+    c = SynchronizingController(ex1.replace(compensator="tanh", use_up=False))
+    s = c.P[:, 1] @ (x - y)
+    w = ex1.compensator_width
+    assert c.step(0.0, x, y, 0.0).u_c == pytest.approx(-11.0 * math.tanh(s / w))
+    with pytest.raises(ValueError, match="uc_width"):
+        ControllerConfig(uc_width=0.0)
+
+
 def test_closed_loop_duffing_short() -> None:
     from fracsync.sim import simulate
 

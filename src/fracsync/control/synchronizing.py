@@ -130,7 +130,8 @@ class ControllerConfig:
     u_c (eq. 44)
         ``use_uc``, ``compensator`` (``"sign"``, ``"tanh"`` or ``"saturation"``), ``max_eps``
         (``Max_|eps|``), ``uc_gain`` (default ``max_up + max_eps``, eq. 44), ``uc_width``
-        (boundary layer of the smooth forms, in units of ``e^T P b``).
+        (boundary layer of the smooth forms, in units of ``e^T P b``; ``None``, the default:
+        by the rule of :attr:`compensator_width`).
     u_p (Section 4)
         ``use_up``, ``max_up`` (``Max_up``, both sides, also used in the gain of ``u_c``),
         ``predictor``: ``"working"`` (default, :mod:`fracsync.control.working`: a first-order
@@ -183,7 +184,7 @@ class ControllerConfig:
     compensator: Literal["sign", "tanh", "saturation"] = "sign"
     max_eps: float = 1.0
     uc_gain: float | None = None
-    uc_width: float = 1.0
+    uc_width: float | None = None
     # u_p
     use_up: bool = True
     max_up: float = 10.0
@@ -275,7 +276,8 @@ class ControllerConfig:
         object.__setattr__(self, "max_eps", _pos("max_eps", self.max_eps, allow_zero=True))
         if self.uc_gain is not None:
             object.__setattr__(self, "uc_gain", _pos("uc_gain", self.uc_gain))
-        object.__setattr__(self, "uc_width", _pos("uc_width", self.uc_width))
+        if self.uc_width is not None:
+            object.__setattr__(self, "uc_width", _pos("uc_width", self.uc_width))
         object.__setattr__(self, "psi_e_scale", _pos("psi_e_scale", self.psi_e_scale))
         object.__setattr__(self, "psi_sigma", _interval("psi_sigma", self.psi_sigma))
         object.__setattr__(
@@ -358,6 +360,27 @@ class ControllerConfig:
     def compensator_gain(self) -> float:
         """``Max_up + Max_eps`` (eq. 44) unless ``uc_gain`` is given."""
         return self.uc_gain if self.uc_gain is not None else self.max_up + self.max_eps
+
+    @property
+    def compensator_width(self) -> float:
+        r"""The smooth compensator's boundary layer ``w``: ``uc_width``, or by rule if ``None``.
+
+        One sample of ``u_c = +-G`` (``G`` = :attr:`compensator_gain`) moves the last error
+        state by ``G dt^q / Gamma(1 + q)`` and ``s = e^T P b`` by ``(P b)_n`` times that, so
+        ``u_c = -G tanh(s / w)`` has a one-sample loop gain on ``s`` of that over ``w`` and
+        alternates from sample to sample above 1. The rule gives it a gain of 1/2:
+
+        .. math:: w = 2 (P b)_n G \, dt^q / \Gamma(1 + q),
+
+        with ``P`` the Lyapunov matrix of ``K`` and ``H`` (eq. 37). Example 1's gains give
+        ``w = 8.962e-4``.
+        """
+        if self.uc_width is not None:
+            return float(self.uc_width)
+        A = companion_matrix(self.K)
+        pb_n = float((lyapunov_P(A, self.H) @ input_vector(self.n))[-1])
+        q = float(self.order)
+        return 2.0 * pb_n * self.compensator_gain * self.dt**q / math.gamma(1.0 + q)
 
     def replace(self, **changes: Any) -> ControllerConfig:
         """A copy with some fields changed (unknown names raise ``ValueError``)."""
@@ -481,7 +504,7 @@ def build_working_predictor(
     """The working NMPC of ``config`` (``P b`` of the controller's Lyapunov matrix)."""
     kind = config.compensator if config.use_uc else None
     uc = CompensatorModel.of(
-        kind, config.compensator_gain, config.uc_width, Pb, config.order, config.dt
+        kind, config.compensator_gain, config.compensator_width, Pb, config.order, config.dt
     )
     return WorkingPredictiveController(
         build_working_psi(config),
@@ -567,7 +590,8 @@ class SynchronizingController:
             if cfg.compensator == "sign":
                 self._uc = SignCompensator(self.P, self.b, gain)
             else:
-                self._uc = SmoothCompensator(self.P, self.b, gain, cfg.uc_width, cfg.compensator)
+                width = cfg.compensator_width
+                self._uc = SmoothCompensator(self.P, self.b, gain, width, cfg.compensator)
         self.f_network: Any = None
         self._law: Any = None
         if cfg.use_fhat:
