@@ -46,7 +46,9 @@ class ConstantModel(LinearModel):
 
 
 def test_law_6_parts_add_up() -> None:
-    cfg = ControllerConfig(gamma=0.0, Np=4, Nc=2, R=1e-2, predictor="printed")
+    cfg = ControllerConfig(
+        gamma=0.0, Np=4, Nc=2, R=1e-2, predictor="printed", compensator="sign"
+    )
     theta_f = np.array([1.5, -0.5, 2.0])
     psi_theta = np.array([0.9, 0.0, 0.01, 0.02])
     ctrl = SynchronizingController(
@@ -103,7 +105,7 @@ def test_ablations_and_network_kinds() -> None:
     from fracsync.fuzzy import RNT1FNN, RNT2FNN
 
     x, y = np.array([1.0, -1.0]), np.zeros(2)
-    base = ControllerConfig(Np=3, predictor="printed")
+    base = ControllerConfig(Np=3, predictor="printed", compensator="sign")
     c = SynchronizingController(base)
     assert isinstance(c.f_network, RNT2FNN) and c.f_network.n_rules == 9
     assert isinstance(c.nmpc.model, RNT2FNN) and c.nmpc.model.n_rules == 16
@@ -154,7 +156,7 @@ def test_closed_loop_duffing_short() -> None:
     from fracsync.sim import simulate
 
     m, s = get_system("duffing_master"), get_system("duffing_slave")
-    cfg = ControllerConfig(gamma=3e4, Np=5, step_response_every=2)
+    cfg = ControllerConfig(gamma=3e4, Np=5, step_response_every=2, compensator="sign")
     check_compatible(m, s, cfg)
     ctrl = SynchronizingController(cfg)
     r = simulate(s, ctrl, t_final=1.0, dt=1e-3, master=m)

@@ -294,13 +294,25 @@ def test_step_checks_its_input() -> None:
 
 def test_sign_compensator_is_predicted_by_its_one_sample_boundary_layer() -> None:
     # Example 1: u_c = -11 sign(e^T P b); one sample of switching moves s by |Pb|_2 c 11
-    ctrl = SynchronizingController(ControllerConfig())
+    ctrl = SynchronizingController(ControllerConfig(compensator="sign"))
     uc = ctrl.nmpc.compensator
     c = DT**0.98 / math.gamma(1.98)
     assert uc.kind == "sign" and uc.width == pytest.approx(abs(ctrl._Pb[1]) * c * 11.0)
     e = np.array([0.0, 10.0 * uc.width / ctrl._Pb[1]])
     assert uc(e) == pytest.approx(-11.0)  # beyond the layer: the sign compensator itself
     assert uc(0.5 * e / 10.0) == pytest.approx(-5.5)  # inside: its mean, linear in s
+
+
+def test_the_default_smooth_compensator_is_predicted_as_it_acts() -> None:
+    # the default u_c = -11 tanh(s / w), w by rule: the predictor's model is that same law
+    cfg = ControllerConfig()
+    ctrl = SynchronizingController(cfg)
+    uc = ctrl.nmpc.compensator
+    assert cfg.compensator == "tanh" and uc.kind == "tanh"
+    assert uc.width == pytest.approx(cfg.compensator_width)
+    for s_val in (-3.0, -0.4, 0.0, 0.2, 5.0):
+        e = np.array([0.0, s_val * uc.width / ctrl._Pb[1]])
+        assert uc(e) == pytest.approx(-11.0 * math.tanh(s_val))
 
 
 def test_the_predictor_gets_eq6_without_u_p_and_the_parts_add_up() -> None:

@@ -128,7 +128,9 @@ class ControllerConfig:
         ``adaptive_order`` (``None``: ``order``; 1: integer-order law), ``theta_radius``
         (projection ball or ``None``), ``memory`` (the law's integrator memory).
     u_c (eq. 44)
-        ``use_uc``, ``compensator`` (``"sign"``, ``"tanh"`` or ``"saturation"``), ``max_eps``
+        ``use_uc``, ``compensator`` (``"tanh"``, the default: ``-G tanh(s / w)``, the
+        recommended smooth form; ``"sign"``: eq. (44) as printed, which alternates every
+        sample; or ``"saturation"``), ``max_eps``
         (``Max_|eps|``), ``uc_gain`` (default ``max_up + max_eps``, eq. 44), ``uc_width``
         (boundary layer of the smooth forms, in units of ``e^T P b``; ``None``, the default:
         by the rule of :attr:`compensator_width`).
@@ -181,7 +183,7 @@ class ControllerConfig:
     memory: str = "exact"
     # u_c
     use_uc: bool = True
-    compensator: Literal["sign", "tanh", "saturation"] = "sign"
+    compensator: Literal["sign", "tanh", "saturation"] = "tanh"
     max_eps: float = 1.0
     uc_gain: float | None = None
     uc_width: float | None = None

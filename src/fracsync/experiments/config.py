@@ -24,7 +24,14 @@ import numpy as np
 from .._errors import ConfigError
 from .registry import check_value, merge_config
 
-__all__ = ["EXAMPLES", "example_config", "load_toml", "resolve_config"]
+__all__ = ["EXAMPLES", "PRINTED", "example_config", "load_toml", "resolve_config"]
+
+#: The paper's method as printed, as overrides of a shipped example: Section 4's psi and NMPC
+#: (eq. 51) and the sign compensator of eq. (44). The shipped examples run fracsync's
+#: recommended configuration instead (the working predictive term, a smooth compensator with
+#: its boundary layer by rule); Table 1's and Table 2's paper columns, Figs. 4-12 and the
+#: noise study reproduce the paper with this preset.
+PRINTED: Mapping[str, Any] = {"controller": {"predictor": "printed", "compensator": "sign"}}
 
 #: Tables whose keys are not fixed by the base config (checked by the object they build).
 _FREE_TABLES = (

@@ -24,6 +24,7 @@ from ._files import write_csv as _write_csv
 from ._parts import metrics_of as _metrics
 from ._parts import prepare as _prepare
 from .closedloop import example_config
+from .config import PRINTED
 from .registry import merge_config
 
 __all__ = [
@@ -60,10 +61,6 @@ class Variant:
         return merge_config(base, self.overrides)
 
 
-#: The paper's method as printed (Section 4's psi and NMPC): Table 1's columns and Figs. 4-8
-#: reproduce it; the shipped examples run fracsync's working predictive term instead.
-PRINTED: Mapping[str, Any] = {"controller": {"predictor": "printed"}}
-
 EXAMPLE1_VARIANTS: tuple[Variant, ...] = (
     Variant(
         "rnt2fnn",
@@ -77,7 +74,8 @@ EXAMPLE1_VARIANTS: tuple[Variant, ...] = (
     ),
     Variant(
         "working",
-        "RNT2FNN with fracsync's working predictive term (the shipped default)",
+        "fracsync's recommended configuration (the shipped default): RNT2FNN f_hat, the "
+        "working predictive term, a smooth compensator with its boundary layer by rule",
     ),
     Variant(
         "oracle_up",
@@ -104,9 +102,9 @@ EXAMPLE1_VARIANTS: tuple[Variant, ...] = (
         {"controller": {"kind": "ideal_estimator"}},
     ),
     Variant(
-        "smooth_uc",
-        "smooth compensator -11 tanh(s / 0.01) instead of the sign",
-        {"controller": {"compensator": "tanh", "uc_width": 0.01}},
+        "sign_uc",
+        "the sign compensator of eq. (44) instead of the smooth one",
+        {"controller": {"compensator": "sign"}},
     ),
 )
 

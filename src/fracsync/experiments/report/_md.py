@@ -17,5 +17,10 @@ def md_lines(rows: Sequence[Mapping[str, Any]], cols: Sequence[str]) -> list[str
 
 def choices(config: Mapping[str, Any], keys: Sequence[str]) -> str:
     c = config.get("controller", {})
-    lines = [f"- `{k}` = `{c.get(k)!r}`" for k in keys if k in c]
+    # an unset value is derived by the rule its config comment and docs/cli.md state
+    lines = [
+        f"- `{k}` = " + ("unset (by its rule)" if c[k] is None else f"`{c[k]!r}`")
+        for k in keys
+        if k in c
+    ]
     return "\n".join(lines)

@@ -12,6 +12,8 @@ __all__ = ["baselines_section", "example1_section", "example2_section", "table1_
 
 #: The working predictive term's choices (docs/method.md, "The working predictive term").
 _WORKING_KEYS = (
+    "compensator",
+    "uc_width",
     "predictor",
     "wp_lags_e",
     "wp_lags_u",
@@ -90,11 +92,15 @@ def example1_section(s: Mapping[str, Any]) -> list[str]:
     ]
     out += [md_table(s["table1"], ["method", "mse_e1", "mse_e2", "paper_mse_e1", "paper_mse_e2"])]
     m = s["metrics"]
-    ratio = m["fhat_zero"]["max_e1"] / max(m["rnt2fnn"]["max_e1"], 1e-300)
+    ratio = m["fhat_zero"]["max_e1"] / max(m["working"]["max_e1"], 1e-300)
     out += [
         "",
         "Ablation (`example1/ablation.csv`; `max_e1` is max |e1| after the settling "
-        "time, `steady_rms` the RMS after it — the steady-state error of each variant):",
+        "time, `steady_rms` the RMS after it — the steady-state error of each variant). "
+        "`rnt2fnn` and `rnt1fnn` are the paper's method as printed; `working` is fracsync's "
+        "recommended configuration as shipped, and every row below it changes one part of "
+        "`working`. Single runs at the paper's initial state: the population verdicts are in "
+        "'Comparisons over held-out populations'.",
         "",
     ]
     out += [
@@ -105,8 +111,9 @@ def example1_section(s: Mapping[str, Any]) -> list[str]:
     ]
     out += [
         "",
-        f"max |e1| after the settling time: {m['rnt2fnn']['max_e1']:.4g} with the "
-        f"estimator, {m['fhat_zero']['max_e1']:.4g} with f_hat = 0 ({ratio:.1f}x).",
+        f"max |e1| after the settling time (recommended configuration): "
+        f"{m['working']['max_e1']:.4g} with the estimator, {m['fhat_zero']['max_e1']:.4g} with "
+        f"f_hat = 0 ({ratio:.1f}x).",
         "",
         _what_the_mse_measures(m),
         "",

@@ -26,6 +26,7 @@ from ...viz import save_figure
 from ...viz.studies import plot_noise
 from .._files import write_csv as _write_csv
 from ..closedloop import build_closed_loop, example_config, run_closed_loop
+from ..config import PRINTED
 from ..progress import Progress
 from ..registry import RunOutput, merge_config, register_experiment
 from ._sweeps import mean_ci, run_sweeps
@@ -45,7 +46,8 @@ __all__ = [
 NOISE_LEVELS: tuple[float, ...] = (0.0, 0.01, 0.03, 0.1, 0.3)
 
 
-#: The variants compared, as controller overrides of Example 1 (the first is the paper's).
+#: The variants compared, as controller overrides of Example 1 with the printed preset
+#: (:data:`~fracsync.experiments.config.PRINTED`; the first is the paper's).
 NOISE_VARIANTS: dict[str, dict[str, Any]] = {
     "t2_nonsingleton": {},
     "t2_singleton": {"fuzzifier": "singleton"},
@@ -93,7 +95,7 @@ def run_noise(config: dict[str, Any], seed: np.random.SeedSequence) -> RunOutput
     Returns ``<variant>.<metric>`` for each variant of ``config["variants"]`` (names of
     :data:`NOISE_VARIANTS`) and metric of :data:`NOISE_METRICS`.
     """
-    base = example_config("example1")
+    base = merge_config(example_config("example1"), PRINTED)  # the paper's method
     run = {
         "t_final": float(config["t_final"]),
         "settle_time": float(config["settle_time"]),
@@ -260,6 +262,6 @@ def specs(t_final: float | None = None) -> list[dict[str, Any]]:
 
 def check(t_final: float | None = None) -> None:
     """Build every variant's closed loop without running it (a bad config fails now)."""
-    base = example_config("example1")
+    base = merge_config(example_config("example1"), PRINTED)
     for variant, over in NOISE_VARIANTS.items():
         build_closed_loop(merge_config(base, {"controller": over}), source=f"noise ({variant})")

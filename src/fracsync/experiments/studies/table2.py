@@ -29,6 +29,7 @@ from ...viz import save_figure
 from ...viz.studies import plot_table2
 from .._files import write_csv as _write_csv
 from ..closedloop import build_closed_loop, example_config, run_closed_loop
+from ..config import PRINTED
 from ..progress import Progress
 from ..registry import RunOutput, merge_config, register_experiment
 from ._sweeps import run_sweeps
@@ -125,9 +126,8 @@ def table2_config(params: Mapping[str, Any]) -> dict[str, Any]:
         tau = kappa * dt
         over["master"] = {"params": {"tau": tau}}
         over["plant"] = {"params": {"tau": tau}}
-    # Table 2 reproduces the paper's method: its psi and NMPC as printed
-    over["controller"] = {"predictor": "printed"}
-    return merge_config(cfg, over)
+    # Table 2 reproduces the paper's method: its psi, NMPC and compensator as printed
+    return merge_config(merge_config(cfg, PRINTED), over)
 
 
 @register_experiment("table2", defaults=_TABLE2_DEFAULTS)
