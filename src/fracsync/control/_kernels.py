@@ -22,7 +22,14 @@ from numpy.typing import NDArray
 from .._jit import njit
 from ..fuzzy._kernels import held_rollout, rls_update, zeta_one
 
-__all__ = ["nmpc_fast_step", "psi_rls_step", "working_step", "working_work_size"]
+__all__ = [
+    "nmpc_fast_step",
+    "psi_rls_step",
+    "working_layout",
+    "working_sample",
+    "working_step",
+    "working_work_size",
+]
 
 Array = NDArray[np.float64]
 IntArray = NDArray[np.intp]
@@ -569,3 +576,71 @@ def working_step(
     kf[WK_ACTIVE] = 1.0 if active else 0.0
     kf[WK_K] = k + 1.0
     return 0
+
+
+# Layout of the int block ``ib`` of :func:`working_sample`: ``ipar`` of :func:`working_step`
+# (``WI_NPAR`` entries), the number of memberships, the offsets of the parts of the float block
+# ``fb`` (part ``k`` of :func:`working_layout` is ``fb[ib[WI_OFF + k] : ib[WI_OFF + k + 1]]``),
+# then the antecedents' ``gather`` (``2 M`` entries: one input).
+WI_NPAR = 8
+WI_NMU = 8
+WI_OFF = 9
+WI_GATHER = WI_OFF + 15
+(WB_KF, WB_PAR, WB_K, WB_PB, WB_SLL, WB_SL1, WB_MF, WB_NEGA,
+ WB_KV, WB_P, WB_WORK, WB_EF, WB_G, WB_DU) = range(14)  # fmt: skip
+WP_SCALE = 11  # ``par`` as working_step's, then the antecedents' normalisation scale
+WP_NPAR = 12
+
+
+def working_layout(n: int, na: int, nb: int, Np: int, Nc: int, M: int, nmu: int) -> list[int]:
+    """The sizes of the parts ``WB_*`` of the float block of :func:`working_sample`."""
+    p = 1 + na + (n - 1) + nb
+    Mp = M * p
+    return [
+        WK_NF,  # kf: the float state (WK_* indices)
+        WP_NPAR,  # par
+        n,  # K
+        n,  # P b
+        Nc * Nc,  # S L^T L + R I
+        Nc,  # S L^T 1
+        nmu,  # the antecedents' centres (flat)
+        nmu,  # their negated coefficients (flat)
+        2 * Mp + na + nb + 2 * n,  # kv: theta | Phi | dyl | dul | e | dE
+        Mp * Mp,  # the RLS covariance
+        working_work_size(n, na, nb, Np, Nc, M, nmu),
+        Np,  # E_free
+        Np,  # g
+        Nc,  # dU
+    ]
+
+
+@njit(inline=True)
+def _part(fb: Array, ib: IntArray, k: int) -> Array:
+    return fb[ib[WI_OFF + k] : ib[WI_OFF + k + 1]]
+
+
+@njit
+def working_sample(ev: Array, u_c: float, u_rest: float, fb: Array, ib: IntArray) -> int:
+    """:func:`working_step` on the controller's two blocks: ``fb`` (floats) and ``ib`` (ints).
+
+    The layouts are ``WI_*`` and :func:`working_layout`'s (``WorkingPredictiveController``
+    builds them). Returns 0, 1 (a prediction or the RLS error is not finite) or 2 (``ev``,
+    ``u_c`` or ``u_rest`` is not finite; nothing moved).
+    """
+    ok = math.isfinite(u_c) and math.isfinite(u_rest)
+    for i in range(ev.shape[0]):
+        ok = ok and math.isfinite(ev[i])
+    if not ok:
+        return 2
+    Nc, M = ib[4], ib[5]
+    P = _part(fb, ib, WB_P)
+    Mp = int(math.sqrt(P.shape[0]) + 0.5)
+    par = _part(fb, ib, WB_PAR)
+    return working_step(
+        ev, u_c, u_rest, _part(fb, ib, WB_KF), _part(fb, ib, WB_KV), P.reshape((Mp, Mp)), par,
+        ib[:WI_NPAR], _part(fb, ib, WB_K), _part(fb, ib, WB_PB),
+        _part(fb, ib, WB_SLL).reshape((Nc, Nc)), _part(fb, ib, WB_SL1), _part(fb, ib, WB_MF),
+        _part(fb, ib, WB_NEGA), ib[WI_GATHER : WI_GATHER + 2 * M].reshape((1, 2 * M)),
+        par[WP_SCALE], _part(fb, ib, WB_WORK), _part(fb, ib, WB_EF), _part(fb, ib, WB_G),
+        _part(fb, ib, WB_DU),
+    )  # fmt: skip

@@ -405,6 +405,7 @@ class PredictiveController:
             self._held = np.empty((2, n_held))
             self._hist = slice(L - self._rollout.n_history, L)
             if self.use_jit:
+                self._rollout_view = self._rollout.kernel_view()
                 # The kernel's state: W = G^T Q, the Cholesky factor, g, dU (in place).
                 self._kW = np.zeros((self.Nc, self.Np))
                 self._kchol = np.zeros((self.Nc, self.Nc))
@@ -419,7 +420,7 @@ class PredictiveController:
 
             jit_rls = type(self.learner) is RLS and bool(getattr(self.learner, "use_jit", False))
             if jit_rls or not self.learn:
-                self._fused = (net._m_flat, net._neg_a_flat, net._gather, net._scale)
+                self._fused = tuple(net.kernel_view())
                 self._no_rls = (np.zeros((0, 0)), np.zeros(0), 1.0, -1.0, np.zeros(0), np.zeros(0))
         self._buf = np.zeros(L + self.Np + 2)
         self._sbuf = np.zeros_like(self._buf)
@@ -480,7 +481,7 @@ class PredictiveController:
         if self._fused is not None:
             learn = self.learn and self._n >= self.inputs.max_lag
             rls: Any = self.learner
-            P, th, rho, mt, Pphi, k = rls._kernel_state() if learn else self._no_rls
+            P, th, rho, mt, Pphi, k = tuple(rls.kernel_view()) if learn else self._no_rls
             m_flat, neg_a, gather, scale = self._fused
             e_hat, flag = _kernels.psi_rls_step(
                 buf,
@@ -528,6 +529,7 @@ class PredictiveController:
         if self._rollout is not None and self.use_jit:
             # 2-4 in one compiled call (module docstring, fast path)
             roll = self._rollout
+            kv = self._rollout_view
             info = _kernels.nmpc_fast_step(
                 buf,
                 L,
@@ -541,12 +543,12 @@ class PredictiveController:
                 new_g,
                 self.step_tol,
                 theta,
-                roll._k_m,
-                roll._k_neg_a,
-                roll._k_lags,
-                roll._scale,
-                roll._out,
-                roll._k_pos,
+                kv.m,
+                kv.neg_a,
+                kv.lags,
+                kv.scale,
+                kv.out,
+                kv.pos,
                 self._held,
                 self._kq,
                 self._Qm,
@@ -565,7 +567,7 @@ class PredictiveController:
             if new_g:
                 self._g_last = self._kg.copy()
                 self._W, self._chol = self._kW, self._kchol
-            E_free = roll._out[0].copy()
+            E_free = kv.out[0].copy()
             dU = self._kdU.copy()
             return self._finish(e_hat, E_free, dU, du)
         # 2. shift in e(t), u_c(t); u_p keeps u_p(t-1)

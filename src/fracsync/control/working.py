@@ -377,7 +377,7 @@ class WorkingPredictiveController:
         L = np.array([[1.0 if j <= k else 0.0 for j in range(self.Nc)] for k in range(self.Np)])
         self._SLL = self.S * (L.T @ L) + self.R * np.eye(self.Nc)
         self._SL1 = self.S * L.sum(axis=0)
-        self._kernel_args()
+        self._kernel_blocks()
         self.reset()
 
     # -- state -----------------------------------------------------------------------------
@@ -399,10 +399,27 @@ class WorkingPredictiveController:
         self._mse = np.zeros(2)  # psi, persistence
         self._n_scored = 0
         self._e_hat = math.nan
-        self.last: WorkingInfo | None = None
-        # the compiled path keeps the same state in two arrays (layout: _kernels.working_step)
-        self._kf = np.zeros(_kernels.WK_NF)
-        self._kv = np.zeros(self._kv_len)
+        self._last: WorkingInfo | None = None
+        # the compiled path keeps the same state in its float block (_kernel_blocks)
+        self._kf[...] = 0.0
+        self._kv[...] = 0.0
+        self._kP[...] = 0.0
+        self._kP.flat[:: self._kP.shape[0] + 1] = self.learner.p0
+        self._k_stepped = False
+
+    @property
+    def last(self) -> WorkingInfo | None:
+        """What the last :meth:`step` computed (``None`` before the first)."""
+        if not (self.use_jit and self._k_stepped):
+            return self._last
+        kf = self._kf
+        u_p, e_hat = float(kf[_kernels.WK_UP]), float(kf[_kernels.WK_EHAT])
+        if kf[_kernels.WK_ACTIVE]:
+            return WorkingInfo(
+                e_hat, self._kEf.copy(), self._kg.copy(), self._kdU.copy(), self.skill, True, u_p
+            )
+        z = np.zeros(0)
+        return WorkingInfo(e_hat, z, z, z, self.skill, False, u_p)
 
     @property
     def u_p(self) -> float:
@@ -479,14 +496,16 @@ class WorkingPredictiveController:
         u_rest
             The input of eq. (6) without ``u_p`` applied at ``t`` (it contains ``u_c``).
         """
-        ev = np.asarray(e, dtype=np.float64).reshape(-1)
+        ev = e if type(e) is np.ndarray and e.dtype == np.float64 else np.asarray(e, np.float64)
         if ev.shape != (self.n,):
-            raise ValueError(f"e must have {self.n} entries, got shape {ev.shape}")
+            ev = ev.reshape(-1)
+            if ev.shape != (self.n,):
+                raise ValueError(f"e must have {self.n} entries, got shape {ev.shape}")
         u_c, u_rest = float(u_c), float(u_rest)
+        if self.use_jit:  # the kernel checks that the inputs are finite
+            return self._step_jit(ev, u_c, u_rest)
         if not (np.all(np.isfinite(ev)) and math.isfinite(u_c) and math.isfinite(u_rest)):
             raise ValueError(f"e, u_c and u_rest must be finite, got {ev!r}, {u_c!r}, {u_rest!r}")
-        if self.use_jit:
-            return self._step_jit(ev, u_c, u_rest)
         n = self.n
         # 1. score and learn from the new sample (eqs. 19-20; the skill of the gate)
         if self._k > 0:
@@ -535,97 +554,72 @@ class WorkingPredictiveController:
         self._u_p = u_p
         self._uc_prev = u_c
         self._k += 1
-        self.last = WorkingInfo(self._e_hat, E_free, g, dU, self.skill, active, u_p)
+        self._last = WorkingInfo(self._e_hat, E_free, g, dU, self.skill, active, u_p)
         return u_p
 
     __call__ = step
 
     # -- the compiled path -----------------------------------------------------------------
-    def _kernel_args(self) -> None:
-        net = self.network
-        self._knet = (net._m_flat, net._neg_a_flat, net._gather, float(net._scale))
+    def _kernel_blocks(self) -> None:
+        """The compiled path's parameters and state: one float and one int block.
+
+        Layouts: ``fracsync.control._kernels.working_layout`` and its ``WI_*`` / ``WB_*``
+        constants; the named parts below are views into the float block, so the kernel
+        (:func:`~fracsync.control._kernels.working_sample`) and the properties read the same
+        numbers. The antecedents are the network's :meth:`~fracsync.fuzzy.FuzzyNetwork.
+        kernel_view` (fixed: only the consequents are learnt).
+        """
+        K_ = _kernels
+        view = self.network.kernel_view()
+        nmu = int(view.m_flat.size)
+        sizes = K_.working_layout(self.n, self.na, self.nb, self.Np, self.Nc, self.M, nmu)
+        offsets = np.concatenate(([0], np.cumsum(sizes))).astype(np.intp)
+        self._kb = np.zeros(int(offsets[-1]))
+        ipar = [self.n, self.na, self.nb, self.Np, self.Nc, self.M, self.skill_window]
+        ipar.append(_UC_CODES[self.compensator.kind])
+        gather = np.asarray(view.gather, dtype=np.intp).reshape(-1)
+        self._ki = np.concatenate((ipar, [nmu], offsets, gather)).astype(np.intp)
+        assert self._ki[K_.WI_OFF] == 0 and self._ki.shape[0] == K_.WI_GATHER + gather.size
+
+        def part(k: int) -> Array:
+            return self._kb[offsets[k] : offsets[k + 1]]
+
         uc = self.compensator
-        self._kpar = np.array(
-            [
-                self.c,
-                self.sy,
-                self.su,
-                self.se,
-                self.max_up,
-                self.du,
-                self.decay,
-                1.0 / self.skill_window,
-                float(self.learner._rho),
-                uc.gain,
-                uc.width,
-            ]
-        )
-        self._kipar = np.array(
-            [
-                self.n,
-                self.na,
-                self.nb,
-                self.Np,
-                self.Nc,
-                self.M,
-                self.skill_window,
-                _UC_CODES[uc.kind],
-            ],
-            dtype=np.intp,
-        )
-        self._kK = self.K.copy()
-        self._kPb = np.array(uc.Pb)
+        part(K_.WB_PAR)[:] = [
+            self.c,
+            self.sy,
+            self.su,
+            self.se,
+            self.max_up,
+            self.du,
+            self.decay,
+            1.0 / self.skill_window,
+            self.learner.forgetting,
+            uc.gain,
+            uc.width,
+            view.scale,
+        ]
+        part(K_.WB_K)[:] = self.K
+        part(K_.WB_PB)[:] = uc.Pb
+        part(K_.WB_SLL)[:] = self._SLL.reshape(-1)
+        part(K_.WB_SL1)[:] = self._SL1
+        part(K_.WB_MF)[:] = view.m_flat
+        part(K_.WB_NEGA)[:] = view.neg_a_flat
         Mp = self.M * self.p
-        # _kv: theta | Phi | dyl | dul | e | dE, then work buffers (kernel docstring)
-        self._kv_len = 2 * Mp + self.na + self.nb + 2 * self.n
-        self._kP = np.zeros((Mp, Mp))
-        self._kwork = np.zeros(
-            _kernels.working_work_size(
-                self.n, self.na, self.nb, self.Np, self.Nc, self.M, int(net._m_flat.size)
-            )
-        )
-        self._kEf = np.zeros(self.Np)
-        self._kg = np.zeros(self.Np)
-        self._kdU = np.zeros(self.Nc)
+        self._kf = part(K_.WB_KF)
+        self._kv = part(K_.WB_KV)
+        self._kP = part(K_.WB_P).reshape(Mp, Mp)
+        self._kEf = part(K_.WB_EF)
+        self._kg = part(K_.WB_G)
+        self._kdU = part(K_.WB_DU)
 
     def _step_jit(self, ev: Array, u_c: float, u_rest: float) -> float:
-        if self._kf[_kernels.WK_K] == 0.0:
-            self._kP[...] = 0.0
-            self._kP.flat[:: self._kP.shape[0] + 1] = self.learner._p0
-        m_flat, neg_a, gather, scale = self._knet
-        flag = _kernels.working_step(
-            ev,
-            u_c,
-            u_rest,
-            self._kf,
-            self._kv,
-            self._kP,
-            self._kpar,
-            self._kipar,
-            self._kK,
-            self._kPb,
-            self._SLL,
-            self._SL1,
-            m_flat,
-            neg_a,
-            gather,
-            scale,
-            self._kwork,
-            self._kEf,
-            self._kg,
-            self._kdU,
-        )
+        flag = _kernels.working_sample(ev, u_c, u_rest, self._kb, self._ki)
         if flag:
+            if flag == 2:
+                raise ValueError(
+                    f"e, u_c and u_rest must be finite, got {ev!r}, {u_c!r}, {u_rest!r}"
+                )
             raise FloatingPointError(f"psi's prediction or its RLS update is not finite (e={ev!r})")
-        kf = self._kf
-        active = bool(kf[_kernels.WK_ACTIVE])
-        u_p = float(kf[_kernels.WK_UP])
-        e_hat = float(kf[_kernels.WK_EHAT])
-        if active:
-            self.last = WorkingInfo(
-                e_hat, self._kEf.copy(), self._kg.copy(), self._kdU.copy(), self.skill, True, u_p
-            )
-        else:
-            z = np.zeros(0)
-            self.last = WorkingInfo(e_hat, z, z, z, self.skill, False, u_p)
-        return u_p
+        self._k_stepped = True
+        return float(self._kf[_kernels.WK_UP])

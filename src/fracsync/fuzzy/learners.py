@@ -7,7 +7,7 @@ the network that produced it.
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -18,7 +18,7 @@ from ..fde import FractionalStepper
 from ..fde.integrator import HeldInputIntegrator
 from . import _kernels
 
-__all__ = ["RLS", "FractionalAdaptiveLaw"]
+__all__ = ["RLS", "FractionalAdaptiveLaw", "RLSKernelView"]
 
 Array = NDArray[np.float64]
 
@@ -39,6 +39,22 @@ def _theta0(value: Any, n: int, name: str = "theta0") -> Array:
     if arr.shape != (n,) or not np.all(np.isfinite(arr)):
         raise ValueError(f"{name} must be a finite vector of shape ({n},), got {value!r}")
     return arr
+
+
+class RLSKernelView(NamedTuple):
+    """The live state of an :class:`RLS` for a compiled update (:meth:`RLS.kernel_view`).
+
+    ``P`` and ``theta`` are the learner's own arrays, updated in place by
+    :func:`fracsync.fuzzy._kernels.rls_update`; ``Pphi`` and ``gain`` its work buffers.
+    """
+
+    P: Array
+    theta: Array
+    forgetting: float
+    max_trace: float
+    """The bound on ``trace(P)``, or ``-1`` for none."""
+    Pphi: Array
+    gain: Array
 
 
 class RLS:
@@ -142,10 +158,23 @@ class RLS:
         P[...] = 0.0
         P.flat[:: self._n + 1] = self._p0
 
-    def _kernel_state(self) -> tuple[Array, Array, float, float, Array, Array]:
-        """``(P, theta, rho, max_trace or -1, work, work)`` for the compiled update (in place)."""
+    @property
+    def p0(self) -> float:
+        """The initial covariance ``P(0) = p0 I``."""
+        return self._p0
+
+    @property
+    def forgetting(self) -> float:
+        """The forgetting factor ``rho``."""
+        return self._rho
+
+    def kernel_view(self) -> RLSKernelView:
+        """The live arrays for a compiled update in place (:class:`RLSKernelView`).
+
+        The view holds the current ``theta`` array: take it again after setting :attr:`theta`.
+        """
         mt = -1.0 if self._max_trace is None else self._max_trace
-        return self._P, self._theta, self._rho, mt, self._Pphi, self._k
+        return RLSKernelView(self._P, self._theta, self._rho, mt, self._Pphi, self._k)
 
     def update(self, phi: Any, target: float) -> float:
         """One RLS step with regressor ``phi`` and measured ``target``.
@@ -163,7 +192,7 @@ class RLS:
                 raise ValueError(f"phi must have shape ({self._n},), got shape {ph.shape}")
         y = float(target)
         if self.use_jit:
-            P, theta, rho, mt, Pphi, k = self._kernel_state()
+            P, theta, rho, mt, Pphi, k = self.kernel_view()
             e = _kernels.rls_update(P, theta, ph, y, rho, mt, Pphi, k)
             if not math.isfinite(e):  # nothing was changed
                 raise ValueError(f"phi and target must be finite, got target {target!r}")

@@ -51,7 +51,7 @@ from __future__ import annotations
 import itertools
 import math
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Any, Literal, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -65,6 +65,7 @@ __all__ = [
     "RNT2FNN",
     "FuzzyEvaluation",
     "FuzzyNetwork",
+    "NetworkKernelView",
     "Recurrence",
     "RecurrentState",
     "nie_tan",
@@ -158,6 +159,23 @@ class FuzzyEvaluation:
     firing_lower: Array
     firing_upper: Array
     zeta: Array
+
+
+class NetworkKernelView(NamedTuple):
+    """The arrays a compiled kernel needs to evaluate a stateless network (:meth:`kernel_view`).
+
+    Flat entries are laid out ``(lower/upper, input, MF)``: the membership of entry ``q`` is
+    ``exp(((x_i - m_flat[q]) (x_i - m_flat[q])) * neg_a_flat[q])`` with ``i`` the entry's input;
+    the lower (upper) firing of rule ``r`` is the product over inputs ``i`` of the memberships
+    at ``gather[i, r]`` (``gather[i, M + r]``), in input order, and ``zeta = (lower + upper) /
+    (total / scale)`` (eq. 16 with Nie-Tan's ``scale = 1``, the paper's ``0.5``). The arrays
+    are the network's own (read them, do not write them).
+    """
+
+    m_flat: Array
+    neg_a_flat: Array
+    gather: NDArray[np.intp]
+    scale: float
 
 
 @dataclass(frozen=True)
@@ -449,6 +467,23 @@ class FuzzyNetwork:
         else:
             self._z[...] = snap.z
             self._started = True
+
+    def kernel_view(self) -> NetworkKernelView:
+        """The network's antecedent arrays for a compiled kernel (:class:`NetworkKernelView`).
+
+        Meaningful for a stateless network (:func:`fracsync.fuzzy.rollout.is_stateless`: the
+        output depends on the input only), whose evaluation the view describes completely.
+
+        Raises
+        ------
+        ValueError
+            If the network is recurrent (its state is not part of the view).
+        """
+        from .rollout import is_stateless
+
+        if not is_stateless(self):
+            raise ValueError("kernel_view describes a stateless network (no recurrence)")
+        return NetworkKernelView(self._m_flat, self._neg_a_flat, self._gather, float(self._scale))
 
     # -- evaluation ----------------------------------------------------------------------------
     def regressor(self, x: Any) -> Array:

@@ -29,7 +29,7 @@ floating-point operation of :meth:`FuzzyNetwork.regressor` is therefore kept, in
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -39,11 +39,28 @@ from . import _kernels
 from .membership import membership_coefficients
 from .network import FuzzyNetwork
 
-__all__ = ["HeldInputRollout", "is_stateless"]
+__all__ = ["HeldInputRollout", "RolloutKernelView", "is_stateless"]
 
 Array = NDArray[np.float64]
 
 _K = 2  # lower and upper membership
+
+
+class RolloutKernelView(NamedTuple):
+    """The arrays of the compiled rollout (:meth:`HeldInputRollout.kernel_view`).
+
+    ``m`` and ``neg_a`` are the network's centres ``(n, N)`` and negated membership
+    coefficients ``(2, n, N)`` (lower, upper), ``lags`` the lags of the leading inputs,
+    ``scale`` the normalisation factor; ``out`` ``(max_batch, H)`` receives the rollouts and
+    ``pos`` is the kernel's work array of memberships per position.
+    """
+
+    m: Array
+    neg_a: Array
+    lags: NDArray[np.intp]
+    scale: float
+    out: Array
+    pos: Array
 
 
 def is_stateless(network: Any) -> bool:
@@ -206,6 +223,14 @@ class HeldInputRollout:
     @property
     def horizon(self) -> int:
         return self._H
+
+    def kernel_view(self) -> RolloutKernelView:
+        """The compiled kernel's arrays (:class:`RolloutKernelView`); needs ``use_jit``."""
+        if not self.use_jit:
+            raise ValueError("kernel_view needs a rollout built with use_jit")
+        return RolloutKernelView(
+            self._k_m, self._k_neg_a, self._k_lags, self._scale, self._out, self._k_pos
+        )
 
     @property
     def n_history(self) -> int:
