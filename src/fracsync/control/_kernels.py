@@ -230,7 +230,7 @@ def working_work_size(n: int, na: int, nb: int, Np: int, Nc: int, M: int, nmu: i
     return 3 * n + 1 + na + nb + 2 * M * p + nmu + M + Np + Np * Nc + Nc * Nc + Nc
 
 
-@njit
+@njit(inline=True)
 def _zeta_into(
     x: Array, m_flat: Array, neg_a: Array, gather: IntArray, scale: float, mu: Array, zeta: Array
 ) -> float:
@@ -303,7 +303,7 @@ def _working_phi(
     return tot
 
 
-@njit
+@njit(inline=True)
 def _uc_law(code: int, gain: float, width: float, Pb: Array, e: Array) -> float:
     if code == 0:
         return 0.0
@@ -357,15 +357,27 @@ def _working_rollout(
         dul[i] = dul0[i - 1]
     uc_prev = uc0
     bad = 0.0
+    p = 1 + na + (n - 1) + nb
+    ph = Phi[:p]  # phi itself: kron(zeta, phi) . theta is summed rule by rule below
     for k in range(out.shape[0]):
-        tot = _working_phi(
-            dyl, dE, dul, e[n - 1], sy, su, se, m_flat, neg_a, gather, scale, x1, mu, zeta, Phi
-        )
+        # _working_phi's products and the dot product's order, without storing kron(zeta, phi)
+        x1[0] = e[n - 1] / se
+        tot = _zeta_into(x1, m_flat, neg_a, gather, scale, mu, zeta)
         if not (tot >= 0.0):
             bad = tot
+        ph[0] = 1.0
+        for i in range(na):
+            ph[1 + i] = dyl[i] / sy
+        for i in range(n - 1):
+            ph[1 + na + i] = dE[i] / sy
+        for i in range(nb):
+            ph[n + na + i] = dul[i] / su
         acc = 0.0
-        for i in range(Phi.shape[0]):
-            acc += Phi[i] * theta[i]
+        for r in range(zeta.shape[0]):
+            z = zeta[r]
+            b = r * p
+            for i in range(p):
+                acc += (z * ph[i]) * theta[b + i]
         dy = sy * acc
         for i in range(n - 1):  # the kinematics of (5), from the old increments
             dE[i] = dE[i] + c * dE[i + 1]
