@@ -1,190 +1,236 @@
-"""The paper's closed loops end to end, before and after the issue-5 optimisation (issue 5).
+"""Example 1's closed loop against its floor, compiled and numpy, and against a baseline (issue 14).
 
-Run: ``python benchmarks/bench_closed_loop.py [--repeats 3] [--t-final 10] [--examples ...]``.
+Run: ``python benchmarks/bench_closed_loop.py [--repeats 3] [--t-final 10] [--baseline SRC]
+[--predictors working printed] [--no-numpy] [--reproduce-all]``.
 
-For each example (``example1``: the Duffing-Holmes pair, 10^4 steps, RNT2FNN ``f_hat`` and
-``psi``, NMPC with ``Np = 10``; ``example2``: three channels, 27-rule networks, three NMPCs) it
-runs the whole closed loop ``--repeats`` times per variant and prints, per variant, the median
-wall and CPU seconds per run and the CPU time per step of each part:
+Cells, each run in a fresh interpreter (imports and kernels loaded from numba's cache are not
+counted: every worker first runs its task for 50 samples), alternating between cells and
+trees so that every cell sees the same machine state; printed are the medians over
+``--repeats`` of the CPU time (``time.process_time``: the machine is shared, time spent
+descheduled is not the code's), per step, and the ratios of those medians:
 
-* ``plant``: the plant (and master) stepper;
-* ``f_hat``: the estimator's regressor;
-* ``law``: the adaptive law (eq. 40);
-* ``psi+RLS``: advancing ``psi`` along the data and its RLS update (after only; before, it is
-  inside ``NMPC``);
-* ``NMPC``: the rest of the predictive controller (rollouts, step response, solve);
-* ``other``: the rest (the loop itself, ``u_c``, the controller's glue).
+``floor``
+    ``fracsync.solve`` of Example 1's master-slave pair with ``u = 0``, the right-hand side a
+    plain Python function of the project's own systems (``slave.rhs(t, z[:2], zd[:1, :2],
+    0.0)``, ``master.rhs(t, z[2:], zd[1:, 2:])``), ``memory="fast"`` as Example 1 runs: the
+    target of issue 14 is the whole closed loop no slower than this.
+``example1/<predictor>``
+    Example 1's closed loop as ``fracsync reproduce`` runs it (``run_closed_loop``) with
+    ``controller.predictor`` set (``working``: the shipped default; ``printed``: eq. 51, the
+    paper's tables), split into the plant (the loop's ``plant_s``), ``f_hat``, the adaptive
+    law, ``u_p`` (the whole predictive term) and the rest (the loop, ``u_c``, the glue).
 
-Variants, measured side by side in the same run, alternating, each run in a fresh interpreter:
+Each for the compiled path and the numpy path (``FRACSYNC_JIT=0``; ``--no-numpy`` skips it:
+the working predictor's numpy path takes about 40 s per 10 s run), for the working tree and,
+with ``--baseline SRC``, for the ``fracsync`` under ``SRC`` (e.g. an unpacked
+``git archive <commit> src``). Printed: per cell, the medians and their ratios to the floor,
+numpy/compiled, and baseline/after; the metrics of the first run of each variant, so that a
+speed-up that changed the numbers shows.
 
-* ``after``: the working tree;
-* ``before``: the same tree with the files of the optimisation (``OPTIMISED``) as they were at
-  ``--before-rev`` (default: the commit before the one that added ``fde/integrator.py``).
-
-The per-part split reads the library's own timers; during the benchmark they read CPU time
-(``time.process_time``: the machine is shared, and time spent descheduled is not the code's)
-instead of ``time.perf_counter``. A CPU clock read is a system call, so the totals include
-about 12 of them per step in both variants.
+``--reproduce-all`` also times ``fracsync reproduce all --workers 2`` (wall time and the CPU
+time of all its processes, ``--repeats`` times alternating with the baseline, each into a
+fresh directory); it takes several minutes per run.
 """
 
 from __future__ import annotations
 
+import os
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
 import argparse
 import json
-import os
-import shutil
+import resource
 import statistics
 import subprocess
 import sys
 import tempfile
 import time
-import types
 from pathlib import Path
 from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
-#: The files changed or added by the optimisation (relative to the repository root).
-OPTIMISED = (
-    "src/fracsync/control/predictive.py",
-    "src/fracsync/control/synchronizing.py",
-    "src/fracsync/fuzzy/learners.py",
-    "src/fracsync/fuzzy/rollout.py",
-    "src/fracsync/fde/integrator.py",
-)
-PARTS = ("plant", "f_hat", "law", "psi+RLS", "NMPC", "other")
+PARTS = ("plant", "f_hat", "law", "u_p", "other")
+WARMUP = 50
 
 
-def _worker(name: str, t_final: float) -> None:
-    """One closed-loop run in this interpreter; prints a JSON line."""
-    import fracsync.control.predictive as pred
-    import fracsync.control.synchronizing as sync
+def _floor(steps: int) -> dict[str, Any]:
+    import numpy as np
+
+    from fracsync import solve
+    from fracsync.experiments.closedloop import build_system, example_config
+
+    cfg = example_config("example1")
+    slave = build_system(cfg["plant"], key="plant")
+    master = build_system(cfg["master"], key="master")
+    z0 = np.concatenate([slave.x0, master.x0])
+    delays = (*slave.delays, *master.delays)
+
+    def rhs(t: float, z: Any, zd: Any) -> Any:
+        return np.concatenate(
+            [slave.rhs(t, z[:2], zd[:1, :2], 0.0), master.rhs(t, z[2:], zd[1:, 2:])]
+        )
+
+    c0 = time.process_time()
+    solve(rhs, 0.98, z0, t_final=steps * 1e-3, dt=1e-3, delays=delays, memory="fast",
+          keep_every=0)  # fmt: skip
+    return {"cpu": time.process_time() - c0}
+
+
+def _example1(predictor: str, steps: int) -> dict[str, Any]:
     import fracsync.sim.loop as loop
     from fracsync.experiments.closedloop import example_config, run_closed_loop
 
-    cpu_clock = types.SimpleNamespace(perf_counter=time.process_time)
-    for mod in (loop, sync, pred):
-        if hasattr(mod, "time"):
-            mod.time = cpu_clock  # type: ignore[attr-defined]
-    cfg = example_config(name)
-    cfg["run"]["t_final"] = t_final
-    w0, c0 = time.perf_counter(), time.process_time()
+    cfg = example_config("example1")
+    cfg["controller"]["predictor"] = predictor
+    cfg["run"]["t_final"] = steps * float(cfg["run"].get("dt", 1e-3))
+    # the loop's and the controller's timers read CPU time during the benchmark
+    clock = type("clock", (), {"perf_counter": staticmethod(time.process_time)})
+    loop.time = clock  # type: ignore[assignment]
+    try:
+        import fracsync.control.synchronizing as sync
+
+        sync.time = clock  # type: ignore[assignment]
+    except ImportError:  # pragma: no cover - another layout
+        pass
+    c0 = time.process_time()
     res = run_closed_loop(cfg)
-    wall, cpu = time.perf_counter() - w0, time.process_time() - c0
+    cpu = time.process_time() - c0
     tm = res.info["timing"]
     parts = tm.get("controller_parts_s", {})
-    psi = parts.get("psi_rls_s")
     split = {
         "plant": tm["plant_s"],
         "f_hat": parts.get("fhat_s", 0.0),
         "law": parts.get("adaptive_law_s", 0.0),
-        "psi+RLS": psi,
-        "NMPC": parts.get("nmpc_s", 0.0) - (psi or 0.0),
+        "u_p": parts.get("nmpc_s", 0.0),
     }
-    split["other"] = cpu - sum(v for v in split.values() if v is not None)
+    split["other"] = cpu - sum(split.values())
     m = res.metrics(settle_time=0.0)
-    out = {
-        "wall": wall,
-        "cpu": cpu,
-        "steps": tm["steps"],
-        "split": split,
-        "mse": {k: m[k] for k in sorted(m) if k.startswith("mse_")},
-    }
-    print(json.dumps(out))
+    return {"cpu": cpu, "split": split, "metrics": {k: m[k] for k in sorted(m) if "mse" in k}}
 
 
-def _before_tree(rev: str | None, dest: Path) -> str:
-    """A copy of ``src/`` with the OPTIMISED files as of ``rev``; returns the revision."""
-    if rev is None:
-        added = subprocess.run(
-            ["git", "log", "--diff-filter=A", "--format=%H", "--", OPTIMISED[-1]],
-            cwd=ROOT,
-            check=True,
-            capture_output=True,
-            text=True,
-        ).stdout.split()
-        if not added:
-            raise SystemExit(f"no commit added {OPTIMISED[-1]}; give --before-rev")
-        rev = added[-1] + "^"
-    shutil.copytree(ROOT / "src", dest / "src", ignore=shutil.ignore_patterns("__pycache__"))
-    for path in OPTIMISED:
-        show = subprocess.run(
-            ["git", "show", f"{rev}:{path}"], cwd=ROOT, capture_output=True, text=True
-        )
-        target = dest / path
-        if show.returncode == 0:
-            target.write_text(show.stdout)
-        else:  # not there yet at rev
-            target.unlink(missing_ok=True)
-    sha = subprocess.run(
-        ["git", "rev-parse", "--short", rev], cwd=ROOT, check=True, capture_output=True, text=True
-    ).stdout.strip()
-    return sha
+def _task(cell: str, steps: int) -> dict[str, Any]:
+    if cell == "floor":
+        return _floor(steps)
+    return _example1(cell.split("/", 1)[1], steps)
 
 
-def _run(src: Path, name: str, t_final: float) -> dict[str, Any]:
-    # The numpy path, before and after (the compiled kernels are benchmarks/bench_jit.py's).
-    env = dict(os.environ, PYTHONPATH=str(src), FRACSYNC_JIT="0")
+def _worker(cell: str, steps: int) -> None:
+    _task(cell, WARMUP)  # imports, kernels from the cache, first-call costs
+    print(json.dumps(_task(cell, steps)))
+
+
+def _run(src: Path, cell: str, steps: int, jit: bool) -> dict[str, Any]:
+    env = {k: v for k, v in os.environ.items() if not k.startswith("FRACSYNC_")}
+    env.update(PYTHONPATH=str(src), FRACSYNC_JIT="1" if jit else "0", FRACSYNC_QUIET_JIT="1")
     proc = subprocess.run(
-        [sys.executable, __file__, "--worker", name, str(t_final)],
+        [sys.executable, str(Path(__file__).resolve()), "--worker", cell, str(steps)],
         env=env,
         cwd=tempfile.gettempdir(),  # so that no ./src shadows PYTHONPATH
         capture_output=True,
         text=True,
     )
     if proc.returncode != 0:
-        raise SystemExit(f"worker failed for {name} ({src}):\n{proc.stderr}")
+        raise SystemExit(f"worker {cell} failed ({src}):\n{proc.stderr}")
     return dict(json.loads(proc.stdout.strip().splitlines()[-1]))
 
 
-def _median(runs: list[dict[str, Any]], key: str) -> float:
-    return statistics.median(r[key] for r in runs)
+def _reproduce_all(src: Path) -> dict[str, float]:
+    """Wall and CPU seconds (this process's children) of ``fracsync reproduce all``."""
+    env = {k: v for k, v in os.environ.items() if not k.startswith("FRACSYNC_")}
+    env.update(PYTHONPATH=str(src), FRACSYNC_QUIET_JIT="1")
+    with tempfile.TemporaryDirectory() as out:
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
+        w0 = time.perf_counter()
+        proc = subprocess.run(
+            [sys.executable, "-m", "fracsync", "reproduce", "all", "--workers", "2", "--out",
+             out, "--quiet"],
+            env=env, cwd=tempfile.gettempdir(), capture_output=True, text=True,
+        )  # fmt: skip
+        wall = time.perf_counter() - w0
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    if proc.returncode != 0:
+        raise SystemExit(f"reproduce all failed ({src}):\n{proc.stderr[-2000:]}")
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return {"wall": wall, "cpu": cpu}
 
 
-def _median_part(runs: list[dict[str, Any]], part: str) -> float | None:
-    vals = [r["split"][part] for r in runs]
-    if any(v is None for v in vals):
-        return None
-    return statistics.median(vals) / runs[0]["steps"] * 1e6
+def _fmt(v: float | None, width: int = 12, prec: int = 1) -> str:
+    return f"{'-':>{width}s}" if v is None else f"{v:{width}.{prec}f}"
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--worker", nargs=2, metavar=("NAME", "T_FINAL"), help=argparse.SUPPRESS)
-    ap.add_argument("--examples", nargs="+", default=["example1", "example2"])
+    ap.add_argument("--worker", nargs=2, metavar=("CELL", "STEPS"), help=argparse.SUPPRESS)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--t-final", type=float, default=10.0, help="seconds simulated (dt = 1e-3)")
-    ap.add_argument("--before-rev", default=None, help="revision of the 'before' files")
+    ap.add_argument("--predictors", nargs="+", default=["working", "printed"])
+    ap.add_argument("--baseline", type=Path, default=None, help="another checkout's src/")
+    ap.add_argument("--no-numpy", action="store_true", help="skip the numpy path")
+    ap.add_argument("--reproduce-all", action="store_true", help="also time reproduce all")
     args = ap.parse_args()
     if args.worker:
-        _worker(args.worker[0], float(args.worker[1]))
+        _worker(args.worker[0], int(args.worker[1]))
         return
-    with tempfile.TemporaryDirectory() as tmp:
-        rev = _before_tree(args.before_rev, Path(tmp))
-        trees = {"before": Path(tmp) / "src", "after": ROOT / "src"}
-        names = ", ".join(Path(p).name for p in OPTIMISED)
-        print(f"before = {names} at {rev}; after = the working tree")
-        print(f"t_final = {args.t_final} s, dt = 1e-3, {args.repeats} runs per variant, medians")
-        for name in args.examples:
-            runs: dict[str, list[dict[str, Any]]] = {"before": [], "after": []}
-            for _ in range(args.repeats):
-                for variant in ("before", "after"):  # alternate: the same machine state
-                    runs[variant].append(_run(trees[variant], name, args.t_final))
-            b, a = runs["before"], runs["after"]
-            steps = a[0]["steps"]
-            print(f"\n{name}: {steps} steps")
-            print(f"{'':22s}{'before':>10s}{'after':>10s}{'ratio':>8s}")
-            for key, label in (("wall", "wall s/run"), ("cpu", "CPU s/run")):
-                vb, va = _median(b, key), _median(a, key)
-                print(f"{label:22s}{vb:10.2f}{va:10.2f}{vb / va:8.2f}")
-            for part in PARTS:
-                pb, pa = _median_part(b, part), _median_part(a, part)
-                sb = "-" if pb is None else f"{pb:10.1f}"
-                sa = "-" if pa is None else f"{pa:10.1f}"
-                ratio = f"{pb / pa:8.2f}" if pb is not None and pa else ""
-                print(f"{'CPU us/step ' + part:22s}{sb:>10s}{sa:>10s}{ratio:>8s}")
-            mse_b, mse_a = b[0]["mse"], a[0]["mse"]
-            rel = max(abs(mse_a[k] - mse_b[k]) / abs(mse_b[k]) for k in mse_b)
-            print(f"{'max rel. change MSE':22s}{rel:10.1e}   ({', '.join(sorted(mse_b))})")
+    steps = round(args.t_final / 1e-3)
+    trees = {"after": ROOT / "src"}
+    if args.baseline is not None:
+        trees = {"baseline": args.baseline.resolve(), **trees}
+    modes = (True,) if args.no_numpy else (True, False)
+    cells = [f"example1/{p}" for p in args.predictors]
+    runs: dict[tuple[str, str, bool], list[dict[str, Any]]] = {}
+    for _ in range(args.repeats):
+        # the floor is the solver's Python-rhs path: one tree, compiled kernels
+        runs.setdefault(("after", "floor", True), []).append(
+            _run(trees["after"], "floor", steps, True)
+        )
+        for cell in cells:
+            for jit in modes:
+                for tree, src in trees.items():
+                    runs.setdefault((tree, cell, jit), []).append(_run(src, cell, steps, jit))
+
+    def us(key: tuple[str, str, bool], part: str | None = None) -> float:
+        vals = [r["cpu"] if part is None else r["split"][part] for r in runs[key]]
+        return statistics.median(vals) / steps * 1e6
+
+    floor = us(("after", "floor", True))
+    print(f"Example 1, {steps} steps, dt = 1e-3, {args.repeats} runs per cell, "
+          "CPU us per step (medians), each cell in a fresh interpreter")  # fmt: skip
+    print(f"{'floor (solve, Python rhs, u = 0)':36s}{floor:12.1f}")
+    cols = [(tree, jit) for jit in modes for tree in trees]
+    head = "".join(f"{tree + ('/jit' if jit else '/numpy'):>16s}" for tree, jit in cols)
+    for cell in cells:
+        print(f"\n{cell:36s}{head}")
+        for part in (None, *PARTS):
+            label = "total" if part is None else f"  {part}"
+            vals = "".join(f"{us((t, cell, j), part):16.1f}" for t, j in cols)
+            print(f"{label:36s}{vals}")
+        ratios = "".join(f"{us((t, cell, j)) / floor:16.2f}" for t, j in cols)
+        print(f"{'total / floor':36s}{ratios}")
+        for tree in trees:
+            if not args.no_numpy:
+                r = us((tree, cell, False)) / us((tree, cell, True))
+                print(f"{'numpy / jit (' + tree + ')':36s}{r:16.2f}")
+        if "baseline" in trees:
+            for jit in modes:
+                r = us(("baseline", cell, jit)) / us(("after", cell, jit))
+                print(f"{'baseline / after (' + ('jit' if jit else 'numpy') + ')':36s}{r:16.2f}")
+        for (tree, c, jit), rs in runs.items():
+            if c == cell:
+                mets = ", ".join(f"{k} {v:.10g}" for k, v in rs[0]["metrics"].items())
+                print(f"  {tree}/{'jit' if jit else 'numpy'}: {mets}")
+    if args.reproduce_all:
+        rep: dict[str, list[dict[str, float]]] = {t: [] for t in trees}
+        for _ in range(args.repeats):
+            for tree, src in trees.items():
+                rep[tree].append(_reproduce_all(src))
+        print(f"\nreproduce all --workers 2 ({args.repeats} runs per tree, medians)")
+        for key in ("wall", "cpu"):
+            vals = {t: statistics.median(r[key] for r in rs) for t, rs in rep.items()}
+            line = "".join(f"{t} {v:9.1f} s  " for t, v in vals.items())
+            if "baseline" in vals:
+                line += f"baseline / after {vals['baseline'] / vals['after']:.2f}"
+            print(f"  {key:5s} {line}")
 
 
 if __name__ == "__main__":

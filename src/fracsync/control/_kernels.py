@@ -27,7 +27,6 @@ __all__ = [
     "psi_rls_step",
     "working_layout",
     "working_sample",
-    "working_step",
     "working_work_size",
 ]
 
@@ -208,7 +207,7 @@ def psi_rls_step(
 
 
 # -- the working predictor (fracsync.control.working) ----------------------------------------
-# Layout of the float state ``kf`` of :func:`working_step`.
+# Layout of the float state ``kf`` of :func:`working_sample`.
 WK_K = 0  # samples seen
 WK_HAS_PHI = 1  # a regressor for the next prediction exists
 WK_UPREV = 2  # the applied u(t-1)
@@ -225,7 +224,7 @@ WK_NF = 10
 
 
 def working_work_size(n: int, na: int, nb: int, Np: int, Nc: int, M: int, nmu: int) -> int:
-    """Length of the work buffer of :func:`working_step`."""
+    """Length of the work buffer of :func:`working_sample`."""
     p = 1 + na + (n - 1) + nb
     return 3 * n + 1 + na + nb + 2 * M * p + nmu + M + Np + Np * Nc + Nc * Nc + Nc
 
@@ -400,38 +399,89 @@ def _working_rollout(
     return bad
 
 
+# Layout of the int block ``ib`` of :func:`working_sample`: the sizes
+# (``WI_NPAR`` entries), the number of memberships, the offsets of the parts of the float block
+# ``fb`` (part ``k`` of :func:`working_layout` is ``fb[ib[WI_OFF + k] : ib[WI_OFF + k + 1]]``),
+# then the antecedents' ``gather`` (``2 M`` entries: one input).
+WI_NPAR = 8
+WI_NMU = 8
+WI_OFF = 9
+WI_GATHER = WI_OFF + 15
+(WB_KF, WB_PAR, WB_K, WB_PB, WB_SLL, WB_SL1, WB_MF, WB_NEGA,
+ WB_KV, WB_P, WB_WORK, WB_EF, WB_G, WB_DU) = range(14)  # fmt: skip
+WP_SCALE = 11  # ``par``: the last entry is the antecedents' normalisation scale
+WP_NPAR = 12
+
+
+@njit(inline=True)
+def _part(fb: Array, ib: IntArray, k: int) -> Array:
+    return fb[ib[WI_OFF + k] : ib[WI_OFF + k + 1]]
+
+
+def working_layout(n: int, na: int, nb: int, Np: int, Nc: int, M: int, nmu: int) -> list[int]:
+    """The sizes of the parts ``WB_*`` of the float block of :func:`working_sample`."""
+    p = 1 + na + (n - 1) + nb
+    Mp = M * p
+    return [
+        WK_NF,  # kf: the float state (WK_* indices)
+        WP_NPAR,  # par
+        n,  # K
+        n,  # P b
+        Nc * Nc,  # S L^T L + R I
+        Nc,  # S L^T 1
+        nmu,  # the antecedents' centres (flat)
+        nmu,  # their negated coefficients (flat)
+        2 * Mp + na + nb + 2 * n,  # kv: theta | Phi | dyl | dul | e | dE
+        Mp * Mp,  # the RLS covariance
+        working_work_size(n, na, nb, Np, Nc, M, nmu),
+        Np,  # E_free
+        Np,  # g
+        Nc,  # dU
+    ]
+
+
 @njit
-def working_step(
-    ev: Array,
-    u_c: float,
-    u_rest: float,
-    kf: Array,
-    kv: Array,
-    P: Array,
-    par: Array,
-    ipar: IntArray,
-    K: Array,
-    Pb: Array,
-    SLL: Array,
-    SL1: Array,
-    m_flat: Array,
-    neg_a: Array,
-    gather: IntArray,
-    scale: float,
-    work: Array,
-    Ef: Array,
-    g: Array,
-    dU: Array,
-) -> int:
+def working_sample(ev: Array, u_c: float, u_rest: float, fb: Array, ib: IntArray) -> int:
     """One sample of :meth:`WorkingPredictiveController.step`; ``u_p`` is left in ``kf``.
 
-    ``kf`` is the float state (``WK_*`` indices), ``kv`` the vectors ``theta | Phi | dyl | dul |
-    e | dE``, ``P`` the RLS covariance; ``par``/``ipar`` the parameters (layouts above), ``SLL``
-    and ``SL1`` the constant parts of the normal equations, the next four the antecedent
-    network's arrays, ``work`` a buffer of :func:`working_work_size`. ``Ef``, ``g``, ``dU``
-    receive the free response, the step response and the increments when the gate is open.
-    Returns 0, or 1 if a prediction or the RLS error is not finite (the state may have moved).
+    ``fb`` is the controller's float block (parts ``WB_*`` of :func:`working_layout`): ``kf``
+    the float state (``WK_*`` indices), ``par`` (``c, s_y, s_u, s_e, Max_up, du, decay, 1 /
+    skill_window, forgetting, u_c gain, u_c width, scale``), ``K``, ``P b``, ``SLL`` and ``SL1``
+    the constant parts of the normal equations, the antecedents' flat centres and negated
+    coefficients (:class:`~fracsync.fuzzy.network.NetworkKernelView`), ``kv`` the vectors
+    ``theta | Phi | dyl | dul | e | dE``, the RLS covariance ``P``, a work buffer of
+    :func:`working_work_size`, and ``Ef``, ``g``, ``dU``, which receive the free response, the
+    step response and the increments when the gate is open. ``ib`` (``WI_*``) holds the sizes
+    ``n, na, nb, Np, Nc, M, skill_window``, the compensator's code, the offsets of the parts
+    and the antecedents' ``gather``. Returns 0, 1 if a prediction or the RLS error is not
+    finite (the state may have moved), or 2 if ``ev``, ``u_c`` or ``u_rest`` is not finite
+    (nothing moved).
     """
+    ok = math.isfinite(u_c) and math.isfinite(u_rest)
+    for i in range(ev.shape[0]):
+        ok = ok and math.isfinite(ev[i])
+    if not ok:
+        return 2
+    ipar = ib
+    Nc_, M_ = ib[4], ib[5]
+    kf = _part(fb, ib, WB_KF)
+    kv = _part(fb, ib, WB_KV)
+    Pf = _part(fb, ib, WB_P)
+    Mp_ = int(math.sqrt(Pf.shape[0]) + 0.5)
+    P = Pf.reshape((Mp_, Mp_))
+    par = _part(fb, ib, WB_PAR)
+    K = _part(fb, ib, WB_K)
+    Pb = _part(fb, ib, WB_PB)
+    SLL = _part(fb, ib, WB_SLL).reshape((Nc_, Nc_))
+    SL1 = _part(fb, ib, WB_SL1)
+    m_flat = _part(fb, ib, WB_MF)
+    neg_a = _part(fb, ib, WB_NEGA)
+    gather = ib[WI_GATHER : WI_GATHER + 2 * M_].reshape((1, 2 * M_))
+    scale = par[WP_SCALE]
+    work = _part(fb, ib, WB_WORK)
+    Ef = _part(fb, ib, WB_EF)
+    g = _part(fb, ib, WB_G)
+    dU = _part(fb, ib, WB_DU)
     n, na, nb, Np, Nc, M, win, ucode = (
         ipar[0],
         ipar[1],
@@ -588,71 +638,3 @@ def working_step(
     kf[WK_ACTIVE] = 1.0 if active else 0.0
     kf[WK_K] = k + 1.0
     return 0
-
-
-# Layout of the int block ``ib`` of :func:`working_sample`: ``ipar`` of :func:`working_step`
-# (``WI_NPAR`` entries), the number of memberships, the offsets of the parts of the float block
-# ``fb`` (part ``k`` of :func:`working_layout` is ``fb[ib[WI_OFF + k] : ib[WI_OFF + k + 1]]``),
-# then the antecedents' ``gather`` (``2 M`` entries: one input).
-WI_NPAR = 8
-WI_NMU = 8
-WI_OFF = 9
-WI_GATHER = WI_OFF + 15
-(WB_KF, WB_PAR, WB_K, WB_PB, WB_SLL, WB_SL1, WB_MF, WB_NEGA,
- WB_KV, WB_P, WB_WORK, WB_EF, WB_G, WB_DU) = range(14)  # fmt: skip
-WP_SCALE = 11  # ``par`` as working_step's, then the antecedents' normalisation scale
-WP_NPAR = 12
-
-
-def working_layout(n: int, na: int, nb: int, Np: int, Nc: int, M: int, nmu: int) -> list[int]:
-    """The sizes of the parts ``WB_*`` of the float block of :func:`working_sample`."""
-    p = 1 + na + (n - 1) + nb
-    Mp = M * p
-    return [
-        WK_NF,  # kf: the float state (WK_* indices)
-        WP_NPAR,  # par
-        n,  # K
-        n,  # P b
-        Nc * Nc,  # S L^T L + R I
-        Nc,  # S L^T 1
-        nmu,  # the antecedents' centres (flat)
-        nmu,  # their negated coefficients (flat)
-        2 * Mp + na + nb + 2 * n,  # kv: theta | Phi | dyl | dul | e | dE
-        Mp * Mp,  # the RLS covariance
-        working_work_size(n, na, nb, Np, Nc, M, nmu),
-        Np,  # E_free
-        Np,  # g
-        Nc,  # dU
-    ]
-
-
-@njit(inline=True)
-def _part(fb: Array, ib: IntArray, k: int) -> Array:
-    return fb[ib[WI_OFF + k] : ib[WI_OFF + k + 1]]
-
-
-@njit
-def working_sample(ev: Array, u_c: float, u_rest: float, fb: Array, ib: IntArray) -> int:
-    """:func:`working_step` on the controller's two blocks: ``fb`` (floats) and ``ib`` (ints).
-
-    The layouts are ``WI_*`` and :func:`working_layout`'s (``WorkingPredictiveController``
-    builds them). Returns 0, 1 (a prediction or the RLS error is not finite) or 2 (``ev``,
-    ``u_c`` or ``u_rest`` is not finite; nothing moved).
-    """
-    ok = math.isfinite(u_c) and math.isfinite(u_rest)
-    for i in range(ev.shape[0]):
-        ok = ok and math.isfinite(ev[i])
-    if not ok:
-        return 2
-    Nc, M = ib[4], ib[5]
-    P = _part(fb, ib, WB_P)
-    Mp = int(math.sqrt(P.shape[0]) + 0.5)
-    par = _part(fb, ib, WB_PAR)
-    return working_step(
-        ev, u_c, u_rest, _part(fb, ib, WB_KF), _part(fb, ib, WB_KV), P.reshape((Mp, Mp)), par,
-        ib[:WI_NPAR], _part(fb, ib, WB_K), _part(fb, ib, WB_PB),
-        _part(fb, ib, WB_SLL).reshape((Nc, Nc)), _part(fb, ib, WB_SL1), _part(fb, ib, WB_MF),
-        _part(fb, ib, WB_NEGA), ib[WI_GATHER : WI_GATHER + 2 * M].reshape((1, 2 * M)),
-        par[WP_SCALE], _part(fb, ib, WB_WORK), _part(fb, ib, WB_EF), _part(fb, ib, WB_G),
-        _part(fb, ib, WB_DU),
-    )  # fmt: skip

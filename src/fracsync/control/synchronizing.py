@@ -47,6 +47,13 @@ __all__ = [
 Array = NDArray[np.float64]
 
 
+def _vector(x: Any) -> Array:
+    """``x`` as a 1-D float array (itself if it is one: the loop passes arrays each sample)."""
+    if type(x) is np.ndarray and x.dtype == np.float64 and x.ndim == 1:
+        return x
+    return np.asarray(x, dtype=np.float64).reshape(-1)
+
+
 def _floats(name: str, value: Any, length: int | None = None) -> tuple[float, ...]:
     if np.ndim(value) == 0:
         value = (value,)
@@ -686,9 +693,12 @@ class SynchronizingController:
         f_known
             A known part of the slave's dynamics to cancel exactly (none in the paper).
         """
-        xa = np.asarray(x, dtype=np.float64).reshape(-1)
-        e = self.error(xa, y)
-        dqy_n = self._dq(dqy)
+        xa = _vector(x)
+        ya = _vector(y)
+        if xa.shape != (self._d,) or ya.shape != (self._d,):
+            raise ValueError(f"x and y must have shape ({self._d},), got {xa.shape} and {ya.shape}")
+        e = xa - ya if self._ch is None else np.array([xa[self._ch] - ya[self._ch]])
+        dqy_n = float(dqy) if type(dqy) is float else self._dq(dqy)
         u_fb = -float(self._K.dot(e))
         c0 = time.perf_counter()
         f_hat = 0.0

@@ -90,7 +90,7 @@ error vector ``e(t)``, the compensator ``u_c(t)`` and ``u_rest(t)``, the input o
 without ``u_p`` that will be applied at ``t``; it returns ``u_p(t)``.
 
 Compiled path (``use_jit``): one numba call per sample (:func:`fracsync.control._kernels.
-working_step`), the same arithmetic as the numpy path (the reference) up to the order of the
+working_sample`), the same arithmetic as the numpy path (the reference) up to the order of the
 sums; the test suite bounds the difference.
 """
 
