@@ -51,7 +51,7 @@ _CHECKED = False
 _ANNOUNCED = False  # the first-run message was printed
 #: Cold-cache compile time of the kernels a closed loop uses, as measured on the development
 #: machine (benchmarks/bench_compile.py); printed as an order of magnitude.
-COMPILE_SECONDS = 20
+COMPILE_SECONDS = 15
 
 
 def _flag(name: str) -> bool:
