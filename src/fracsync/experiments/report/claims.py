@@ -27,14 +27,16 @@ LABELS: dict[str, str] = {
     "t2_printed": "the type-2 loop with the paper's u_p (printed)",
     "t1_printed": "the type-1 loop as printed",
     "t2_singleton_noup": "the type-2 loop with a singleton fuzzifier, without u_p",
-    "ours": "ours (RNT2FNN, as shipped)",
+    "ours": "ours (RNT2FNN, the recommended configuration as shipped)",
     "smc_tuned": "the sliding mode of Lin & Lee (reconstructed, tuned)",
     "smc_default": "the sliding mode (default gains)",
     "ideal": "ours with the exact f (ideal estimator)",
     "sign": "the sign compensator (eq. 44)",
     "tanh": "a tanh compensator (boundary layer by rule)",
     "ours_shipped": "ours (as shipped)",
-    "ours_tuned": "ours (tuned on the tuning population)",
+    "ours_tuned": "ours (the recommended configuration, gains tuned on the tuning population)",
+    "ours_printed": "ours with the paper's printed u_p and sign compensator",
+    "ours_noup": "ours without u_p",
     "hps_tuned": "the HPS of Wang et al. (exact equations, tuned)",
     "hps_shipped": "the HPS (as shipped)",
     "ideal_tuned": "ours with the exact F (tuned)",
@@ -84,9 +86,9 @@ HEADLINES: tuple[Headline, ...] = (
         "The proposed method gives better results than the sliding mode of Lin & Lee "
         "(Table 1, Fig. 8).",
         "ex1_baselines",
-        "ours",
+        "ours_tuned",
         "smc_tuned",
-        "ours",
+        "ours_tuned",
     ),
     Headline(
         "The predictive term u_p, the paper's contribution, improves the synchronization "
@@ -110,9 +112,9 @@ HEADLINES: tuple[Headline, ...] = (
         "The proposed controller synchronizes Example 2 well beside the hybrid projective "
         "synchronization of Wang et al. (Figs. 11-12).",
         "ex2_baselines",
-        "ours_shipped",
-        "hps_shipped",
-        "ours_shipped",
+        "ours_tuned",
+        "hps_tuned",
+        "ours_tuned",
         ("win_rms_e1", "win_rms_e2", "win_rms_e3"),
     ),
 )
