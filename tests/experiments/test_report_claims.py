@@ -55,4 +55,7 @@ def test_a_headline_without_rows_is_left_out_and_strata_are_ignored() -> None:
 
 def test_the_up_claims_test_the_printed_and_the_working_term_separately() -> None:
     up = [h for h in HEADLINES if "u_p" in h.claim or "predictive term" in h.claim]
-    assert {(h.b, h.ours) for h in up} == {("t2_printed", False), ("t2_shipped", True)}
+    assert {(h.a, h.b, h.ours) for h in up} == {
+        ("t2_noup_sign", "t2_printed", False),
+        ("t2_noup", "t2_shipped", True),
+    }

@@ -24,7 +24,8 @@ LABELS: dict[str, str] = {
     "t1_noup": "the type-1 loop (RNT1FNN) without u_p",
     "t2_shipped": "the type-2 loop with the working u_p (as shipped)",
     "t1_shipped": "the type-1 loop as shipped (working u_p)",
-    "t2_printed": "the type-2 loop with the paper's u_p (printed)",
+    "t2_printed": "the type-2 loop as printed (the paper's u_p and sign compensator)",
+    "t2_noup_sign": "the type-2 loop with the sign compensator, without u_p",
     "t1_printed": "the type-1 loop as printed",
     "t2_singleton_noup": "the type-2 loop with a singleton fuzzifier, without u_p",
     "ours": "ours (RNT2FNN, the recommended configuration as shipped)",
@@ -94,7 +95,7 @@ HEADLINES: tuple[Headline, ...] = (
         "The predictive term u_p, the paper's contribution, improves the synchronization "
         "(Section 4).",
         "ex1_types",
-        "t2_noup",
+        "t2_noup_sign",
         "t2_printed",
         "t2_printed",
     ),
