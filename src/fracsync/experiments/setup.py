@@ -1,0 +1,530 @@
+r"""``fracsync setup``: a complete controller configuration for a plant of one's own, from data.
+
+Given an experiment file (a master and a slave, ``fracsync run``'s format), :func:`derive_setup`
+runs short probes of the loop and derives, by stated rules, the values the paper leaves to the
+designer; :func:`write_setup` writes them as a TOML file in which every derived number carries
+a comment saying where it came from.
+
+The probes
+    1. *Stabilised run*: the config's loop with only the linear part of eq. (6) (``f_hat``,
+       ``u_c`` and ``u_p`` off: ``u = -K^T e + D^q y_n``) for ``probe_time`` seconds. Its slave
+       states are the inputs ``f_hat`` will see (synchronised, the slave follows the master),
+       its master trajectory gives the plant's time scale.
+    2. *Adaptation-rate probes*: the full loop with the derived partitions on a geometric grid
+       of ``gamma`` (ratio ``sqrt(10)``), from a rate whose one-sample loop gain is small
+       upwards, until a probe diverges or its score stops improving.
+
+The rules (each one is a function here, with its test)
+    * Matignon: ``K`` must satisfy ``|arg(eig(A))| > q pi / 2`` and make ``A`` Hurwitz
+      (eqs. 8, 37); a ``K`` that does not is refused (:func:`check_gains`).
+    * MF partition of ``f_hat`` (:func:`partition_rule`): per input, the 1st to 99th
+      percentile of the measured signal; the controller uses one partition for every input
+      (``ControllerConfig.f_centers``), so their envelope ``[lo, hi]`` is used; ``m`` centres
+      (the config's count) evenly over it, spacing ``d = (hi - lo) / (m - 1)``; antecedent
+      widths ``[d / 2, d]`` (the ratio of both shipped examples and the tutorial: centres
+      10 apart, widths ``[5, 10]``); non-singleton input widths ``[max(d / 200, s), max(d / 40,
+      3 s)]`` with ``s`` the measurement noise's standard deviation.
+    * Horizon of the working predictor (:func:`horizon_rule`): ``T = min(T_err, T_plant)``,
+      ``T_err = 1 / min |Re eig(A)|`` (the nominal error dynamics, eq. 7) and ``T_plant =
+      min_j std(y_j) / std(dy_j / dt)`` (the master's fastest component's time scale);
+      ``Np = max(1, round(T / dt))``.
+    * Compensator (eq. 44): gain ``G = Max_up + Max_eps`` from the stated bounds; a smooth
+      compensator gets the boundary layer ``w = 2 (P b)_n G dt^q / Gamma(1 + q)`` (a
+      one-sample loop gain of 1/2 on ``s = e^T P b``, docs/compare.md).
+    * Error scale of the printed ``psi`` (``psi_e_scale``): the largest steady ``max |e_i|`` of
+      the chosen adaptation probe (the working predictor scales itself from ``G`` and ``K``).
+    * Adaptation rate (:func:`gamma_rule`): the probe with the smallest score
+      ``sum_i log10(steady RMS e_i)`` (the tuning score of ``fracsync compare``), halved: the
+      best rate of a short probe sits near the sampled loop's stability limit (see the
+      tutorial's table), and half of it keeps a margin for other initial states.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .._errors import ConfigError, SimulationDiverged, SimulationError
+
+__all__ = [
+    "Derived",
+    "SetupResult",
+    "check_gains",
+    "derive_setup",
+    "gamma_rule",
+    "horizon_rule",
+    "partition_rule",
+    "plant_time_scale",
+    "write_setup",
+]
+
+#: ``controller.kind`` values setup knows how to configure.
+_KINDS = ("synchronizing", "channels", "channel")
+
+
+@dataclass(frozen=True)
+class Derived:
+    """One derived value: its dotted key, the value and the rule that gave it."""
+
+    key: str
+    value: Any
+    rule: str
+
+
+@dataclass(frozen=True)
+class SetupResult:
+    """What :func:`derive_setup` found.
+
+    Attributes
+    ----------
+    user
+        The experiment file's content with the derived values set (what :func:`write_setup`
+        writes; runnable by ``fracsync run``).
+    derived
+        Every derived value with its rule, in the order written.
+    signals
+        What the probes measured: per-input percentile ranges, the plant's time scale, the
+        adaptation probes ``(gamma, score)``.
+    source
+        The file it came from.
+    """
+
+    user: dict[str, Any]
+    derived: tuple[Derived, ...]
+    signals: Mapping[str, Any] = field(default_factory=dict)
+    source: str = "<config>"
+
+    def value(self, key: str) -> Any:
+        """The derived value of ``key`` (``KeyError`` if it was not derived)."""
+        for d in self.derived:
+            if d.key == key:
+                return d.value
+        raise KeyError(key)
+
+
+# --------------------------------------------------------------------------------------------
+# the rules
+
+
+def check_gains(K: Sequence[float], order: float, H: Any = 1.0) -> tuple[float, float]:
+    """Matignon's condition and a positive definite ``P`` for ``K`` (eqs. 8, 37).
+
+    Returns ``(margin, (P b)_n)``: the Matignon margin in radians and the last entry of
+    ``P b``. Raises ``ValueError`` (naming the eigenvalue) when the gain is not admissible.
+    """
+    from ..control import companion_matrix, input_vector, lyapunov_P
+    from ..control.design import check_matignon
+
+    A = companion_matrix(list(K))
+    margin = check_matignon(A, order, name="K")
+    Hm = np.asarray(H, dtype=float)
+    P = lyapunov_P(A, float(Hm) if Hm.ndim == 0 else Hm)
+    Pb = P @ input_vector(len(K))
+    return margin, float(Pb[-1])
+
+
+def partition_rule(
+    lo: float, hi: float, n_mf: int, noise: float = 0.0
+) -> tuple[tuple[float, ...], tuple[float, float], tuple[float, float]]:
+    """MF centres, antecedent widths and input widths covering ``[lo, hi]``.
+
+    ``n_mf`` centres evenly over ``[lo, hi]`` (spacing ``d``; one MF sits at the middle),
+    widths ``[d / 2, d]``, input widths ``[max(d / 200, noise), max(d / 40, 3 noise)]``.
+    A degenerate range (``hi - lo`` below ``1e-9 max(1, |lo|, |hi|)``) is widened to
+    ``+-1`` around its middle.
+
+    Examples
+    --------
+    >>> partition_rule(-10.0, 10.0, 3)
+    ((-10.0, 0.0, 10.0), (5.0, 10.0), (0.05, 0.25))
+    """
+    if isinstance(n_mf, bool) or not isinstance(n_mf, int) or n_mf < 2:
+        raise ValueError(f"n_mf must be an integer >= 2, got {n_mf!r}")
+    lo, hi = float(lo), float(hi)
+    if not (math.isfinite(lo) and math.isfinite(hi) and lo <= hi):
+        raise ValueError(f"expected a finite range lo <= hi, got [{lo}, {hi}]")
+    if hi - lo <= 1e-9 * max(1.0, abs(lo), abs(hi)):
+        mid = 0.5 * (lo + hi)
+        lo, hi = mid - 1.0, mid + 1.0
+    d = (hi - lo) / (n_mf - 1)
+    centres = tuple(float(v) for v in np.linspace(lo, hi, n_mf))
+    s = max(0.0, float(noise))
+    return centres, (0.5 * d, d), (max(d / 200.0, s), max(d / 40.0, 3.0 * s))
+
+
+def plant_time_scale(t: np.ndarray, y: np.ndarray) -> float:
+    """``min_j std(y_j) / std(dy_j / dt)``: the time scale of the fastest moving component.
+
+    Components that do not move (``std(dy_j/dt) = 0``) are ignored; ``inf`` if none moves.
+    """
+    t = np.asarray(t, dtype=float)
+    y = np.asarray(y, dtype=float).reshape(len(t), -1)
+    dy = np.gradient(y, t, axis=0)
+    out = math.inf
+    for j in range(y.shape[1]):
+        sd = float(np.std(dy[:, j]))
+        if sd > 0.0:
+            out = min(out, float(np.std(y[:, j])) / sd)
+    return out
+
+
+def horizon_rule(K: Sequence[float], t_plant: float, dt: float) -> tuple[float, int, float]:
+    """``(T, Np, T_err)``: ``T = min(1 / min |Re eig(A)|, t_plant)``, ``Np = max(1, round(T/dt))``."""
+    from ..control import companion_matrix
+
+    eig = np.linalg.eigvals(companion_matrix(list(K)))
+    t_err = 1.0 / float(np.min(np.abs(eig.real)))
+    T = min(t_err, float(t_plant))
+    return T, max(1, round(T / dt)), t_err
+
+
+def gamma_rule(probes: Sequence[tuple[float, float]]) -> tuple[float, float]:
+    """``(gamma, best)``: half of the rate ``best`` whose probe scored lowest (finite scores).
+
+    ``probes`` are ``(gamma, score)`` pairs; a diverged probe has score ``inf``. Raises
+    ``ValueError`` if no probe has a finite score.
+    """
+    finite = [(s, g) for g, s in probes if math.isfinite(s)]
+    if not finite:
+        raise ValueError("no adaptation-rate probe stayed finite")
+    best = min(finite)[1]
+    return 0.5 * best, best
+
+
+# --------------------------------------------------------------------------------------------
+# the probes
+
+
+def _score(res: Any, settle: float, n_err: int) -> tuple[float, list[float]]:
+    m = res.metrics(settle_time=settle)
+    rms = [float(m[f"steady_rms_e{i + 1}"]) for i in range(n_err)]
+    if not all(math.isfinite(v) and v > 0 for v in rms):
+        return math.inf, rms
+    return float(sum(math.log10(v) for v in rms)), rms
+
+
+def _probe(
+    resolved: Mapping[str, Any], controller: Mapping[str, Any], t_probe: float, source: str
+) -> Any:
+    from .closedloop import run_closed_loop
+
+    cfg = copy.deepcopy(dict(resolved))
+    cfg["run"] = {**cfg["run"], "t_final": t_probe, "memory": "fast"}
+    cfg["controller"] = {**cfg["controller"], **controller, "memory": "fast"}
+    return run_closed_loop(cfg, source=source)
+
+
+def _noise_level(run: Mapping[str, Any]) -> float:
+    noise = np.atleast_1d(np.asarray(run.get("noise", 0.0), dtype=float))
+    return float(np.max(noise)) if noise.size else 0.0
+
+
+def derive_setup(
+    config: str | Path | Mapping[str, Any],
+    *,
+    source: str | None = None,
+    probe_time: float | None = None,
+    max_probes: int = 14,
+    keep: Sequence[str] = (),
+    progress: Callable[[str], None] | None = None,
+) -> SetupResult:
+    """Derive a controller configuration for the master and slave of ``config``.
+
+    Parameters
+    ----------
+    config
+        An experiment file (``fracsync run``'s format) or its content as a mapping.
+    source
+        The file name used in messages and for ``module:attr`` imports (default: ``config``
+        when it is a path).
+    probe_time
+        Horizon of each probe in seconds (default ``min(run.t_final, 2)``).
+    max_probes
+        Most adaptation-rate probes.
+    keep
+        Dotted keys (``"controller.gamma"``, ...) whose value in ``config`` is kept instead of
+        derived.
+    progress
+        Called with a line of text after each probe (``None``: silent).
+
+    Returns
+    -------
+    SetupResult
+
+    Raises
+    ------
+    ConfigError
+        For a malformed file, a controller kind setup does not configure, gains that fail
+        Matignon's condition, or a stabilised probe that diverges (the gain is too small).
+    """
+    from .closedloop import load_toml, resolve_config
+
+    if isinstance(config, (str, Path)):
+        src = str(config) if source is None else source
+        user = load_toml(config)
+    else:
+        src = "<config>" if source is None else source
+        user = copy.deepcopy(dict(config))
+    resolved = resolve_config(user, source=src)
+    ctrl = resolved["controller"]
+    say = progress or (lambda line: None)
+    keep = tuple(keep)
+    valid_keep = {f"controller.{k}" for k in ctrl}
+    for k in keep:
+        if k not in valid_keep:
+            raise ConfigError(
+                "expected a key of [controller] to keep (e.g. controller.gamma)",
+                source="--keep",
+                key=k,
+            )
+    kind = ctrl.get("kind", "synchronizing")
+    if kind not in _KINDS:
+        raise ConfigError(
+            f"setup configures the law (6); expected one of {', '.join(map(repr, _KINDS))}, "
+            f"got {kind!r}",
+            source=src,
+            key="controller.kind",
+        )
+    if resolved.get("reference", {}).get("kind", "master") != "master":
+        raise ConfigError(
+            "setup derives from a master's signals; expected kind = 'master'",
+            source=src,
+            key="reference.kind",
+        )
+    run = resolved["run"]
+    dt = float(run["dt"])
+    q = float(ctrl["order"])
+    K = [float(k) for k in ctrl["K"]]
+    try:
+        margin, Pb_n = check_gains(K, q, ctrl.get("H", 1.0))
+    except ValueError as exc:
+        raise ConfigError(str(exc), source=src, key="controller.K") from None
+    t_probe = float(probe_time) if probe_time is not None else min(float(run["t_final"]), 2.0)
+    if not (math.isfinite(t_probe) and t_probe >= 20 * dt):
+        raise ConfigError(
+            f"expected a probe of at least 20 samples ({20 * dt:g} s), got {t_probe!r}",
+            source="--probe-time",
+        )
+    settle = 0.5 * t_probe
+    derived: list[Derived] = []
+
+    def put(key: str, value: Any, rule: str) -> None:
+        if key in keep:
+            value = ctrl[key.split(".", 1)[1]]
+            rule = "kept from the input file (--keep)"
+        derived.append(Derived(key, value, rule))
+
+    derived.append(
+        Derived(
+            "controller.K",
+            K,
+            f"from the input file; Matignon's condition holds with a margin of {margin:.3g} rad "
+            f"(|arg eig(A)| > q pi/2, q = {q:g}) and A is Hurwitz, (P b)_n = {Pb_n:.4g} (eq. 37)",
+        )
+    )
+
+    # 1. the stabilised probe: u = -K^T e + D^q y_n
+    try:
+        lin = _probe(resolved, {"use_fhat": False, "use_uc": False, "use_up": False}, t_probe, src)
+    except (SimulationDiverged, SimulationError) as exc:
+        raise ConfigError(
+            f"the stabilised probe (u = -K^T e + D^q y_n, {t_probe:g} s) failed: {exc}; "
+            "a larger K may be needed",
+            source=src,
+            key="controller.K",
+        ) from None
+    say(f"setup: stabilised probe ({t_probe:g} s) done")
+    t = np.asarray(lin.t)
+    after = t >= 0.1 * t_probe
+    x = np.asarray(lin.x)[after]
+    lows = [float(np.percentile(x[:, j], 1.0)) for j in range(x.shape[1])]
+    highs = [float(np.percentile(x[:, j], 99.0)) for j in range(x.shape[1])]
+    lo, hi = min(lows), max(highs)
+    noise = _noise_level(run)
+    n_mf = len(ctrl["f_centers"])
+    centres, sigma, in_sigma = partition_rule(lo, hi, n_mf, noise)
+    ranges = ", ".join(f"x{j + 1} [{a:.3g}, {b:.3g}]" for j, (a, b) in enumerate(zip(lows, highs)))
+    put(
+        "controller.f_centers",
+        [round(c, 6) for c in centres],
+        f"{n_mf} centres evenly over [{lo:.4g}, {hi:.4g}], the envelope of the inputs' 1st-99th "
+        f"percentiles in the stabilised probe ({ranges}); one partition serves every input",
+    )
+    d = (centres[-1] - centres[0]) / (n_mf - 1)
+    put(
+        "controller.f_sigma",
+        [round(v, 6) for v in sigma],
+        f"[d/2, d], d = {d:.4g} the spacing of the centres",
+    )
+    put(
+        "controller.f_input_sigma",
+        [round(v, 6) for v in in_sigma],
+        f"[max(d/200, s), max(d/40, 3 s)], s = {noise:g} the measurement noise (run.noise)",
+    )
+    y = np.asarray(lin.y)
+    t_plant = plant_time_scale(t, y)
+    T, Np, t_err = horizon_rule(K, t_plant, dt)
+    put(
+        "controller.wp_time_constant",
+        round(T, 9),
+        f"min(T_err, T_plant): T_err = 1/min|Re eig(A)| = {t_err:.4g} s, T_plant = "
+        f"min_j std(y_j)/std(dy_j/dt) = {t_plant:.4g} s (master, stabilised probe)",
+    )
+    put("controller.wp_horizon", Np, f"max(1, round(T / dt)), dt = {dt:g} s")
+    G = float(ctrl["max_up"]) + float(ctrl["max_eps"])
+    put(
+        "controller.uc_gain",
+        G,
+        f"eq. (44): Max_up + Max_eps = {float(ctrl['max_up']):g} + {float(ctrl['max_eps']):g}",
+    )
+    c = dt**q / math.gamma(1.0 + q)
+    if ctrl.get("compensator", "sign") != "sign":
+        w = 2.0 * Pb_n * G * c
+        put(
+            "controller.uc_width",
+            float(f"{w:.6g}"),
+            "w = 2 (P b)_n G dt^q / Gamma(1 + q): a one-sample loop gain of 1/2 on e^T P b",
+        )
+
+    # 2. the adaptation-rate probes
+    derived_ctrl = {d.key.split(".", 1)[1]: d.value for d in derived}
+    n_err = len(K) if kind == "synchronizing" else (1 if kind == "channel" else x.shape[1])
+    # start where the one-sample loop gain gamma (P b)_n c^2 of the law (40) is 1e-3 (the
+    # shipped examples' rates lie at 0.05 to 4 of it)
+    g0 = 1e-3 / (Pb_n * c * c)
+    g0 = 10.0 ** (math.floor(2.0 * math.log10(g0)) / 2.0)  # on the grid 10^(j/2)
+    probes: list[tuple[float, float]] = []
+    best_rms: dict[float, list[float]] = {}
+    worse = 0
+    for j in range(max_probes):
+        g = float(f"{g0 * 10.0 ** (j / 2.0):.3g}")
+        try:
+            res = _probe(resolved, {**derived_ctrl, "gamma": g}, t_probe, src)
+            score, rms = _score(res, settle, n_err)
+        except SimulationDiverged:
+            score, rms = math.inf, []
+        probes.append((g, score))
+        best_rms[g] = rms
+        say(f"setup: adaptation probe gamma = {g:.3g}: score {score:.3f}")
+        if not math.isfinite(score):
+            break
+        if len(probes) > 1 and score >= min(s for _, s in probes[:-1]):
+            worse += 1
+            if worse >= 2:
+                break
+        else:
+            worse = 0
+    try:
+        gamma, best = gamma_rule(probes)
+    except ValueError:
+        raise ConfigError(
+            f"every adaptation-rate probe diverged (gamma from {probes[0][0]:.3g})",
+            source=src,
+            key="controller.gamma",
+        ) from None
+    grid = ", ".join(
+        f"{g:.3g}: {s:.2f}" if math.isfinite(s) else f"{g:.3g}: diverged" for g, s in probes
+    )
+    put(
+        "controller.gamma",
+        float(f"{gamma:.3g}"),
+        f"half of the best rate {best:.3g} of the probes (gamma: sum_i log10 steady RMS e_i "
+        f"over [{settle:g}, {t_probe:g}] s) {grid}",
+    )
+    e_scale = max(3.0 * max(best_rms[best]), 1e-6)
+    put(
+        "controller.psi_e_scale",
+        float(f"{e_scale:.3g}"),
+        f"3 x the largest steady RMS e_i of the best probe (gamma = {best:.3g}); used by the "
+        "printed psi only (the working psi scales itself from uc_gain and K)",
+    )
+    out_user = copy.deepcopy(dict(user))
+    table = out_user.setdefault("controller", {})
+    for d in derived:
+        table[d.key.split(".", 1)[1]] = d.value
+    signals = {
+        "input_ranges": list(zip(lows, highs)),
+        "envelope": (lo, hi),
+        "t_plant": t_plant,
+        "t_err": t_err,
+        "probes": probes,
+        "probe_time": t_probe,
+    }
+    return SetupResult(out_user, tuple(derived), signals, src)
+
+
+# --------------------------------------------------------------------------------------------
+# the file
+
+
+def _dump_value(value: Any) -> str:
+    """One TOML value on one line (lists inline, as a person writes them)."""
+    import tomli_w
+
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_dump_value(v) for v in value) + "]"
+    line = tomli_w.dumps({"k": value}).strip()
+    return line.split("=", 1)[1].strip()
+
+
+def _wrap(text: str, width: int = 96, prefix: str = "# ") -> list[str]:
+    import textwrap
+
+    return [prefix + line for line in textwrap.wrap(text, width - len(prefix))] or [prefix]
+
+
+def _table_lines(name: str, table: Mapping[str, Any], notes: Mapping[str, str]) -> list[str]:
+    lines = [f"[{name}]"]
+    subtables = []
+    for k, v in table.items():
+        if isinstance(v, Mapping):
+            subtables.append((k, v))
+            continue
+        full = f"{name}.{k}"
+        if full in notes:
+            lines.extend(_wrap(f"{k}: {notes[full]}"))
+        key = k if k.replace("_", "").isalnum() else f'"{k}"'
+        lines.append(f"{key} = {_dump_value(v)}")
+    out = [*lines, ""]
+    for k, v in subtables:
+        out.extend(_table_lines(f"{name}.{k}", v, notes))
+    return out
+
+
+def setup_text(result: SetupResult, header: Sequence[str] = ()) -> str:
+    """The TOML text of ``result``: the input file's values, the derived ones commented."""
+    notes = {d.key: d.rule for d in result.derived}
+    lines = [
+        f"# Written by `fracsync setup {Path(result.source).name}`: the input file with the",
+        "# controller's free values derived from short probes of this loop by stated rules",
+        "# (fracsync.experiments.setup). Each derived value is commented with its rule.",
+        *(f"# {h}" for h in header),
+        "",
+    ]
+    user = result.user
+    top = {k: v for k, v in user.items() if not isinstance(v, Mapping)}
+    for k, v in top.items():
+        lines.append(f"{k} = {_dump_value(v)}")
+    if top:
+        lines.append("")
+    for k, v in user.items():
+        if isinstance(v, Mapping):
+            lines.extend(_table_lines(k, v, notes))
+    return "\n".join(lines).rstrip() + "\n"
+
+
+def write_setup(result: SetupResult, path: str | Path, *, force: bool = False) -> Path:
+    """Write :func:`setup_text` to ``path`` (atomically; an existing file only with ``force``)."""
+    from .._atomic import write_text_atomic
+
+    p = Path(path)
+    if p.exists() and not force:
+        raise ConfigError("exists; use --force to replace it", source=str(p))
+    write_text_atomic(p, setup_text(result))
+    return p
