@@ -1,4 +1,5 @@
-"""The ``fracsync`` command line: ``reproduce``, ``run``, ``sweep``, ``compare`` and ``list``.
+"""The ``fracsync`` command line: ``reproduce``, ``run``, ``sweep``, ``compare``, ``setup``,
+``tune`` and ``list``.
 
 One module per sub-command; each adds its parser and runs its command, importing the heavy
 parts of the library only when it runs (``fracsync --help`` and ``list`` stay fast).
@@ -17,6 +18,7 @@ from ._list import add_list_parser
 from ._reproduce import add_reproduce_parser
 from ._run import add_run_parser
 from .compare import add_compare_parser
+from .setup import add_setup_parser
 from .sweep import add_sweep_parser
 
 __all__ = ["main"]
@@ -34,6 +36,7 @@ def _build_parser() -> argparse.ArgumentParser:
     add_list_parser(sub)
     add_sweep_parser(sub)
     add_compare_parser(sub)
+    add_setup_parser(sub)
     return parser
 
 

@@ -1,0 +1,127 @@
+"""``fracsync setup``'s file against the hand-tuned configuration, over a held-out population.
+
+For each pair (the tutorial's Chen/Lu plant, Examples 1 and 2, and a delayed fractional
+Lorenz master with a delayed fractional Rossler slave that no one tuned), derive a set-up from
+the hand-tuned file (:func:`fracsync.experiments.setup.derive_setup`), then compare the two
+with ``fracsync compare``'s paired statistics on 12 seeded initial states (root seed 2, not
+used by setup, whose probes run the file's own initial state only). Reported: steady RMS of
+every error over the window, the geometric-mean ratio setup / hand-tuned and the mean paired
+relative difference with its 95 % interval.
+
+    PYTHONPATH=src:docs/examples:tests/experiments/data \\
+        python benchmarks/setup_vs_hand.py --out results/setup_vs_hand --workers 2
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+PAIRS = {
+    "tutorial": {
+        "t_final": 5.0,
+        "master_x0": [0.2, 0.5, 0.3],
+        "window": [0.5, 5.0],
+        "population": {
+            "master.params.x0": {"uniform": [[0.0, 0.4], [0.3, 0.7], [0.1, 0.5]]},
+            "plant.params.x0": {"uniform": [[-11.0, -7.0], [-7.0, -3.0], [12.0, 16.0]]},
+        },
+    },
+    "lorenz_rossler": {
+        "file": ROOT / "tests/experiments/data/lorenz_rossler.toml",
+        "t_final": 5.0,
+        "master_x0": [1.0, 2.0, 20.0],
+        "window": [0.5, 5.0],
+        "population": {
+            "master.params.x0": {"uniform": [[-2.0, 4.0], [-1.0, 5.0], [15.0, 25.0]]},
+            "plant.params.x0": {"uniform": [[0.0, 4.0], [-5.0, -1.0], [0.0, 2.0]]},
+        },
+    },
+    "example1": {
+        "text": 'experiment = "example1"\n',
+        "t_final": 10.0,
+        "window": [2.0, 10.0],
+        "population": {
+            "master.params.x0": {"uniform": [[-0.5, 0.5], [-1.0, 1.0]]},
+            "plant.params.x0": {"uniform": [[-0.5, 0.5], [-1.0, 1.0]]},
+        },
+    },
+    "example2": {
+        "text": 'experiment = "example2"\n',
+        "t_final": 10.0,
+        "window": [2.0, 10.0],
+        "population": {
+            "master.params.x0": {"uniform": [[-0.4, 0.6], [3.5, 4.5], [0.0, 1.0]]},
+            "plant.params.x0": {"uniform": [[0.2, 2.2], [1.4, 3.4], [10.0, 12.0]]},
+        },
+    },
+}
+
+
+def _tutorial_toml() -> str:
+    text = (ROOT / "docs/tutorial.md").read_text()
+    start = text.index("<!-- file: my_chen.toml -->")
+    body = text[start:].split("```toml\n", 1)[1].split("```", 1)[0]
+    return body
+
+
+def main() -> None:
+    from fracsync.experiments.compare import run_compare
+    from fracsync.experiments.setup import derive_setup
+
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--out", type=Path, default=Path("results/setup_vs_hand"))
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--only", nargs="*", default=list(PAIRS))
+    ap.add_argument("--n", type=int, default=12)
+    args = ap.parse_args()
+    tmp = Path(tempfile.mkdtemp(prefix="setup_vs_hand_"))
+    for name in args.only:
+        pair = PAIRS[name]
+        if name == "tutorial":
+            src = ROOT / "docs/examples/_setup_vs_hand_tutorial.toml"
+            src.write_text(_tutorial_toml())
+        elif "text" in pair:
+            src = tmp / f"{name}.toml"
+            src.write_text(str(pair["text"]))
+        else:
+            src = Path(str(pair["file"]))
+        setup = derive_setup(src)
+        derived = {d.key.split(".", 1)[1]: d.value for d in setup.derived}
+        print(f"== {name}: setup derived {derived}", flush=True)
+        common = {
+            "run": {"t_final": pair["t_final"], "memory": "fast"},
+            "controller": {"memory": "fast"},
+        }
+        if "master_x0" in pair:  # the file leaves the master's x0 to its class: state it
+            common["master"] = {"params": {"x0": pair["master_x0"]}}
+        spec = {
+            "name": f"{name}: setup vs hand-tuned",
+            "base": str(src),
+            "root_seed": 2,
+            "window": pair["window"],
+            "metrics": ["win_rms_e*", "win_max_e*", "peak_u*"],
+            "common": common,
+            "variants": {"hand": {}, "setup": {"controller": derived}},
+            "population": {"name": f"{name}-heldout", "n": args.n, **pair["population"]},
+            "comparisons": [{"a": "hand", "b": "setup", "claim": f"{name}: setup vs hand"}],
+        }
+        res = run_compare(spec, args.out / name, workers=args.workers, progress=False,
+                          figures=False, force=True)
+        for r in res.rows:
+            print(
+                f"{name:15s} {r['metric']:12s} hand {r['mean_a']:.4g} setup {r['mean_b']:.4g} "
+                f"ratio {r['ratio']:.3g} d {100 * r['mean_rel_diff']:+.1f} % "
+                f"[{100 * r['ci_low']:+.1f}, {100 * r['ci_high']:+.1f}] n {r['n']} "
+                f"excl {r['n_excluded']} {r['verdict']}",
+                flush=True,
+            )
+        if name == "tutorial":
+            src.unlink()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,84 @@
+"""``fracsync setup CONFIG.toml --out NEW.toml``: derive the controller's free values from probes.
+
+The command-line face of :func:`fracsync.experiments.setup.derive_setup`; heavy modules are
+imported when it runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any
+
+from ._common import positive_float, positive_int
+
+__all__ = ["add_setup_parser", "setup_command"]
+
+
+def add_setup_parser(subparsers: Any) -> argparse.ArgumentParser:
+    """Add the ``setup`` sub-command to ``subparsers`` and return it."""
+    p = subparsers.add_parser(
+        "setup",
+        help="derive a controller for the master and slave of a file from short probes",
+        description=(
+            "Run short probes of the loop CONFIG describes (the linear part of eq. 6 alone, "
+            "then the full law on a grid of adaptation rates) and write NEW.toml: CONFIG with "
+            "the MF partitions, the working predictor's horizon, the compensator gain and the "
+            "adaptation rate derived by stated rules, each commented with its rule."
+        ),
+    )
+    p.add_argument("config", type=Path, help="the experiment file (fracsync run's format)")
+    p.add_argument("--out", type=Path, required=True, metavar="NEW.toml", help="file to write")
+    p.add_argument(
+        "--probe-time",
+        type=positive_float,
+        metavar="S",
+        help="seconds of each probe (default: min(run.t_final, 2))",
+    )
+    p.add_argument(
+        "--max-probes", type=positive_int, default=14, metavar="N", help="adaptation probes"
+    )
+    p.add_argument(
+        "--keep",
+        action="append",
+        default=[],
+        metavar="KEY",
+        help="keep this [controller] key's value from CONFIG (e.g. controller.gamma); repeatable",
+    )
+    p.add_argument("--force", action="store_true", help="replace an existing NEW.toml")
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
+    p.set_defaults(func=setup_command)
+    return p
+
+
+def setup_command(args: argparse.Namespace) -> int:
+    """Derive and write; 0 done, 2 bad input (file, key, expected)."""
+    from .._errors import ConfigError
+    from ..experiments.setup import derive_setup, write_setup
+
+    out = Path(args.out)
+    if out.exists() and not args.force:
+        raise ConfigError("exists; use --force to replace it", source=str(out))
+    if out.suffix != ".toml":
+        raise ConfigError("expected a file name ending in .toml", source=str(out))
+    if not out.parent.exists():
+        raise ConfigError("its folder does not exist", source=str(out))
+
+    def say(line: str) -> None:
+        if not args.quiet:
+            print(line, file=sys.stderr, flush=True)
+
+    result = derive_setup(
+        args.config,
+        probe_time=args.probe_time,
+        max_probes=args.max_probes,
+        keep=args.keep,
+        progress=say,
+    )
+    write_setup(result, out, force=args.force)
+    if not args.quiet:
+        for d in result.derived:
+            print(f"{d.key} = {d.value}")
+        print(f"setup: wrote {out}")
+    return 0
