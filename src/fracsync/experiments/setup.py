@@ -161,16 +161,17 @@ def partition_rule(
 def plant_time_scale(t: np.ndarray, y: np.ndarray) -> float:
     """``min_j std(y_j) / std(dy_j / dt)``: the time scale of the fastest moving component.
 
-    Components that do not move (``std(dy_j/dt) = 0``) are ignored; ``inf`` if none moves.
+    Components that do not move (``std(y_j)`` below ``1e-9 max(1, max |y_j|)``) are ignored;
+    ``inf`` if none moves.
     """
     t = np.asarray(t, dtype=float)
     y = np.asarray(y, dtype=float).reshape(len(t), -1)
     dy = np.gradient(y, t, axis=0)
     out = math.inf
     for j in range(y.shape[1]):
-        sd = float(np.std(dy[:, j]))
-        if sd > 0.0:
-            out = min(out, float(np.std(y[:, j])) / sd)
+        sy, sd = float(np.std(y[:, j])), float(np.std(dy[:, j]))
+        if sy > 1e-9 * max(1.0, float(np.max(np.abs(y[:, j])))) and sd > 0.0:
+            out = min(out, sy / sd)
     return out
 
 

@@ -1,0 +1,253 @@
+"""``fracsync setup``: the derivation rules, the command's errors and files that synchronise."""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fracsync.cli import main
+from fracsync.experiments.setup import (
+    check_gains,
+    derive_setup,
+    gamma_rule,
+    horizon_rule,
+    partition_rule,
+    plant_time_scale,
+    setup_text,
+)
+
+DATA = Path(__file__).parent / "data"
+DOCS = Path(__file__).parents[2] / "docs"
+
+
+# ---------------------------------------------------------------------------- the rules
+
+
+def test_partition_covers_the_range_with_the_shipped_width_ratio() -> None:
+    centres, sigma, in_sigma = partition_rule(-20.0, 40.0, 4)
+    assert centres == pytest.approx((-20.0, 0.0, 20.0, 40.0))
+    assert sigma == pytest.approx((10.0, 20.0))  # [d/2, d], d = 20
+    assert in_sigma == pytest.approx((0.1, 0.5))  # [d/200, d/40]: the tutorial's values
+
+
+def test_partition_input_widths_follow_the_noise_when_it_is_larger() -> None:
+    _, _, in_sigma = partition_rule(-1.0, 1.0, 3, noise=0.1)
+    assert in_sigma == pytest.approx((0.1, 0.3))
+    _, _, quiet = partition_rule(-1.0, 1.0, 3, noise=0.0)
+    assert quiet == pytest.approx((1 / 200, 1 / 40))
+
+
+def test_partition_of_a_constant_signal_is_widened() -> None:
+    centres, sigma, _ = partition_rule(3.0, 3.0, 3)
+    assert centres == pytest.approx((2.0, 3.0, 4.0))
+    assert sigma == pytest.approx((0.5, 1.0))
+
+
+@pytest.mark.parametrize("bad", [(1.0, 0.0, 3), (0.0, math.inf, 3), (0.0, 1.0, 1)])
+def test_partition_refuses_bad_input(bad: tuple[float, float, int]) -> None:
+    with pytest.raises(ValueError):
+        partition_rule(*bad)
+
+
+def test_plant_time_scale_of_a_sinusoid_is_one_over_omega() -> None:
+    omega = 3.0
+    t = np.linspace(0.0, 10 * 2 * np.pi / omega, 20001)  # whole periods
+    y = np.stack([5.0 * np.sin(omega * t), np.full_like(t, 2.0), np.sin(0.5 * t)], axis=1)
+    # the fastest moving component sets it; the constant one is ignored
+    assert plant_time_scale(t, y) == pytest.approx(1.0 / omega, rel=1e-3)
+    assert plant_time_scale(t, np.ones((len(t), 1))) == math.inf
+
+
+def test_horizon_is_the_error_dynamics_or_the_plant_whichever_is_faster() -> None:
+    T, Np, t_err = horizon_rule([900.0, 30.0], 1.0, 1e-3)  # Example 1: eig -15 (double)
+    assert t_err == pytest.approx(1 / 15) and T == t_err and Np == 67
+    T, Np, _ = horizon_rule([900.0, 30.0], 0.01, 1e-3)  # a plant faster than (7)
+    assert T == 0.01 and Np == 10
+    assert horizon_rule([300.0], 1e-5, 1e-3)[1] == 1  # never below one sample
+
+
+def test_gamma_rule_halves_the_best_finite_probe() -> None:
+    probes = [(1e6, -2.0), (1e7, -3.0), (1e8, -2.5), (1e9, math.inf)]
+    assert gamma_rule(probes) == (5e6, 1e7)
+    with pytest.raises(ValueError):
+        gamma_rule([(1e6, math.inf)])
+
+
+def test_check_gains_refuses_what_matignon_refuses() -> None:
+    margin, pb = check_gains([300.0], 0.95)
+    assert margin == pytest.approx(math.pi - 0.95 * math.pi / 2)
+    assert pb == pytest.approx(1 / 600)  # P = H / (2k)
+    with pytest.raises(ValueError, match="Matignon"):
+        check_gains([900.0, -30.0], 0.98)
+
+
+# ---------------------------------------------------------------------------- derive_setup
+
+
+@pytest.fixture(scope="module")
+def example1_setup() -> object:
+    return derive_setup({"experiment": "example1"}, source="ex1.toml", probe_time=0.4)
+
+
+def test_example1_setup_derives_every_value_with_a_rule(example1_setup: object) -> None:
+    res = example1_setup
+    keys = [d.key for d in res.derived]  # type: ignore[attr-defined]
+    for key in (
+        "controller.K",
+        "controller.f_centers",
+        "controller.f_sigma",
+        "controller.f_input_sigma",
+        "controller.wp_horizon",
+        "controller.wp_time_constant",
+        "controller.uc_gain",
+        "controller.gamma",
+        "controller.psi_e_scale",
+    ):
+        assert key in keys
+    assert all(d.rule for d in res.derived)  # type: ignore[attr-defined]
+    assert res.value("controller.wp_horizon") == 67  # type: ignore[attr-defined]
+    assert res.value("controller.uc_gain") == 11.0  # type: ignore[attr-defined]
+    lo, hi = res.signals["envelope"]  # type: ignore[attr-defined]
+    centres = res.value("controller.f_centers")  # type: ignore[attr-defined]
+    assert centres[0] == pytest.approx(lo, abs=1e-5) and centres[-1] == pytest.approx(hi, abs=1e-5)
+    # the probes climbed until one stopped improving or diverged, and gamma is half the best
+    probes = res.signals["probes"]  # type: ignore[attr-defined]
+    best_score, best = min((s, g) for g, s in probes if math.isfinite(s))
+    gamma = res.value("controller.gamma")  # type: ignore[attr-defined]
+    assert gamma == pytest.approx(best / 2, rel=1e-2)
+    assert probes[-1][1] > best_score  # stopped on a worse (or diverged) probe
+
+
+def test_the_written_file_is_valid_toml_with_a_comment_per_derived_value(
+    example1_setup: object,
+) -> None:
+    text = setup_text(example1_setup)  # type: ignore[arg-type]
+    data = tomllib.loads(text)
+    assert data["experiment"] == "example1"
+    lines = text.splitlines()
+    for d in example1_setup.derived:  # type: ignore[attr-defined]
+        name = d.key.split(".", 1)[1]
+        i = next(k for k, line in enumerate(lines) if line.startswith(f"{name} = "))
+        assert lines[i - 1].startswith("#"), name  # its rule is written above it
+        assert data["controller"][name] == d.value
+
+
+def test_keep_keeps_the_files_value() -> None:
+    res = derive_setup(
+        {"experiment": "example1", "controller": {"gamma": 1234.0}},
+        probe_time=0.1,
+        max_probes=1,
+        keep=["controller.gamma"],
+    )
+    assert res.value("controller.gamma") == 1234.0
+    assert "kept" in next(d.rule for d in res.derived if d.key == "controller.gamma")
+
+
+def test_a_smooth_compensator_gets_the_boundary_layer_rule() -> None:
+    res = derive_setup(
+        {"experiment": "example1", "controller": {"compensator": "tanh"}},
+        probe_time=0.1,
+        max_probes=1,
+    )
+    assert res.value("controller.uc_width") == pytest.approx(8.962e-4, rel=1e-3)  # compare.md
+
+
+# ---------------------------------------------------------------------------- the command
+
+
+def _setup(cfg: Path, out: Path, *extra: str) -> int:
+    return main(["setup", str(cfg), "--out", str(out), "--quiet", *extra])
+
+
+@pytest.mark.parametrize(
+    ("text", "expected"),
+    [
+        ("[controller]\nK = [900.0, -30.0]\n", "key 'controller.K': K violates Matignon"),
+        ('[controller]\nkind = "pid"\n', "key 'controller.kind': setup configures the law (6)"),
+        ("[controller]\ngama = 1.0\n", "key 'controller.gama': unknown key"),
+        ('[reference]\nkind = "sinusoid"\n', "key 'reference.kind'"),
+        ("[run\n", "not valid TOML"),
+    ],
+)
+def test_bad_input_is_refused_naming_file_and_key(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], text: str, expected: str
+) -> None:
+    cfg = tmp_path / "my.toml"
+    cfg.write_text('experiment = "example1"\n' + text)
+    out = tmp_path / "new.toml"
+    assert _setup(cfg, out, "--probe-time", "0.05") == 2
+    err = capsys.readouterr().err
+    assert "my.toml" in err and expected in err
+    assert not out.exists()
+
+
+def test_command_refuses_to_overwrite_and_bad_flags(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    cfg = tmp_path / "my.toml"
+    cfg.write_text('experiment = "example1"\n')
+    out = tmp_path / "new.toml"
+    out.write_text("keep me\n")
+    assert _setup(cfg, out) == 2
+    assert "new.toml: exists; use --force" in capsys.readouterr().err
+    assert out.read_text() == "keep me\n"
+    assert _setup(cfg, tmp_path / "new.txt") == 2
+    assert "expected a file name ending in .toml" in capsys.readouterr().err
+    assert _setup(cfg, tmp_path / "x.toml", "--keep", "controller.gama") == 2
+    assert "key 'controller.gama'" in capsys.readouterr().err
+    assert _setup(tmp_path / "missing.toml", tmp_path / "y.toml") == 2
+    assert "missing.toml: file not found" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["setup", str(cfg), "--out", str(tmp_path / "z.toml"), "--probe-time", "-1"])
+
+
+def _run_written(tmp_path: Path, cfg: Path, t_final: float, settle: float) -> dict[str, float]:
+    new = cfg.parent / f"{cfg.stem}_setup.toml"
+    assert _setup(cfg, new, "--force") == 0
+    data = tomllib.loads(new.read_text())
+    data.setdefault("run", {}).update({"t_final": t_final, "settle_time": settle})
+    data["run"]["memory"] = "fast"
+    data["controller"]["memory"] = "fast"
+    import tomli_w
+
+    short = cfg.parent / f"{cfg.stem}_short.toml"
+    short.write_text(tomli_w.dumps(data))
+    out = tmp_path / f"out_{cfg.stem}"
+    assert main(["run", str(short), "--out", str(out), "--no-figures"]) == 0
+    return json.loads((out / "metrics.json").read_text())
+
+
+def test_example1_setup_file_runs_and_synchronises(tmp_path: Path) -> None:
+    cfg = tmp_path / "ex1.toml"
+    cfg.write_text('experiment = "example1"\n[run]\nt_final = 0.5\n')
+    m = _run_written(tmp_path, cfg, 1.0, 0.5)
+    # states of size 1 to 20; the shipped file reaches max |e1| ~ 0.02 after 2 s
+    assert m["max_e1"] < 0.05 and m["max_e2"] < 1.0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("pair", ["tutorial", "lorenz_rossler", "example1", "example2"])
+def test_setup_files_synchronise_every_pair(tmp_path: Path, pair: str) -> None:
+    if pair == "tutorial":
+        shutil.copy(DOCS / "examples/chen.py", tmp_path / "chen.py")
+        text = (DOCS / "tutorial.md").read_text()
+        body = text[text.index("<!-- file: my_chen.toml -->") :].split("```toml\n", 1)[1]
+        cfg = tmp_path / "my_chen.toml"
+        cfg.write_text(body.split("```", 1)[0])
+    elif pair == "lorenz_rossler":
+        for name in ("lorenz_rossler.py", "lorenz_rossler.toml"):
+            shutil.copy(DATA / name, tmp_path / name)
+        cfg = tmp_path / "lorenz_rossler.toml"
+    else:
+        cfg = tmp_path / f"{pair}.toml"
+        cfg.write_text(f'experiment = "{pair}"\n')
+    m = _run_written(tmp_path, cfg, 5.0, 1.0)
+    n = 2 if pair == "example1" else 3
+    worst = max(m[f"max_e{i}"] for i in range(1, n + 1))
+    assert math.isfinite(worst) and worst < 0.5, m  # synchronised: states are of size 1 to 40
