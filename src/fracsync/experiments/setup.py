@@ -176,7 +176,8 @@ def plant_time_scale(t: np.ndarray, y: np.ndarray) -> float:
 
 
 def horizon_rule(K: Sequence[float], t_plant: float, dt: float) -> tuple[float, int, float]:
-    """``(T, Np, T_err)``: ``T = min(1 / min |Re eig(A)|, t_plant)``, ``Np = max(1, round(T/dt))``."""
+    """``(T, Np, T_err)``: ``T = min(T_err, t_plant)``, ``T_err = 1 / min |Re eig(A)|``,
+    ``Np = max(1, round(T / dt))``."""
     from ..control import companion_matrix
 
     eig = np.linalg.eigvals(companion_matrix(list(K)))
@@ -350,18 +351,18 @@ def derive_setup(
     noise = _noise_level(run)
     n_mf = len(ctrl["f_centers"])
     centres, sigma, in_sigma = partition_rule(lo, hi, n_mf, noise)
-    ranges = ", ".join(f"x{j + 1} [{a:.3g}, {b:.3g}]" for j, (a, b) in enumerate(zip(lows, highs)))
+    ranges = ", ".join(f"x{j + 1} [{a:.3g}, {b:.3g}]" for j, (a, b) in enumerate(zip(lows, highs, strict=True)))
     put(
         "controller.f_centers",
         [round(c, 6) for c in centres],
         f"{n_mf} centres evenly over [{lo:.4g}, {hi:.4g}], the envelope of the inputs' 1st-99th "
         f"percentiles in the stabilised probe ({ranges}); one partition serves every input",
     )
-    d = (centres[-1] - centres[0]) / (n_mf - 1)
+    spacing = (centres[-1] - centres[0]) / (n_mf - 1)
     put(
         "controller.f_sigma",
         [round(v, 6) for v in sigma],
-        f"[d/2, d], d = {d:.4g} the spacing of the centres",
+        f"[d/2, d], d = {spacing:.4g} the spacing of the centres",
     )
     put(
         "controller.f_input_sigma",
@@ -450,7 +451,7 @@ def derive_setup(
     for d in derived:
         table[d.key.split(".", 1)[1]] = d.value
     signals = {
-        "input_ranges": list(zip(lows, highs)),
+        "input_ranges": list(zip(lows, highs, strict=True)),
         "envelope": (lo, hi),
         "t_plant": t_plant,
         "t_err": t_err,
