@@ -109,8 +109,9 @@ def main() -> None:
             "population": {"name": f"{name}-heldout", "n": args.n, **pair["population"]},
             "comparisons": [{"a": "hand", "b": "setup", "claim": f"{name}: setup vs hand"}],
         }
-        res = run_compare(spec, args.out / name, workers=args.workers, progress=False,
-                          figures=False, force=True)
+        res = run_compare(
+            spec, args.out / name, workers=args.workers, progress=False, figures=False, force=True
+        )
         for r in res.rows:
             print(
                 f"{name:15s} {r['metric']:12s} hand {r['mean_a']:.4g} setup {r['mean_b']:.4g} "

@@ -351,7 +351,8 @@ def derive_setup(
     noise = _noise_level(run)
     n_mf = len(ctrl["f_centers"])
     centres, sigma, in_sigma = partition_rule(lo, hi, n_mf, noise)
-    ranges = ", ".join(f"x{j + 1} [{a:.3g}, {b:.3g}]" for j, (a, b) in enumerate(zip(lows, highs, strict=True)))
+    pairs = enumerate(zip(lows, highs, strict=True))
+    ranges = ", ".join(f"x{j + 1} [{a:.3g}, {b:.3g}]" for j, (a, b) in pairs)
     put(
         "controller.f_centers",
         [round(c, 6) for c in centres],
