@@ -20,6 +20,7 @@ from ._run import add_run_parser
 from .compare import add_compare_parser
 from .setup import add_setup_parser
 from .sweep import add_sweep_parser
+from .tune import add_tune_parser
 
 __all__ = ["main"]
 
@@ -37,6 +38,7 @@ def _build_parser() -> argparse.ArgumentParser:
     add_sweep_parser(sub)
     add_compare_parser(sub)
     add_setup_parser(sub)
+    add_tune_parser(sub)
     return parser
 
 

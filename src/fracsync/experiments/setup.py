@@ -61,6 +61,8 @@ __all__ = [
     "horizon_rule",
     "partition_rule",
     "plant_time_scale",
+    "setup_text",
+    "toml_with_notes",
     "write_setup",
 ]
 
@@ -500,17 +502,14 @@ def _table_lines(name: str, table: Mapping[str, Any], notes: Mapping[str, str]) 
     return out
 
 
-def setup_text(result: SetupResult, header: Sequence[str] = ()) -> str:
-    """The TOML text of ``result``: the input file's values, the derived ones commented."""
-    notes = {d.key: d.rule for d in result.derived}
-    lines = [
-        f"# Written by `fracsync setup {Path(result.source).name}`: the input file with the",
-        "# controller's free values derived from short probes of this loop by stated rules",
-        "# (fracsync.experiments.setup). Each derived value is commented with its rule.",
-        *(f"# {h}" for h in header),
-        "",
-    ]
-    user = result.user
+def toml_with_notes(
+    user: Mapping[str, Any], notes: Mapping[str, str], header: Sequence[str] = ()
+) -> str:
+    """``user`` as TOML, ``header`` lines as comments on top and ``notes[key]`` above each key."""
+    lines: list[str] = []
+    for h in header:
+        lines.extend(_wrap(h) if not h.startswith("  ") else ["# " + h])
+    lines.append("")
     top = {k: v for k, v in user.items() if not isinstance(v, Mapping)}
     for k, v in top.items():
         lines.append(f"{k} = {_dump_value(v)}")
@@ -520,6 +519,19 @@ def setup_text(result: SetupResult, header: Sequence[str] = ()) -> str:
         if isinstance(v, Mapping):
             lines.extend(_table_lines(k, v, notes))
     return "\n".join(lines).rstrip() + "\n"
+
+
+def setup_text(result: SetupResult, header: Sequence[str] = ()) -> str:
+    """The TOML text of ``result``: the input file's values, the derived ones commented."""
+    notes = {d.key: d.rule for d in result.derived}
+    first = [
+        f"Written by `fracsync setup {Path(result.source).name}`: the input file with the "
+        "controller's free values derived from short probes of this loop by stated rules "
+        "(fracsync.experiments.setup), each commented with its rule. Every other key keeps "
+        "the base example's value, as for `fracsync run`.",
+        *header,
+    ]
+    return toml_with_notes(result.user, notes, first)
 
 
 def write_setup(result: SetupResult, path: str | Path, *, force: bool = False) -> Path:

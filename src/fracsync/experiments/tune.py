@@ -1,0 +1,723 @@
+r"""``fracsync tune``: search named parameters on a tuning population, report on a held-out one.
+
+:func:`run_tune` searches the parameters a *space* file names (Optuna's TPE sampler, the study
+kept in SQLite under the output folder) on a **tuning** population of seeded initial states
+and noise seeds; every trial is one variant run on every draw by ``fracsync compare``'s
+engine (the sweep machinery: a local process pool, or a Dask cluster). The chosen values are
+then compared with the untuned file on a separate **held-out** population by ``fracsync
+compare``'s paired statistics, and written as a TOML file whose header records the search
+space, the budget, the seeds and the held-out verdict.
+
+The space file::
+
+    trials = 40                       # budget (the command's --trials overrides it)
+    metrics = ["win_rms_e*"]          # the score: sum_m log10(mean over the draws of m)
+    window = [0.5, 5.0]               # steady window of the win_* metrics (s)
+    t_final = 5.0                     # horizon of every run (default: the config's)
+    sampler_seed = 0                  # seed of the TPE sampler
+
+    [tuning]                          # the population the search sees
+    root_seed = 101
+    n = 6
+
+    [heldout]                         # the population the verdict is stated on
+    root_seed = 2
+    n = 12
+
+    [population]                      # what is drawn, as in a compare spec (docs/compare.md)
+    "plant.params.x0" = { uniform = [[-11.0, -7.0], [-7.0, -3.0], [12.0, 16.0]] }
+
+    [params]                          # what is searched: a dotted key of the config each
+    "controller.gamma" = { loguniform = [1e8, 2e9] }
+    "controller.f_sigma" = { loguniform = [0.5, 2.0], scale = true }   # a factor on a list
+    "controller.wp_effort" = { choice = [1.0, 2.0, 4.0] }
+    "controller.wp_horizon" = { integers = [1, 10] }
+
+A scaled parameter (``scale = true``) multiplies every entry of the config's list (``K``,
+``f_sigma``, ``f_centers``) by the draw. A trial whose gains violate Matignon's condition (or
+leave ``A`` without a positive definite ``P``) is pruned without running. A trial with a failed
+or diverged run scores :data:`PENALTY`. The config's own values are enqueued as the first
+trial when they lie in the space, so the study's best is never worse than the untuned file on
+the tuning population.
+
+Resuming: the study lives in ``DIR/study.db``; each trial's runs in ``DIR/trials/<id>/`` (a
+compare folder, resumable run by run). A rerun after a kill recomputes no finished trial;
+a trial that was running is re-enqueued with its parameters, and its finished runs are reused.
+"""
+
+from __future__ import annotations
+
+import copy
+import hashlib
+import json
+import math
+import os
+import sys
+import time
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from .._errors import ConfigError
+
+__all__ = ["PENALTY", "TuneParameter", "TuneResult", "TuneSpace", "load_space", "run_tune"]
+
+#: The score of a trial with a failed or diverged run (the scores are sums of log10 errors).
+PENALTY = 1.0e3
+
+_KINDS = ("uniform", "loguniform", "integers", "choice")
+_TOP = {"trials", "metrics", "window", "t_final", "sampler_seed", "tuning", "heldout"}
+_TABLES = {"population", "params"}
+
+
+def _import_optuna() -> Any:
+    try:
+        import optuna
+    except ImportError as exc:
+        raise ImportError("fracsync tune needs Optuna: pip install 'fracsync[tune]'") from exc
+    return optuna
+
+
+@dataclass(frozen=True)
+class TuneParameter:
+    """One searched value: a dotted key, its distribution and whether it scales a list."""
+
+    key: str
+    kind: str
+    args: tuple[Any, ...]
+    scale: bool = False
+
+    def suggest(self, trial: Any) -> Any:
+        """The trial's draw (Optuna's ``suggest_*``)."""
+        if self.kind == "uniform":
+            return trial.suggest_float(self.key, float(self.args[0]), float(self.args[1]))
+        if self.kind == "loguniform":
+            return trial.suggest_float(self.key, float(self.args[0]), float(self.args[1]), log=True)
+        if self.kind == "integers":
+            return trial.suggest_int(self.key, int(self.args[0]), int(self.args[1]))
+        return trial.suggest_categorical(self.key, list(self.args))
+
+    def contains(self, value: Any) -> bool:
+        """Whether ``value`` (a draw) lies in the distribution."""
+        if self.kind == "choice":
+            return value in self.args
+        try:
+            v = float(value)
+        except (TypeError, ValueError):
+            return False
+        return float(self.args[0]) <= v <= float(self.args[1])
+
+    def apply(self, draw: Any, base_value: Any) -> Any:
+        """The config value for ``draw`` (a factor on every entry of a list when scaled)."""
+        if self.scale:
+            return [float(v) * float(draw) for v in base_value]
+        return draw
+
+
+@dataclass(frozen=True)
+class TuneSpace:
+    """A parsed space file (see the module's docstring)."""
+
+    params: tuple[TuneParameter, ...]
+    population: Mapping[str, Any]
+    trials: int = 20
+    metrics: tuple[str, ...] = ("win_rms_e*",)
+    window: tuple[float, float] | None = None
+    t_final: float | None = None
+    sampler_seed: int = 0
+    tuning_seed: int = 101
+    n_tuning: int = 6
+    heldout_seed: int = 2
+    n_heldout: int = 12
+    source: str = "<space>"
+    text: str = ""
+
+
+@dataclass(frozen=True)
+class TuneResult:
+    """What :func:`run_tune` did: the chosen overrides, the scores, the held-out rows."""
+
+    out_dir: Path
+    best: Mapping[str, Any]
+    best_score: float
+    untuned_score: float
+    n_complete: int
+    n_pruned: int
+    n_failed: int
+    n_computed: int
+    heldout_rows: list[dict[str, Any]] = field(default_factory=list)
+    verdict: tuple[str, ...] = ()
+    tuned_file: Path | None = None
+    seconds: float = 0.0
+
+
+def _fail(source: str, key: str, message: str) -> ConfigError:
+    return ConfigError(message, source=source, key=key)
+
+
+def _int(raw: Mapping[str, Any], key: str, default: int, source: str, lo: int) -> int:
+    v = raw.get(key, default)
+    if isinstance(v, bool) or not isinstance(v, int) or v < lo:
+        raise _fail(source, key, f"expected an integer >= {lo}, got {v!r}")
+    return v
+
+
+def _pop_table(raw: Mapping[str, Any], name: str, source: str) -> tuple[int, int]:
+    table = raw.get(name, {})
+    if not isinstance(table, Mapping):
+        raise _fail(source, name, "expected a table with root_seed and n")
+    bad = sorted(set(table) - {"root_seed", "n"})
+    if bad:
+        raise _fail(source, f"{name}.{bad[0]}", "unknown key; expected one of: n, root_seed")
+    default_seed, default_n = (101, 6) if name == "tuning" else (2, 12)
+    seed = _int(table, "root_seed", default_seed, source, 0)
+    n = _int(table, "n", default_n, source, 2)
+    return seed, n
+
+
+def _parameter(key: str, spec: Any, source: str) -> TuneParameter:
+    where = f"params.{key}"
+    if not isinstance(spec, Mapping):
+        raise _fail(source, where, "expected a table such as { loguniform = [lo, hi] }")
+    kinds = [k for k in spec if k in _KINDS]
+    bad = sorted(set(spec) - set(_KINDS) - {"scale"})
+    if bad or len(kinds) != 1:
+        raise _fail(
+            source,
+            where,
+            "expected exactly one of uniform, loguniform, integers, choice (and optionally "
+            f"scale = true), got {sorted(spec)}",
+        )
+    kind = kinds[0]
+    args = spec[kind]
+    scale = spec.get("scale", False)
+    if not isinstance(scale, bool):
+        raise _fail(source, f"{where}.scale", f"expected true or false, got {scale!r}")
+    if not isinstance(args, list) or not args:
+        raise _fail(source, f"{where}.{kind}", f"expected a list, got {args!r}")
+    if kind != "choice":
+        ok = len(args) == 2 and all(
+            isinstance(a, (int, float)) and not isinstance(a, bool) and math.isfinite(a)
+            for a in args
+        )
+        if kind == "integers":
+            ok = ok and all(isinstance(a, int) for a in args)
+        if not ok or args[0] > args[1] or (kind == "loguniform" and args[0] <= 0):
+            need = "0 < lo <= hi" if kind == "loguniform" else "lo <= hi"
+            raise _fail(source, f"{where}.{kind}", f"expected [lo, hi] with {need}, got {args!r}")
+    if scale and kind not in ("uniform", "loguniform"):
+        raise _fail(source, f"{where}.scale", "a scale is a factor: uniform or loguniform")
+    return TuneParameter(key, kind, tuple(args), scale)
+
+
+def load_space(path: str | os.PathLike[str] | Mapping[str, Any]) -> TuneSpace:
+    """Read and check a space file (a ``ConfigError`` names the file and the key)."""
+    from .closedloop import load_toml
+
+    if isinstance(path, Mapping):
+        raw: Mapping[str, Any] = path
+        source, text = "<space>", json.dumps(path, sort_keys=True, default=str)
+    else:
+        source = str(path)
+        raw = load_toml(Path(path))
+        text = Path(path).read_text(encoding="utf-8")
+    bad = sorted(set(raw) - _TOP - _TABLES)
+    if bad:
+        names = ", ".join(sorted(_TOP | _TABLES))
+        raise _fail(source, bad[0], f"unknown key; expected one of: {names}")
+    params_raw = raw.get("params")
+    if not isinstance(params_raw, Mapping) or not params_raw:
+        raise _fail(source, "params", "expected a table naming at least one parameter to search")
+    params = tuple(_parameter(k, v, source) for k, v in _flatten(params_raw).items())
+    population = raw.get("population", {})
+    if not isinstance(population, Mapping):
+        raise _fail(source, "population", "expected a table of drawn values")
+    metrics = raw.get("metrics", ["win_rms_e*"])
+    if not (isinstance(metrics, list) and metrics and all(isinstance(m, str) for m in metrics)):
+        raise _fail(source, "metrics", f"expected a list of metric names, got {metrics!r}")
+    window = raw.get("window")
+    if window is not None:
+        if not (
+            isinstance(window, list)
+            and len(window) == 2
+            and all(isinstance(w, (int, float)) and not isinstance(w, bool) for w in window)
+            and 0 <= window[0] < window[1]
+        ):
+            raise _fail(source, "window", f"expected [t0, t1] with 0 <= t0 < t1, got {window!r}")
+        window = (float(window[0]), float(window[1]))
+    t_final = raw.get("t_final")
+    if t_final is not None and not (
+        isinstance(t_final, (int, float)) and not isinstance(t_final, bool) and t_final > 0
+    ):
+        raise _fail(source, "t_final", f"expected a positive number of seconds, got {t_final!r}")
+    tuning_seed, n_tuning = _pop_table(raw, "tuning", source)
+    heldout_seed, n_heldout = _pop_table(raw, "heldout", source)
+    if tuning_seed == heldout_seed:
+        raise _fail(
+            source,
+            "heldout.root_seed",
+            f"must differ from tuning.root_seed ({tuning_seed}): the verdict is stated on "
+            "draws the search did not see",
+        )
+    return TuneSpace(
+        params=params,
+        population=dict(population),
+        trials=_int(raw, "trials", 20, source, 1),
+        metrics=tuple(metrics),
+        window=window,
+        t_final=None if t_final is None else float(t_final),
+        sampler_seed=_int(raw, "sampler_seed", 0, source, 0),
+        tuning_seed=tuning_seed,
+        n_tuning=n_tuning,
+        heldout_seed=heldout_seed,
+        n_heldout=n_heldout,
+        source=source,
+        text=text,
+    )
+
+
+def _flatten(table: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    """``{"controller": {"gamma": {...}}}`` and ``{"controller.gamma": {...}}`` alike."""
+    out: dict[str, Any] = {}
+    for k, v in table.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, Mapping) and not (set(v) & set(_KINDS)) and "scale" not in v:
+            out.update(_flatten(v, key + "."))
+        else:
+            out[key] = v
+    return out
+
+
+def _get(config: Mapping[str, Any], key: str) -> Any:
+    node: Any = config
+    for part in key.split("."):
+        if not isinstance(node, Mapping) or part not in node:
+            raise KeyError(key)
+        node = node[part]
+    return node
+
+
+def _nest(flat: Mapping[str, Any]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key, value in flat.items():
+        node = out
+        *parents, last = key.split(".")
+        for p in parents:
+            node = node.setdefault(p, {})
+        node[last] = value
+    return out
+
+
+def _check_params(space: TuneSpace, resolved: Mapping[str, Any]) -> None:
+    for p in space.params:
+        where = f"params.{p.key}"
+        try:
+            value = _get(resolved, p.key)
+        except KeyError:
+            raise _fail(space.source, where, "not a key of the config") from None
+        if p.scale and not (isinstance(value, list) and value):
+            raise _fail(
+                space.source, f"{where}.scale", f"scales a list; the config's value is {value!r}"
+            )
+        if not p.scale and isinstance(value, list):
+            raise _fail(
+                space.source,
+                where,
+                "the config's value is a list: search a factor on it with scale = true",
+            )
+        if not p.scale and p.kind != "choice" and isinstance(value, bool):
+            raise _fail(space.source, where, "a bool: search it with choice = [true, false]")
+        if p.kind == "integers" and not isinstance(value, int):
+            raise _fail(space.source, where, f"integers for a value of {value!r}")
+
+
+def _untuned_draws(space: TuneSpace, resolved: Mapping[str, Any]) -> dict[str, Any] | None:
+    """The draws that reproduce the config's values, if each lies in its distribution."""
+    draws: dict[str, Any] = {}
+    for p in space.params:
+        value = 1.0 if p.scale else _get(resolved, p.key)
+        if value is None or not p.contains(value):
+            return None
+        draws[p.key] = value
+    return draws
+
+
+def _overrides(space: TuneSpace, draws: Mapping[str, Any], resolved: Mapping[str, Any]) -> dict:
+    return {p.key: p.apply(draws[p.key], _get(resolved, p.key)) for p in space.params}
+
+
+def _feasible(config: Mapping[str, Any]) -> str:
+    """``""`` if the controller's gains pass Matignon's test and give a P, else why not."""
+    from .setup import check_gains
+
+    ctrl = config["controller"]
+    if ctrl.get("kind", "synchronizing") not in ("synchronizing", "channels", "channel"):
+        return ""
+    try:
+        check_gains(ctrl["K"], ctrl["order"], ctrl.get("H", 1.0))
+    except ValueError as exc:
+        return str(exc)
+    return ""
+
+
+def _spec(
+    config_path: Path,
+    space: TuneSpace,
+    variants: Mapping[str, Any],
+    root_seed: int,
+    n: int,
+    name: str,
+    comparisons: Sequence[Mapping[str, Any]] = (),
+) -> dict[str, Any]:
+    common: dict[str, Any] = {}
+    if space.t_final is not None:
+        common["run"] = {"t_final": space.t_final}
+    spec: dict[str, Any] = {
+        "name": name,
+        "base": str(config_path.resolve()),
+        "root_seed": root_seed,
+        "metrics": list(space.metrics),
+        "score": list(space.metrics),
+        "common": common,
+        "variants": dict(variants),
+        "population": {"name": name, "n": n, **copy.deepcopy(dict(space.population))},
+    }
+    if space.window is not None:
+        spec["window"] = list(space.window)
+    # a lone variant is compared with itself (run once): the score is all a trial needs
+    spec["comparisons"] = list(comparisons) or [{"a": "trial", "b": "trial"}]
+    return spec
+
+
+def _trial_id(overrides: Mapping[str, Any]) -> str:
+    text = json.dumps(overrides, sort_keys=True, default=float)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+@contextmanager
+def _executor(workers: int | None, scheduler: str | None) -> Iterator[Any]:
+    """One executor for the whole study (a pool's workers compile their kernels once)."""
+    from .pool import default_workers, local_pool
+
+    if scheduler is not None:
+        from .sweep.run import _dask_executor
+
+        ex, _, close = _dask_executor(scheduler)
+        try:
+            yield ex
+        finally:
+            close()
+        return
+    with local_pool(workers or default_workers()) as ex:
+        yield ex
+
+
+@contextmanager
+def _importable(folder: Path) -> Iterator[None]:
+    """The config's folder on ``sys.path`` and ``PYTHONPATH`` (spawned workers import its
+    ``module:attr`` systems too)."""
+    old = os.environ.get("PYTHONPATH")
+    entry = str(folder.resolve())
+    os.environ["PYTHONPATH"] = entry if not old else f"{old}{os.pathsep}{entry}"
+    added = entry not in sys.path
+    if added:
+        sys.path.append(entry)
+    try:
+        yield
+    finally:
+        if old is None:
+            os.environ.pop("PYTHONPATH", None)
+        else:
+            os.environ["PYTHONPATH"] = old
+        if added and entry in sys.path:
+            sys.path.remove(entry)
+
+
+def _score(res: Any, variant: str) -> tuple[float, int]:
+    """The compare score of ``variant`` (inf when a run failed) and its failed-run count."""
+    row = next(r for r in res.variants if r["variant"] == variant and r["metric"] == "score")
+    return float(row["mean"]), int(row["n_failed"])
+
+
+def run_tune(
+    config: str | os.PathLike[str],
+    space: str | os.PathLike[str] | Mapping[str, Any] | TuneSpace,
+    out_dir: str | os.PathLike[str],
+    *,
+    trials: int | None = None,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    force: bool = False,
+    say: Callable[[str], None] | None = None,
+) -> TuneResult:
+    """Search ``space`` on the tuning population, then compare on the held-out one.
+
+    Parameters
+    ----------
+    config
+        The experiment file to tune (e.g. the file ``fracsync setup`` wrote).
+    space
+        The space file (see the module's docstring) or its content, or a :class:`TuneSpace`.
+    out_dir
+        Output folder: ``study.db`` (Optuna's SQLite storage), ``trials/`` (each trial's
+        runs), ``heldout/`` (the paired comparison), ``tuned.toml``, ``trials.csv``.
+    trials
+        The budget: trials in the study (finished ones count; default the space's).
+    workers, scheduler
+        The executor of the runs: a local pool of ``workers`` processes (default the usable
+        CPUs), or the Dask scheduler at ``scheduler``.
+    force
+        Continue in a folder whose study was started with another config or space.
+    say
+        Called with a line after each trial and stage (``None``: silent).
+
+    Raises
+    ------
+    ConfigError
+        Bad input (file, key, expected), before any run.
+    ImportError
+        Optuna is not installed (``pip install 'fracsync[tune]'``).
+    """
+    from .._atomic import write_text_atomic
+    from ._files import write_csv
+    from .closedloop import load_toml, resolve_config
+    from .compare import run_compare
+    from .compare.spec import load_compare_spec
+
+    optuna = _import_optuna()
+    t0 = time.perf_counter()
+    tell = say or (lambda line: None)
+    cfg_path = Path(config)
+    user = load_toml(cfg_path)
+    resolved = resolve_config(user, source=str(cfg_path))
+    sp = space if isinstance(space, TuneSpace) else load_space(space)
+    budget = sp.trials if trials is None else int(trials)
+    if budget < 1:
+        raise ConfigError(f"expected an integer >= 1, got {trials!r}", source="--trials")
+    _check_params(sp, resolved)
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise ConfigError("is a file, not a folder", source=str(out))
+    out.mkdir(parents=True, exist_ok=True)
+    # what defines the study: the config and the space; another one is refused
+    stamp = json.dumps(
+        {"config": cfg_path.read_text(encoding="utf-8"), "space": sp.text}, sort_keys=True
+    )
+    stamp_file = out / "study.json"
+    if stamp_file.exists() and stamp_file.read_text(encoding="utf-8") != stamp and not force:
+        raise ConfigError(
+            "holds a study of another config or space; use another --out, or --force to "
+            "continue it (its finished trials are kept)",
+            source=str(out),
+        )
+    write_text_atomic(stamp_file, stamp)
+
+    with _importable(cfg_path.parent):
+        # check every key of a trial at both ends of the space before running anything
+        for end in (0, -1):
+            draws = {p.key: p.args[end] for p in sp.params}
+            ov = _overrides(sp, draws, resolved)
+            probe = _spec(cfg_path, sp, {"trial": _nest(ov)}, sp.tuning_seed, sp.n_tuning, "t")
+            try:
+                load_compare_spec(probe)
+            except ConfigError as exc:
+                side = "lower" if end == 0 else "upper"
+                raise ConfigError(
+                    f"a trial at the {side} end of the space is refused: {exc}",
+                    source=sp.source,
+                    key="params",
+                ) from None
+        optuna.logging.set_verbosity(optuna.logging.WARNING)
+        storage = f"sqlite:///{(out / 'study.db').resolve()}"
+        study = optuna.create_study(
+            study_name="fracsync-tune",
+            storage=storage,
+            direction="minimize",
+            sampler=optuna.samplers.TPESampler(seed=sp.sampler_seed),
+            load_if_exists=True,
+        )
+        states = optuna.trial.TrialState
+        # a trial left running by a killed process: failed, and its parameters enqueued again
+        for tr in study.get_trials(deepcopy=False, states=(states.RUNNING,)):
+            study._storage.set_trial_state_values(tr._trial_id, state=states.FAIL)
+            study.enqueue_trial(tr.params, skip_if_exists=False)
+            tell(f"tune: trial {tr.number} was interrupted; enqueued again")
+        untuned = _untuned_draws(sp, resolved)
+        if untuned is not None and not study.trials:
+            study.enqueue_trial(untuned, user_attrs={"untuned": True})
+        computed = [0]
+
+        def done_count() -> int:
+            return len(study.get_trials(deepcopy=False, states=(states.COMPLETE, states.PRUNED)))
+
+        with _executor(workers, scheduler) as ex:
+
+            def objective(trial: Any) -> float:
+                draws = {p.key: p.suggest(trial) for p in sp.params}
+                ov = _overrides(sp, draws, resolved)
+                cfg = copy.deepcopy(resolved)
+                for k, v in ov.items():
+                    node = cfg
+                    *parents, last = k.split(".")
+                    for part in parents:
+                        node = node[part]
+                    node[last] = v
+                why = _feasible(cfg)
+                if why:
+                    trial.set_user_attr("pruned", why)
+                    tell(f"tune: trial {trial.number} pruned: {why}")
+                    raise optuna.TrialPruned(why)
+                tid = _trial_id(ov)
+                trial.set_user_attr("dir", f"trials/{tid}")
+                spec = _spec(
+                    cfg_path, sp, {"trial": _nest(ov)}, sp.tuning_seed, sp.n_tuning, "tuning"
+                )
+                res = run_compare(
+                    spec, out / "trials" / tid, executor=ex, progress=False, figures=False
+                )
+                computed[0] += res.n_executed
+                score, failed = _score(res, "trial")
+                trial.set_user_attr("failed_runs", failed)
+                value = score if math.isfinite(score) else PENALTY
+                best = min([value, *(t.value for t in study.best_trials)])
+                tell(
+                    f"tune: trial {trial.number + 1} ({done_count() + 1}/{budget}) score "
+                    f"{value:.4g} (best {best:.4g}) after {time.perf_counter() - t0:.1f} s"
+                )
+                return value
+
+            remaining = budget - done_count()
+            if remaining > 0:
+                study.optimize(objective, n_trials=remaining, catch=())
+            complete = study.get_trials(deepcopy=False, states=(states.COMPLETE,))
+            if not complete:
+                raise ConfigError(
+                    "no trial finished (every one was pruned: the space lies outside the "
+                    "Matignon region)",
+                    source=sp.source,
+                    key="params",
+                )
+            best_trial = min(complete, key=lambda t: t.value)
+            best_ov = _overrides(sp, best_trial.params, resolved)
+            untuned_trials = [t for t in complete if t.user_attrs.get("untuned")]
+            untuned_score = untuned_trials[0].value if untuned_trials else math.nan
+            tell(
+                f"tune: best trial {best_trial.number} score {best_trial.value:.4g}; "
+                f"held-out comparison on {sp.n_heldout} draws (root_seed {sp.heldout_seed})"
+            )
+            cmp_spec = _spec(
+                cfg_path,
+                sp,
+                {"untuned": {}, "tuned": _nest(best_ov)},
+                sp.heldout_seed,
+                sp.n_heldout,
+                "heldout",
+                comparisons=[{"a": "untuned", "b": "tuned", "claim": "tuned vs untuned"}],
+            )
+            held = run_compare(
+                cmp_spec, out / "heldout", executor=ex, progress=False, figures=False, force=True
+            )
+            computed[0] += held.n_executed
+    rows = [r for r in held.rows if r["stratum"] == "all"]
+    verdict = tuple(_verdict_line(r) for r in rows)
+    all_trials = study.get_trials(deepcopy=False)
+    write_csv(
+        out / "trials.csv",
+        [
+            {
+                "number": t.number,
+                "state": t.state.name,
+                "value": t.value,
+                **{f"param:{k}": v for k, v in t.params.items()},
+                "dir": t.user_attrs.get("dir", ""),
+                "note": t.user_attrs.get(
+                    "pruned", "untuned" if t.user_attrs.get("untuned") else ""
+                ),
+            }
+            for t in all_trials
+        ],
+        ["number", "state", "value", *(f"param:{p.key}" for p in sp.params), "dir", "note"],
+    )
+    n_complete = sum(t.state == states.COMPLETE for t in all_trials)
+    n_pruned = sum(t.state == states.PRUNED for t in all_trials)
+    n_failed = sum(t.state == states.FAIL for t in all_trials)
+    seconds = time.perf_counter() - t0
+    result = TuneResult(
+        out,
+        best_ov,
+        float(best_trial.value),
+        float(untuned_score),
+        n_complete,
+        n_pruned,
+        n_failed,
+        computed[0],
+        rows,
+        verdict,
+        out / "tuned.toml",
+        seconds,
+    )
+    write_text_atomic(out / "tuned.toml", tuned_text(user, cfg_path, sp, result, budget))
+    return result
+
+
+def _verdict_line(r: Mapping[str, Any]) -> str:
+    d, lo, hi = (100 * r[k] for k in ("mean_rel_diff", "ci_low", "ci_high"))
+    if r["verdict"] == "B better":
+        word = "tuned better"
+    elif r["verdict"] == "A better":
+        word = "untuned better"
+    else:
+        word = "no difference shown"
+    return (
+        f"{r['metric']}: untuned {r['mean_a']:.4g}, tuned {r['mean_b']:.4g}, d = {d:+.1f} % "
+        f"[{lo:+.1f}, {hi:+.1f}] (95 %), wins {r['wins_a']}/{r['wins_b']}, n = {r['n']}: {word}"
+    )
+
+
+def tuned_text(
+    user: Mapping[str, Any], cfg_path: Path, sp: TuneSpace, res: TuneResult, budget: int
+) -> str:
+    """The tuned file: ``user`` with the chosen values, the study recorded in its header."""
+    from .setup import toml_with_notes
+
+    tuned = copy.deepcopy(dict(user))
+    notes: dict[str, str] = {}
+    for key, value in res.best.items():
+        node = tuned
+        *parents, last = key.split(".")
+        for p in parents:
+            node = node.setdefault(p, {})
+        node[last] = value
+        notes[key] = "tuned (fracsync tune; the search is recorded above)"
+    space_lines = [
+        f"  {p.key}: {p.kind} {list(p.args)}"
+        + (" (a factor on the file's list)" if p.scale else "")
+        for p in sp.params
+    ]
+    pop = ", ".join(f"{k} {v}" for k, v in sp.population.items()) or "the file's initial state"
+    header = [
+        f"Tuned by `fracsync tune {cfg_path.name} --space {Path(sp.source).name}` from "
+        f"{cfg_path.name} (its comments explain the untuned values).",
+        "Search space (Optuna TPE, sampler seed " + f"{sp.sampler_seed}):",
+        *space_lines,
+        f"Budget: {budget} trials ({res.n_complete} complete, {res.n_pruned} pruned outside "
+        f"the Matignon region, {res.n_failed} failed), {res.seconds:.0f} s in the last call.",
+        f"Score: sum over {', '.join(sp.metrics)} of log10(mean over the draws)"
+        + (f", window {list(sp.window)} s" if sp.window else "")
+        + (f", runs of {sp.t_final:g} s" if sp.t_final else "")
+        + ".",
+        f"Tuning population: root_seed {sp.tuning_seed}, {sp.n_tuning} draws of {pop}.",
+        f"Best tuning score {res.best_score:.4g}"
+        + (
+            f" (the untuned file: {res.untuned_score:.4g})"
+            if math.isfinite(res.untuned_score)
+            else ""
+        )
+        + ".",
+        f"Held-out verdict (root_seed {sp.heldout_seed}, {sp.n_heldout} draws, paired, tuned "
+        "vs untuned; d < 0: tuned smaller):",
+        *(f"  {v}" for v in res.verdict),
+    ]
+    return toml_with_notes(tuned, notes, header)
