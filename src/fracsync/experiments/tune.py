@@ -283,7 +283,8 @@ def _flatten(table: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
     out: dict[str, Any] = {}
     for k, v in table.items():
         key = f"{prefix}{k}"
-        if isinstance(v, Mapping) and not (set(v) & set(_KINDS)) and "scale" not in v:
+        # a table of tables is a level of keys; a table of values is a distribution
+        if isinstance(v, Mapping) and v and all(isinstance(x, Mapping) for x in v.values()):
             out.update(_flatten(v, key + "."))
         else:
             out[key] = v
@@ -346,6 +347,18 @@ def _untuned_draws(space: TuneSpace, resolved: Mapping[str, Any]) -> dict[str, A
 
 def _overrides(space: TuneSpace, draws: Mapping[str, Any], resolved: Mapping[str, Any]) -> dict:
     return {p.key: p.apply(draws[p.key], _get(resolved, p.key)) for p in space.params}
+
+
+def _applied(resolved: Mapping[str, Any], overrides: Mapping[str, Any]) -> dict[str, Any]:
+    """``resolved`` with the dotted ``overrides`` set."""
+    cfg = copy.deepcopy(dict(resolved))
+    for k, v in overrides.items():
+        node = cfg
+        *parents, last = k.split(".")
+        for part in parents:
+            node = node[part]
+        node[last] = v
+    return cfg
 
 
 def _feasible(config: Mapping[str, Any]) -> str:
@@ -515,10 +528,13 @@ def run_tune(
     write_text_atomic(stamp_file, stamp)
 
     with _importable(cfg_path.parent):
-        # check every key of a trial at both ends of the space before running anything
+        # check every key of a trial at both ends of the space before running anything (an
+        # end outside the Matignon region is pruned, not refused)
         for end in (0, -1):
             draws = {p.key: p.args[end] for p in sp.params}
             ov = _overrides(sp, draws, resolved)
+            if _feasible(_applied(resolved, ov)):
+                continue
             probe = _spec(cfg_path, sp, {"trial": _nest(ov)}, sp.tuning_seed, sp.n_tuning, "t")
             try:
                 load_compare_spec(probe)
@@ -557,14 +573,7 @@ def run_tune(
             def objective(trial: Any) -> float:
                 draws = {p.key: p.suggest(trial) for p in sp.params}
                 ov = _overrides(sp, draws, resolved)
-                cfg = copy.deepcopy(resolved)
-                for k, v in ov.items():
-                    node = cfg
-                    *parents, last = k.split(".")
-                    for part in parents:
-                        node = node[part]
-                    node[last] = v
-                why = _feasible(cfg)
+                why = _feasible(_applied(resolved, ov))
                 if why:
                     trial.set_user_attr("pruned", why)
                     tell(f"tune: trial {trial.number} pruned: {why}")

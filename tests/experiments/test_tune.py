@@ -1,0 +1,241 @@
+"""``fracsync tune``: the space file, the command's errors, pruning, resuming after a kill."""
+
+from __future__ import annotations
+
+import os
+import signal
+import sqlite3
+import subprocess
+import sys
+import textwrap
+import time
+import tomllib
+from pathlib import Path
+
+import pytest
+
+from fracsync.cli import main
+from fracsync.experiments.tune import PENALTY, load_space, run_tune
+
+SRC = Path(__file__).parents[2] / "src"
+
+SPACE = """\
+trials = 3
+metrics = ["win_rms_e*"]
+window = [0.1, 0.2]
+t_final = 0.2
+
+[tuning]
+root_seed = 101
+n = 2
+
+[heldout]
+root_seed = 2
+n = 3
+
+[population]
+"plant.params.x0" = {{ uniform = [[-0.5, 0.5], [-1.0, 1.0]] }}
+
+[params]
+{params}
+"""
+
+
+def _files(tmp_path: Path, params: str = '"controller.gamma" = { loguniform = [1e5, 3e6] }'):
+    cfg = tmp_path / "ex1.toml"
+    cfg.write_text('experiment = "example1"\n')
+    space = tmp_path / "space.toml"
+    space.write_text(SPACE.format(params=params))
+    return cfg, space
+
+
+# ---------------------------------------------------------------------------- the space file
+
+
+@pytest.mark.parametrize(
+    ("change", "key", "expected"),
+    [
+        ({"trails": 3}, "trails", "unknown key"),
+        ({"params": {}}, "params", "at least one parameter"),
+        (
+            {"params": {"controller.gamma": {"normal": [0, 1]}}},
+            "params.controller.gamma",
+            "exactly one of uniform",
+        ),
+        (
+            {"params": {"controller.gamma": {"loguniform": [0.0, 1.0]}}},
+            "params.controller.gamma.loguniform",
+            "0 < lo <= hi",
+        ),
+        (
+            {"params": {"controller.gamma": {"uniform": [2.0, 1.0]}}},
+            "params.controller.gamma.uniform",
+            "lo <= hi",
+        ),
+        (
+            {"params": {"controller.Np": {"integers": [1.5, 3]}}},
+            "params.controller.Np.integers",
+            "lo <= hi",
+        ),
+        (
+            {"params": {"controller.Np": {"integers": [1, 3], "scale": True}}},
+            "params.controller.Np.scale",
+            "a factor",
+        ),
+        ({"heldout": {"root_seed": 101}}, "heldout.root_seed", "must differ"),
+        ({"tuning": {"n": 1}}, "n", "integer >= 2"),
+        ({"window": [2.0, 1.0]}, "window", "0 <= t0 < t1"),
+        ({"metrics": "win_rms_e1"}, "metrics", "a list of metric names"),
+    ],
+)
+def test_a_bad_space_names_the_key(change: dict, key: str, expected: str) -> None:
+    raw = {"params": {"controller.gamma": {"loguniform": [1e5, 1e6]}}, **change}
+    with pytest.raises(ValueError) as info:
+        load_space(raw)
+    assert f"key '{key}'" in str(info.value) and expected in str(info.value)
+
+
+def test_nested_and_dotted_parameter_tables_read_alike() -> None:
+    dotted = load_space({"params": {"controller.gamma": {"loguniform": [1.0, 2.0]}}})
+    nested = load_space({"params": {"controller": {"gamma": {"loguniform": [1.0, 2.0]}}}})
+    assert dotted.params == nested.params
+
+
+@pytest.mark.parametrize(
+    ("params", "expected"),
+    [
+        (
+            '"controller.gama" = { loguniform = [1.0, 2.0] }',
+            "key 'params.controller.gama': not a key",
+        ),
+        ('"controller.K" = { loguniform = [1.0, 2.0] }', "scale = true"),
+        ('"controller.gamma" = { loguniform = [1.0, 2.0], scale = true }', "scales a list"),
+        ('"controller.use_up" = { uniform = [0.0, 1.0] }', "choice = [true, false]"),
+    ],
+)
+def test_the_command_refuses_a_space_that_does_not_fit_the_config(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], params: str, expected: str
+) -> None:
+    cfg, space = _files(tmp_path, params)
+    out = tmp_path / "out"
+    assert main(["tune", str(cfg), "--space", str(space), "--out", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "space.toml" in err and expected in err
+    assert not (out / "study.db").exists()
+
+
+def test_a_missing_file_and_a_missing_optuna_are_clear(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    cfg, space = _files(tmp_path)
+    args = ["tune", str(cfg), "--space", str(tmp_path / "nope.toml"), "--out", str(tmp_path / "o")]
+    assert main(args) == 2
+    assert "nope.toml: file not found" in capsys.readouterr().err
+    monkeypatch.setitem(sys.modules, "optuna", None)  # import optuna now raises ImportError
+    assert main(["tune", str(cfg), "--space", str(space), "--out", str(tmp_path / "o")]) == 1
+    assert "pip install 'fracsync[tune]'" in capsys.readouterr().err
+
+
+# ---------------------------------------------------------------------------- a study
+
+
+def test_a_small_study_writes_a_tuned_file_with_its_record(tmp_path: Path) -> None:
+    cfg, space = _files(tmp_path)
+    res = run_tune(cfg, space, tmp_path / "out", workers=1)
+    assert res.n_complete == 3 and res.n_pruned == 0
+    # the untuned file's values are the first trial: the best can only be as good or better
+    assert res.untuned_score >= res.best_score
+    text = (tmp_path / "out/tuned.toml").read_text()
+    data = tomllib.loads(text)
+    assert data["controller"]["gamma"] == res.best["controller.gamma"]
+    for words in (
+        "Search space",
+        "loguniform [100000.0, 3000000.0]",
+        "Budget: 3 trials",
+        "root_seed 101, 2 draws",
+        "Held-out verdict (root_seed 2, 3 draws",
+        "win_rms_e1: untuned",
+    ):
+        assert words in text, words
+    assert [r["n"] for r in res.heldout_rows] == [3, 3]  # win_rms_e1, win_rms_e2
+    # the tuned file runs as it is
+    assert (
+        main(
+            [
+                "run",
+                str(tmp_path / "out/tuned.toml"),
+                "--out",
+                str(tmp_path / "run"),
+                "--no-figures",
+            ]
+        )
+        == 0
+    )
+    # rerunning the same study computes nothing
+    again = run_tune(cfg, space, tmp_path / "out", workers=1)
+    assert again.n_computed == 0 and again.best == res.best
+    # another space in the same folder is refused unless forced
+    space.write_text(space.read_text().replace("3e6", "4e6"))
+    with pytest.raises(ValueError, match="another config or space"):
+        run_tune(cfg, space, tmp_path / "out", workers=1)
+
+
+def test_gains_outside_the_matignon_region_are_pruned_without_running(tmp_path: Path) -> None:
+    cfg, space = _files(tmp_path, '"controller.K" = { uniform = [-2.0, -0.5], scale = true }')
+    with pytest.raises(ValueError, match="every one was pruned"):
+        run_tune(cfg, space, tmp_path / "out", workers=1, trials=2)
+    assert not (tmp_path / "out/trials").exists()  # no run was made
+    assert PENALTY > 100  # a failed trial's score is worse than any error's log
+
+
+def _complete(db: Path) -> int:
+    if not db.exists():
+        return 0
+    try:
+        with sqlite3.connect(db, timeout=1.0) as con:
+            return con.execute("SELECT COUNT(*) FROM trials WHERE state = 'COMPLETE'").fetchone()[0]
+    except sqlite3.Error:
+        return 0
+
+
+def test_a_killed_study_resumes_without_recomputing_a_finished_trial(tmp_path: Path) -> None:
+    cfg, space = _files(tmp_path)
+    space.write_text(space.read_text().replace("trials = 3", "trials = 40"))
+    out = tmp_path / "out"
+    env = {**os.environ, "PYTHONPATH": str(SRC)}
+    cmd = [
+        sys.executable,
+        "-m",
+        "fracsync",
+        "tune",
+        str(cfg),
+        "--space",
+        str(space),
+        "--out",
+        str(out),
+        "--workers",
+        "1",
+        "--quiet",
+    ]
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    try:
+        deadline = time.monotonic() + 120
+        while _complete(out / "study.db") < 3 and time.monotonic() < deadline:
+            assert proc.poll() is None, proc.stderr.read().decode() if proc.stderr else ""
+            time.sleep(0.05)
+        os.kill(proc.pid, signal.SIGKILL)
+    finally:
+        proc.wait()
+    with sqlite3.connect(out / "study.db") as con:
+        finished = con.execute("SELECT number FROM trials WHERE state = 'COMPLETE'").fetchall()
+    assert 3 <= len(finished) < 40, "the study was not killed midway"
+    runs = sorted((out / "trials").glob("*/runs/*.json"))
+    before = {p: p.stat().st_mtime_ns for p in runs}
+    res = run_tune(cfg, space, out, workers=1, trials=len(finished) + 1)
+    # the budget was already (almost) spent: at most the one trial in flight and one more ran
+    assert res.n_complete == len(finished) + 1
+    assert res.n_computed <= 2 * 2 + 2 * 3  # two trials of 2 draws at most, the held-out pairs
+    for p, mtime in before.items():
+        assert p.stat().st_mtime_ns == mtime, f"{p} was computed again"
+    text = textwrap.dedent((out / "trials.csv").read_text())
+    assert text.count("COMPLETE") == res.n_complete
