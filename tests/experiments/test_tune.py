@@ -239,3 +239,13 @@ def test_a_killed_study_resumes_without_recomputing_a_finished_trial(tmp_path: P
         assert p.stat().st_mtime_ns == mtime, f"{p} was computed again"
     text = textwrap.dedent((out / "trials.csv").read_text())
     assert text.count("COMPLETE") == res.n_complete
+
+
+def test_a_trial_whose_runs_diverge_scores_the_penalty_and_the_file_says_so(
+    tmp_path: Path,
+) -> None:
+    cfg, space = _files(tmp_path, '"controller.gamma" = { loguniform = [1e12, 1e13] }')
+    res = run_tune(cfg, space, tmp_path / "out", workers=1, trials=1)
+    assert res.best_score == PENALTY
+    assert "nothing was found that runs" in res.verdict[0]
+    assert "nothing was found" in (tmp_path / "out/tuned.toml").read_text()

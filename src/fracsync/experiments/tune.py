@@ -450,8 +450,11 @@ def _importable(folder: Path) -> Iterator[None]:
 
 def _score(res: Any, variant: str) -> tuple[float, int]:
     """The compare score of ``variant`` (inf when a run failed) and its failed-run count."""
-    row = next(r for r in res.variants if r["variant"] == variant and r["metric"] == "score")
-    return float(row["mean"]), int(row["n_failed"])
+    rows = [r for r in res.variants if r["variant"] == variant]
+    score = [r for r in rows if r["metric"] == "score"]
+    if not score:  # no run of the variant finished ok: no metric, no score
+        return math.inf, sum(1 for r in res.runs if r.get("variant") == variant)
+    return float(score[0]["mean"]), int(score[0]["n_failed"])
 
 
 def run_tune(
@@ -631,6 +634,12 @@ def run_tune(
             computed[0] += held.n_executed
     rows = [r for r in held.rows if r["stratum"] == "all"]
     verdict = tuple(_verdict_line(r) for r in rows)
+    if best_trial.value >= PENALTY:
+        verdict = (
+            "every trial had a failed or diverged run on the tuning draws: nothing was found "
+            "that runs; the tuned values are not to be used",
+            *verdict,
+        )
     all_trials = study.get_trials(deepcopy=False)
     write_csv(
         out / "trials.csv",
