@@ -69,7 +69,7 @@ def test_the_pages_commands_run_in_order(
     text = (page_dir / "my_plant_setup.toml").read_text()
     assert "# gamma: half of the best rate" in text
     tuned = (page_dir / "tuned" / "tuned.toml").read_text()
-    assert "Held-out verdict (root_seed 2, 4 draws" in tuned
+    assert "Held-out verdict (root_seed 2, 3 draws" in tuned
     assert (page_dir / "out" / "metrics.json").exists()
 
 

@@ -251,3 +251,15 @@ def test_setup_files_synchronise_every_pair(tmp_path: Path, pair: str) -> None:
     n = 2 if pair == "example1" else 3
     worst = max(m[f"max_e{i}"] for i in range(1, n + 1))
     assert math.isfinite(worst) and worst < 0.5, m  # synchronised: states are of size 1 to 40
+
+
+def test_a_kept_unset_key_stays_unset_and_a_given_compensator_gain_is_kept() -> None:
+    res = derive_setup(
+        {"experiment": "example1", "controller": {"uc_gain": 30.0}},
+        probe_time=0.1,
+        max_probes=1,
+        keep=["controller.wp_horizon"],
+    )
+    assert "controller.wp_horizon" not in [d.key for d in res.derived]
+    assert "wp_horizon" not in tomllib.loads(setup_text(res))["controller"]
+    assert res.value("controller.uc_gain") == 30.0

@@ -318,10 +318,17 @@ def derive_setup(
     settle = 0.5 * t_probe
     derived: list[Derived] = []
 
+    given = dict(user.get("controller", {}))
+
     def put(key: str, value: Any, rule: str) -> None:
+        name = key.split(".", 1)[1]
         if key in keep:
-            value = ctrl[key.split(".", 1)[1]]
+            value = ctrl[name]
             rule = "kept from the input file (--keep)"
+            if value is None:  # unset: the library's rule applies, nothing to write
+                return
+        elif name == "uc_gain" and name in given:
+            value, rule = given[name], "set in the input file (it replaces eq. 44's gain)"
         derived.append(Derived(key, value, rule))
 
     derived.append(
