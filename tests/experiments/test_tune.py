@@ -198,7 +198,10 @@ def _complete(db: Path) -> int:
         return 0
 
 
-def test_a_killed_study_resumes_without_recomputing_a_finished_trial(tmp_path: Path) -> None:
+@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM])
+def test_a_killed_study_resumes_without_recomputing_a_finished_trial(
+    tmp_path: Path, sig: signal.Signals
+) -> None:
     cfg, space = _files(tmp_path)
     space.write_text(space.read_text().replace("trials = 3", "trials = 40"))
     out = tmp_path / "out"
@@ -223,9 +226,11 @@ def test_a_killed_study_resumes_without_recomputing_a_finished_trial(tmp_path: P
         while _complete(out / "study.db") < 3 and time.monotonic() < deadline:
             assert proc.poll() is None, proc.stderr.read().decode() if proc.stderr else ""
             time.sleep(0.05)
-        os.kill(proc.pid, signal.SIGKILL)
+        os.kill(proc.pid, sig)
     finally:
-        proc.wait()
+        status = proc.wait()
+    # SIGTERM is handled as Ctrl-C: the command stops cleanly with status 143
+    assert status == (143 if sig == signal.SIGTERM else -signal.SIGKILL)
     with sqlite3.connect(out / "study.db") as con:
         finished = con.execute("SELECT number FROM trials WHERE state = 'COMPLETE'").fetchall()
     assert 3 <= len(finished) < 40, "the study was not killed midway"

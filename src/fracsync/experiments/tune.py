@@ -558,11 +558,18 @@ def run_tune(
             load_if_exists=True,
         )
         states = optuna.trial.TrialState
-        # a trial left running by a killed process: failed, and its parameters enqueued again
+        # a trial left running by a killed process is failed; a failed trial (killed, or
+        # interrupted: Optuna fails the trial in flight on Ctrl-C) is enqueued again once with
+        # its parameters, and finds its finished runs in its folder
         for tr in study.get_trials(deepcopy=False, states=(states.RUNNING,)):
             study._storage.set_trial_state_values(tr._trial_id, state=states.FAIL)
-            study.enqueue_trial(tr.params, skip_if_exists=False)
-            tell(f"tune: trial {tr.number} was interrupted; enqueued again")
+        requeued = set(study.user_attrs.get("requeued", []))
+        for tr in study.get_trials(deepcopy=False, states=(states.FAIL,)):
+            if tr.number not in requeued and tr.params:
+                study.enqueue_trial(tr.params, skip_if_exists=False)
+                requeued.add(tr.number)
+                tell(f"tune: trial {tr.number + 1} was interrupted; enqueued again")
+        study.set_user_attr("requeued", sorted(requeued))
         untuned = _untuned_draws(sp, resolved)
         if untuned is not None and not study.trials:
             study.enqueue_trial(untuned, user_attrs={"untuned": True})
