@@ -253,4 +253,5 @@ def test_a_trial_whose_runs_diverge_scores_the_penalty_and_the_file_says_so(
     res = run_tune(cfg, space, tmp_path / "out", workers=1, trials=1)
     assert res.best_score == PENALTY
     assert "nothing was found that runs" in res.verdict[0]
-    assert "nothing was found" in (tmp_path / "out/tuned.toml").read_text()
+    text = (tmp_path / "out/tuned.toml").read_text()
+    assert "nothing was found" in text and "of which 1 with a failed or diverged run" in text

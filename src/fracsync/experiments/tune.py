@@ -151,6 +151,7 @@ class TuneResult:
     verdict: tuple[str, ...] = ()
     tuned_file: Path | None = None
     seconds: float = 0.0
+    n_penalised: int = 0
 
 
 def _fail(source: str, key: str, message: str) -> ConfigError:
@@ -668,6 +669,7 @@ def run_tune(
     n_complete = sum(t.state == states.COMPLETE for t in all_trials)
     n_pruned = sum(t.state == states.PRUNED for t in all_trials)
     n_failed = sum(t.state == states.FAIL for t in all_trials)
+    n_penalised = sum(t.state == states.COMPLETE and t.value >= PENALTY for t in all_trials)
     seconds = time.perf_counter() - t0
     result = TuneResult(
         out,
@@ -682,6 +684,7 @@ def run_tune(
         verdict,
         out / "tuned.toml",
         seconds,
+        n_penalised,
     )
     write_text_atomic(out / "tuned.toml", tuned_text(user, cfg_path, sp, result, budget))
     return result
@@ -727,8 +730,9 @@ def tuned_text(
         f"{cfg_path.name} (its comments explain the untuned values).",
         "Search space (Optuna TPE, sampler seed " + f"{sp.sampler_seed}):",
         *space_lines,
-        f"Budget: {budget} trials ({res.n_complete} complete, {res.n_pruned} pruned outside "
-        f"the Matignon region, {res.n_failed} failed), {res.seconds:.0f} s in the last call.",
+        f"Budget: {budget} trials ({res.n_complete} complete, of which {res.n_penalised} with "
+        f"a failed or diverged run, scored {PENALTY:g}; {res.n_pruned} pruned outside the "
+        f"Matignon region; {res.n_failed} failed), {res.seconds:.0f} s in the last call.",
         f"Score: sum over {', '.join(sp.metrics)} of log10(mean over the draws)"
         + (f", window {list(sp.window)} s" if sp.window else "")
         + (f", runs of {sp.t_final:g} s" if sp.t_final else "")
