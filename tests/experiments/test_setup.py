@@ -231,8 +231,15 @@ def test_example1_setup_file_runs_and_synchronises(tmp_path: Path) -> None:
     assert m["max_e1"] < 0.05 and m["max_e2"] < 1.0
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("pair", ["tutorial", "lorenz_rossler", "example1", "example2"])
+@pytest.mark.parametrize(
+    "pair",
+    [
+        pytest.param("tutorial", marks=pytest.mark.slow),
+        "lorenz_rossler",  # the pair not in the docs: in the default suite
+        pytest.param("example1", marks=pytest.mark.slow),
+        pytest.param("example2", marks=pytest.mark.slow),
+    ],
+)
 def test_setup_files_synchronise_every_pair(tmp_path: Path, pair: str) -> None:
     if pair == "tutorial":
         shutil.copy(DOCS / "examples/chen.py", tmp_path / "chen.py")
@@ -250,7 +257,9 @@ def test_setup_files_synchronise_every_pair(tmp_path: Path, pair: str) -> None:
     m = _run_written(tmp_path, cfg, 5.0, 1.0)
     n = 2 if pair == "example1" else 3
     worst = max(m[f"max_e{i}"] for i in range(1, n + 1))
-    assert math.isfinite(worst) and worst < 0.5, m  # synchronised: states are of size 1 to 40
+    # synchronised: states of size 1 to 40, max |e_i| after 1 s below 0.2 (measured: 0.08
+    # tutorial, 0.03 Lorenz/Rossler, 0.09 Example 1, 0.015 Example 2)
+    assert math.isfinite(worst) and worst < 0.2, m
 
 
 def test_a_kept_unset_key_stays_unset_and_a_given_compensator_gain_is_kept() -> None:
