@@ -86,8 +86,11 @@ def example1_section(s: Mapping[str, Any]) -> list[str]:
     out += [
         f"Table 1, proposed columns: the MSE over all samples of {t_end:g} s, the initial "
         "error included, a metric dominated by the transient (single runs at the paper's initial "
-        "state; `rnt2fnn` has u_p, `rnt1fnn` has u_p = 0 since a symmetric type-1 psi has no "
-        "step response):",
+        "state). `rnt2fnn` and `rnt1fnn` are the paper's method as printed (its u_p and sign "
+        "compensator; `rnt1fnn` has u_p = 0 since a symmetric type-1 psi has no step "
+        "response); `working` is fracsync's recommended configuration as shipped (the working "
+        "u_p, a smooth compensator by rule); `oracle_up` the recommended loop with u_p from the "
+        "exact residual, clipped to the same bound (a reference, not a controller):",
         "",
     ]
     out += [md_table(s["table1"], ["method", "mse_e1", "mse_e2", "paper_mse_e1", "paper_mse_e2"])]
@@ -189,12 +192,16 @@ def example2_section(s: Mapping[str, Any]) -> list[str]:
                 "rss_hps",
                 "paper_rss",
                 "max_after_settle_rnt2fnn",
+                "max_after_settle_working",
                 "max_after_settle_hps",
             ],
         )
     ]
     out += [
         "",
+        "`rnt2fnn` is the paper's method as printed (its u_p and sign compensator), `working` "
+        "fracsync's recommended configuration as shipped (the working u_p, a smooth "
+        "compensator by rule). "
         "`rss` is the paper's Table 2 metric sqrt(sum e^2) (the paper's row kappa = 10, "
         "tau = 0.01, is given as `paper_rss`). The HPS baseline (Wang et al. 2014, "
         "reconstructed) cancels the slave's nominal dynamics, which it is given exactly; the "
