@@ -12,6 +12,7 @@ from .._errors import ConfigError
 
 __all__ = [
     "add_executor_arguments",
+    "add_where_arguments",
     "engine_options",
     "guarded",
     "positive_float",
@@ -40,10 +41,8 @@ def positive_float(text: str) -> float:
     return value
 
 
-def add_executor_arguments(p: argparse.ArgumentParser, *, force_help: str) -> None:
-    """``--out``, ``--workers`` / ``--scheduler``, ``--chunk-size``, ``--quiet``, ``--force``,
-    ``--retry-failed``, ``--timeout``: the flags of every command on the sweep engine."""
-    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output directory")
+def add_where_arguments(p: argparse.ArgumentParser) -> None:
+    """``--workers N`` or ``--scheduler ADDRESS``: where the runs go (one or the other)."""
     where = p.add_mutually_exclusive_group()
     where.add_argument(
         "--workers",
@@ -56,6 +55,13 @@ def add_executor_arguments(p: argparse.ArgumentParser, *, force_help: str) -> No
         metavar="ADDRESS",
         help="run on the Dask scheduler at ADDRESS, e.g. tcp://host:8786 (fracsync[dask])",
     )
+
+
+def add_executor_arguments(p: argparse.ArgumentParser, *, force_help: str) -> None:
+    """``--out``, ``--workers`` / ``--scheduler``, ``--chunk-size``, ``--quiet``, ``--force``,
+    ``--retry-failed``, ``--timeout``: the flags of every command on the sweep engine."""
+    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output directory")
+    add_where_arguments(p)
     p.add_argument(
         "--chunk-size", type=positive_int, metavar="K", help="runs per task (default: automatic)"
     )

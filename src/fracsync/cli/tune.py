@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from ._common import guarded, positive_int
+from ._common import add_where_arguments, guarded, positive_int
 
 __all__ = ["add_tune_parser", "tune_command"]
 
@@ -31,18 +31,7 @@ def add_tune_parser(subparsers: Any) -> argparse.ArgumentParser:
         "--trials", type=positive_int, metavar="N", help="budget: trials (default: the space's)"
     )
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output directory")
-    where = p.add_mutually_exclusive_group()
-    where.add_argument(
-        "--workers",
-        type=positive_int,
-        metavar="N",
-        help="local worker processes (default: the usable CPUs; 1 runs serially in-process)",
-    )
-    where.add_argument(
-        "--scheduler",
-        metavar="ADDRESS",
-        help="run on the Dask scheduler at ADDRESS, e.g. tcp://host:8786 (fracsync[dask])",
-    )
+    add_where_arguments(p)
     p.add_argument(
         "--force", action="store_true", help="continue a study of another config or space in DIR"
     )
