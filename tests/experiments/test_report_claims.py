@@ -59,3 +59,11 @@ def test_the_up_claims_test_the_printed_and_the_working_term_separately() -> Non
         ("t2_noup_sign", "t2_printed", False),
         ("t2_noup", "t2_shipped", True),
     }
+
+
+def test_tiny_differences_keep_their_digits() -> None:
+    h = HEADLINES[0]
+    row = {**_row(h, h.metrics[0], h.b), "mean_rel_diff": -1.9e-5, "ci_low": -2.6e-5}
+    row["ci_high"] = -1.3e-5
+    (line,) = _lines([row])
+    assert "-0.0019 % [-0.0026, -0.0013] %" in line

@@ -94,9 +94,12 @@ def shorten(config: dict[str, Any], t_final: float | None) -> dict[str, Any]:
 
 
 def md_table(rows: Sequence[Mapping[str, Any]], cols: Sequence[str]) -> str:
-    """A Markdown table of ``rows`` (floats to 4 significant digits)."""
+    """A Markdown table of ``rows`` (floats to 4 significant digits; ``None``, a value that does
+    not exist, such as the paper's value of a row the paper does not have, as a dash)."""
 
     def cell(v: Any) -> str:
+        if v is None:
+            return "-"
         return f"{v:.4g}" if isinstance(v, float) else str(v)
 
     head = "| " + " | ".join(cols) + " |"

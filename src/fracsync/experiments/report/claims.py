@@ -121,11 +121,14 @@ HEADLINES: tuple[Headline, ...] = (
 )
 
 
+def _p(x: float) -> str:
+    """A percentage to 0.1, or to two significant digits below 0.05 (not "-0.0")."""
+    return f"{x:+.2g}" if 0.0 < abs(x) < 0.05 else f"{x:+.1f}"
+
+
 def _pct(row: Mapping[str, Any]) -> str:
-    return (
-        f"{100 * row['mean_rel_diff']:+.1f} % [{100 * row['ci_low']:+.1f}, "
-        f"{100 * row['ci_high']:+.1f}] %"
-    )
+    d, lo, hi = (100 * float(row[k]) for k in ("mean_rel_diff", "ci_low", "ci_high"))
+    return f"{_p(d)} % [{_p(lo)}, {_p(hi)}] %"
 
 
 def _metric_name(metric: str) -> str:
