@@ -237,13 +237,13 @@ def run_tutorial(job: tuple[tuple[float, float, float], str, dict[str, Any]]) ->
     sys.path.insert(0, str(ROOT / "docs" / "examples"))
     from chen import ChenSlave, LuMaster
 
-    from fracsync.control import channel_bank
+    from fracsync.control import make_channel_bank
 
     slave, master = ChenSlave(x0=tuple(x0)), LuMaster()
     changes = {k: v for k, v in ctrl.items() if k != "kind"}
     if ctrl.get("kind") == "oracle_up":
         raise ValueError("the tutorial plant has no oracle (its f is not exposed)")
-    rec = Recorder(channel_bank(master, slave, tutorial_config(**changes)))
+    rec = Recorder(make_channel_bank(master, slave, tutorial_config(**changes)))
     res = simulate(slave, rec, master=master, t_final=3.0, dt=1e-3, memory="fast")
     late = res.t >= 1.0
     out = {"ic": x0, "variant": name, "rms": float(np.sqrt(np.mean(res.e[late] ** 2)))}

@@ -13,7 +13,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "docs" / "examples"
 from chen import ChenSlave, LuMaster
 
 from fracsync import SimulationDiverged
-from fracsync.control import ControllerConfig, channel_bank
+from fracsync.control import ControllerConfig, make_channel_bank
 from fracsync.sim import simulate
 
 master, slave = LuMaster(), ChenSlave()
@@ -35,7 +35,8 @@ for g in (1e7, 3e8, 5e8, 1e9, 2e9, 3e9, 1e10):
         compensator=comp,
     )
     try:
-        res = simulate(slave, channel_bank(master, slave, cfg), master=master, t_final=1.5, dt=1e-3)
+        bank = make_channel_bank(master, slave, cfg)
+        res = simulate(slave, bank, master=master, t_final=1.5, dt=1e-3)
         m = res.metrics(settle_time=0.5)
         print(comp, f"{g:.0e}", ", ".join(f"{m[f'max_e{i}']:.2g}" for i in (1, 2, 3)), flush=True)
     except SimulationDiverged as exc:
