@@ -37,6 +37,9 @@ The rules (each one is a function here, with its test)
       ``sum_i log10(steady RMS e_i)`` (the tuning score of ``fracsync compare``), halved: the
       best rate of a short probe sits near the sampled loop's stability limit (see the
       tutorial's table), and half of it keeps a margin for other initial states.
+
+(A little over 500 lines, kept whole: each rule is a small function beside the probe that
+feeds it, and the written file's comments are generated next to the values they explain.)
 """
 
 from __future__ import annotations

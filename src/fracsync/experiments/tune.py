@@ -43,6 +43,9 @@ the tuning population.
 Resuming: the study lives in ``DIR/study.db``; each trial's runs in ``DIR/trials/<id>/`` (a
 compare folder, resumable run by run). A rerun after a kill recomputes no finished trial;
 a trial that was running is re-enqueued with its parameters, and its finished runs are reused.
+
+(Over 500 lines, kept whole: the space reader, the study, the trial objective, the held-out
+verdict and the tuned file are one job whose parts share the space's and the study's state.)
 """
 
 from __future__ import annotations
