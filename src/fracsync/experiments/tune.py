@@ -419,9 +419,9 @@ def _executor(workers: int | None, scheduler: str | None) -> Iterator[Any]:
     from .pool import default_workers, local_pool
 
     if scheduler is not None:
-        from .sweep.run import _dask_executor
+        from .sweep.run import dask_executor
 
-        ex, _, close = _dask_executor(scheduler)
+        ex, _, close = dask_executor(scheduler)
         try:
             yield ex
         finally:

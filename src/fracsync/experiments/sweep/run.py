@@ -41,7 +41,7 @@ from .records import (
 )
 from .spec import METRIC_BOUND, RunPoint, SweepSpec, load_spec
 
-__all__ = ["SweepError", "provenance", "run_sweep"]
+__all__ = ["SweepError", "dask_executor", "provenance", "run_sweep"]
 
 
 class SweepError(RuntimeError):
@@ -157,7 +157,16 @@ def _run_one(task: _Task) -> _Outcome:
     return _Outcome(record, trajectories)
 
 
-def _dask_executor(address: str) -> tuple[Executor, int, Callable[[], None]]:
+def dask_executor(address: str) -> tuple[Executor, int, Callable[[], None]]:
+    """An executor on the Dask scheduler at ``address``: ``(executor, threads, close)``.
+
+    Raises
+    ------
+    ImportError
+        Without the ``distributed`` package (the ``fracsync[dask]`` extra).
+    SweepError
+        If the scheduler cannot be reached within 10 s.
+    """
     try:
         from distributed import Client
     except ImportError as exc:
@@ -339,7 +348,7 @@ def _execute(
     if executor is not None:
         n_workers = int(getattr(executor, "_max_workers", 0) or default_workers())
     elif scheduler is not None:
-        executor, n_workers, cleanup = _dask_executor(scheduler)
+        executor, n_workers, cleanup = dask_executor(scheduler)
     elif workers == 1:
         executor, n_workers = SerialExecutor(), 1
     else:
