@@ -67,3 +67,24 @@ def test_tiny_differences_keep_their_digits() -> None:
     row["ci_high"] = -1.3e-5
     (line,) = _lines([row])
     assert "-0.0019 % [-0.0026, -0.0013] %" in line
+
+
+def test_the_reasons_behind_a_baseline_win_are_read_from_their_rows() -> None:
+    from fracsync.experiments.report.claims import WHYS
+
+    w = WHYS[0]
+    row = {
+        **_row(HEADLINES[0], w.metric, ""),
+        "spec": w.spec,
+        "a": w.a,
+        "b": w.b,
+        "mean_rel_diff": -0.29,
+        "ci_low": -0.6,
+        "ci_high": 0.01,
+    }
+    lines = [ln for ln in headline_lines({"rows": [row]}) if ln.startswith("- ")]
+    d = "-29.0 % [-60.0, +1.0] %"
+    assert lines == ["- " + w.text.format(d=d, verdict="no difference shown") + w.closed]
+    row.update(winner=w.b, ci_high=-0.1)
+    (line,) = [ln for ln in headline_lines({"rows": [row]}) if ln.startswith("- ")]
+    assert line.endswith(w.open) and w.closed not in line

@@ -16,7 +16,7 @@ from typing import Any
 from ..claims import find
 from ._md import md_table
 
-__all__ = ["HEADLINES", "Headline", "claims_section", "headline_lines"]
+__all__ = ["HEADLINES", "WHYS", "Headline", "Why", "claims_section", "headline_lines"]
 
 #: Readable names of the compare specs' variants.
 LABELS: dict[str, str] = {
@@ -185,6 +185,7 @@ def headline_lines(summary: Mapping[str, Any]) -> list[str]:
             f"- **{status}.** {h.claim} Over {first['n']} held-out draws "
             f"({first['population']}; window {first['window']} s): " + "; ".join(parts) + "."
         )
+    out += _why_lines(rows)
     out += [
         "",
         "Relative differences are `(m_B - m_A) / m_A` per draw, paired (the same initial states, "
@@ -193,6 +194,59 @@ def headline_lines(summary: Mapping[str, Any]) -> list[str]:
         "and below (section 'Comparisons over held-out populations').",
         "",
     ]
+    return out
+
+
+@dataclass(frozen=True)
+class Why:
+    """Where a baseline wins: the comparison that says why, and the sentence it supports.
+
+    ``text`` is formatted with ``{d}`` (the comparison's interval) and ``{verdict}``;
+    ``closed`` is appended when the baseline (``b``) is not shown to be better, ``open``
+    when it is.
+    """
+
+    spec: str
+    a: str
+    b: str
+    metric: str
+    text: str
+    closed: str = ""
+    open: str = ""
+
+
+#: The measured reasons behind the headlines a baseline wins.
+WHYS: tuple[Why, ...] = (
+    Why(
+        "ex1_baselines",
+        "ideal",
+        "smc_tuned",
+        "win_rms_e1",
+        "Why the sliding mode wins in Example 1: given the exact f, ours against the sliding "
+        "mode (which learns f) is {d} on the steady RMS of e1 ({verdict}).",
+        " So the gap above is ours' estimate of f, not the law, the compensator or u_p.",
+        " The exact f closes only part of the gap above.",
+    ),
+    Why(
+        "ex2_baselines",
+        "ideal_tuned",
+        "hps_tuned",
+        "win_rms_e1",
+        "In Example 2 with the exact F for both, the HPS against ours is {d} on the steady RMS "
+        "of e1 ({verdict}).",
+    ),
+)
+
+
+def _why_lines(rows: Sequence[Mapping[str, Any]]) -> list[str]:
+    out = []
+    for w in WHYS:
+        r = find(rows, w.spec, w.a, w.b, w.metric)
+        if r is None:
+            continue
+        verdict = f"lower for {_label(r['winner'])}" if r.get("winner") else "no difference shown"
+        tail = w.open if r.get("winner") == w.b else w.closed
+        out.append("- " + w.text.format(d=_pct(r), verdict=verdict) + tail)
     return out
 
 
