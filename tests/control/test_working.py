@@ -182,6 +182,56 @@ def test_u_p_lowers_the_error_of_the_known_loop() -> None:
     assert rms[1] < 0.9 * rms[0]
 
 
+def _reference_rollout(
+    pred: WorkingPredictiveController, e: np.ndarray, dE: np.ndarray, du0: float, theta: np.ndarray
+) -> np.ndarray:
+    """The rollout of the module docstring on the network's own regressor and numpy arrays."""
+    n, c, K, uc = pred.n, pred.c, pred.K, pred.compensator
+    e, dE, dyl = e.copy(), dE.copy(), pred._dyl.copy()
+    dul = np.concatenate(([du0], pred._dul[: pred.nb - 1]))
+    uc_prev, out = pred._uc_prev, []
+    for _ in range(pred.Np):
+        zeta = pred.network.regressor(np.array([e[n - 1] / pred.se]))
+        phi = np.concatenate(([1.0], dyl / pred.sy, dE[: n - 1] / pred.sy, dul / pred.su))
+        dy = pred.sy * float(np.kron(zeta, phi) @ theta)
+        dE = np.append(dE[:-1] + c * dE[1:], dy)
+        e = e + dE
+        out.append(e[0])
+        dyl = np.concatenate(([dy], dyl[:-1]))
+        u_c = uc(e)
+        dul = np.concatenate(([-float(K @ dE) + (u_c - uc_prev)], dul[:-1]))
+        uc_prev = u_c
+    return np.array(out)
+
+
+@pytest.mark.parametrize(("kind", "n_mfs", "lags"), [("tanh", 2, (2, 1)), ("sign", 3, (1, 3))])
+def test_rollout_follows_the_network_and_the_known_laws(
+    kind: str, n_mfs: int, lags: tuple[int, int]
+) -> None:
+    # the plain-float rollout against one on FuzzyNetwork.regressor: same values but the order
+    # of the sums (a 2-state error, a random theta and history, the gate's state mid-run)
+    from fracsync.fuzzy import RNT2FNN
+
+    net = RNT2FNN([np.linspace(-1.0, 1.0, n_mfs)], (0.6, 1.0), recurrence="none")
+    K = (900.0, 30.0)
+    uc = CompensatorModel.of(kind, 11.0, 0.05, (0.02, 0.004), 0.98, DT)
+    pred = WorkingPredictiveController(
+        net, K=K, order=0.98, dt=DT, max_up=5.0, compensator=uc, lags_e=lags[0],
+        lags_u=lags[1], use_jit=False,
+    )  # fmt: skip
+    rng = np.random.default_rng(7)
+    for _ in range(3):
+        pred._dyl[:] = rng.normal(size=pred.na) * pred.sy
+        pred._dul[:] = rng.normal(size=pred.nb) * pred.su
+        pred._uc_prev = float(rng.normal())
+        e, dE = rng.normal(size=2) * pred.se, rng.normal(size=2) * pred.sy
+        theta = rng.normal(size=pred.M * pred.p)
+        got = pred._rollout(e, dE, 0.3, theta)
+        want = _reference_rollout(pred, e, dE, 0.3, theta)
+        assert got.shape == (pred.Np,)
+        np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12 * np.max(np.abs(want)))
+
+
 @pytest.mark.skipif(not jit_available(), reason="needs numba (the fast extra)")
 def test_compiled_path_matches_numpy_on_the_known_loop() -> None:
     def d(t: int) -> float:

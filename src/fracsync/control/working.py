@@ -378,6 +378,16 @@ class WorkingPredictiveController:
         self._SLL = self.S * (L.T @ L) + self.R * np.eye(self.Nc)
         self._SL1 = self.S * L.sum(axis=0)
         self._kernel_blocks()
+        # the rollout's constants as Python floats: per rule (m, -a) of its lower and upper MF
+        view = network.kernel_view()
+        mf, nga, gat = view.m_flat.tolist(), view.neg_a_flat.tolist(), view.gather[0].tolist()
+        pairs = [(gat[r], gat[self.M + r]) for r in range(self.M)]
+        self._scalar_model = (
+            [(mf[lo], nga[lo], mf[up], nga[up]) for lo, up in pairs],
+            view.scale,
+            self.K.tolist(),
+            list(compensator.Pb),
+        )
         self.reset()
 
     # -- state -----------------------------------------------------------------------------
@@ -458,30 +468,56 @@ class WorkingPredictiveController:
         return out
 
     def _rollout(self, e: Array, dE: Array, du0: float, theta: Array) -> Array:
-        """``e_1(t+1 .. t+Np)`` with ``Delta u(t) = du0``, then the known laws (module doc)."""
-        n, c, K, uc = self.n, self.c, self.K, self.compensator
-        e = e.copy()
-        dE = dE.copy()
-        dyl = self._dyl.copy()
-        dul = np.concatenate(([du0], self._dul[: self.nb - 1]))
+        """``e_1(t+1 .. t+Np)`` with ``Delta u(t) = du0``, then the known laws (module doc).
+
+        In plain Python floats: a step is a few dozen operations on 2-5 numbers, for which a
+        numpy call costs more than the arithmetic. Each value is computed as :meth:`_phi`
+        and the network compute it (memberships ``exp(((x - m)(x - m)) (-a))``, ``zeta =
+        (lower + upper) / (total / scale)``, ``kron(zeta, phi) . theta``), only the sums run
+        left to right; the test suite checks the rollout against one built on
+        :meth:`~fracsync.fuzzy.FuzzyNetwork.regressor`.
+        """
+        n1, na, nb = self.n - 1, self.na, self.nb
+        c, sy, su, se = self.c, self.sy, self.su, self.se
+        rules, scale, K, Pb = self._scalar_model
+        kind, gain, width = self.compensator.kind, self.compensator.gain, self.compensator.width
+        exp, tanh = math.exp, math.tanh
+        th = theta.tolist()
+        e_, dE_, dyl = e.tolist(), dE.tolist(), self._dyl.tolist()
+        dul = [du0, *self._dul[: nb - 1].tolist()]
         uc_prev = self._uc_prev
-        Phi = np.empty(self.M * self.p)
-        out = np.empty(self.Np)
-        for k in range(self.Np):
-            dy = self.sy * float(self._phi(dyl, dE, dul, float(e[n - 1]), Phi).dot(theta))
-            new = dE.copy()
-            for i in range(n - 1):
-                new[i] = dE[i] + c * dE[i + 1]
-            new[n - 1] = dy
-            dE = new
-            e += dE
-            out[k] = e[0]
-            dyl = np.concatenate(([dy], dyl[:-1]))
-            u_c = uc(e)
-            du = -float(K.dot(dE)) + (u_c - uc_prev)
+        out = []
+        for _ in range(self.Np):
+            # zeta(e_n / s_e): lower + upper firing of each rule (one input: one MF each)
+            x = e_[n1] / se
+            s = [exp(((x - ml) * (x - ml)) * al) + exp(((x - mu) * (x - mu)) * au)
+                 for ml, al, mu, au in rules]  # fmt: skip
+            tot = sum(s)
+            if tot > 0.0:
+                den = tot / scale
+                s = [v / den for v in s]
+            elif tot != 0.0:  # NaN (0: no rule fires, zeta = 0)
+                raise FloatingPointError(f"psi's firing total is {tot} in the rollout")
+            phi = [1.0, *[v / sy for v in dyl], *[v / sy for v in dE_[:n1]]]
+            phi += [v / su for v in dul]
+            acc = 0.0
+            for v, t in zip([z * f for z in s for f in phi], th, strict=True):
+                acc += v * t
+            dy = sy * acc
+            # the kinematics of (5) from the old increments, then the known laws of u
+            dE_ = [dE_[i] + c * dE_[i + 1] for i in range(n1)] + [dy]
+            e_ = [a + b for a, b in zip(e_, dE_, strict=True)]
+            out.append(e_[0])
+            dyl = [dy, *dyl[: na - 1]]
+            if kind == "none":
+                u_c = 0.0
+            else:
+                r = sum([a * b for a, b in zip(Pb, e_, strict=True)]) / width
+                u_c = -gain * (tanh(r) if kind == "tanh" else min(1.0, max(-1.0, r)))
+            du = -sum([a * b for a, b in zip(K, dE_, strict=True)]) + (u_c - uc_prev)
             uc_prev = u_c
-            dul = np.concatenate(([du], dul[:-1]))
-        return out
+            dul = [du, *dul[: nb - 1]]
+        return np.array(out)
 
     # -- one sample ------------------------------------------------------------------------
     def step(self, e: Any, u_c: float, u_rest: float) -> float:
