@@ -46,9 +46,7 @@ class ConstantModel(LinearModel):
 
 
 def test_law_6_parts_add_up() -> None:
-    cfg = ControllerConfig(
-        gamma=0.0, Np=4, Nc=2, R=1e-2, predictor="printed", compensator="sign"
-    )
+    cfg = ControllerConfig(gamma=0.0, Np=4, Nc=2, R=1e-2, predictor="printed", compensator="sign")
     theta_f = np.array([1.5, -0.5, 2.0])
     psi_theta = np.array([0.9, 0.0, 0.01, 0.02])
     ctrl = SynchronizingController(
