@@ -593,6 +593,7 @@ class SynchronizingController:
         self._ch = cfg.channel
         assert cfg.state_dim is not None
         self._d = cfg.state_dim
+        self._e = np.zeros(self._d if self._ch is None else 1)
         self._uc: SignCompensator | SmoothCompensator | None = None
         if cfg.use_uc:
             gain = cfg.compensator_gain
@@ -723,8 +724,15 @@ class SynchronizingController:
         ya = _vector(y)
         if xa.shape != (self._d,) or ya.shape != (self._d,):
             raise ValueError(f"x and y must have shape ({self._d},), got {xa.shape} and {ya.shape}")
-        e = xa - ya if self._ch is None else np.array([xa[self._ch] - ya[self._ch]])
-        dqy_n = float(dqy) if type(dqy) is float else self._dq(dqy)
+        e = self._e  # the error, in the controller's own array (read by the parts below)
+        if self._ch is None:
+            np.subtract(xa, ya, out=e)
+        else:
+            e[0] = xa[self._ch] - ya[self._ch]
+        if type(dqy) is np.ndarray and dqy.shape == (self._d,):  # the loop's row of D^q y
+            dqy_n = float(dqy[-1] if self._ch is None else dqy[self._ch])
+        else:
+            dqy_n = float(dqy) if type(dqy) is float else self._dq(dqy)
         u_fb = -float(self._K.dot(e))
         c0 = time.perf_counter()
         f_hat = 0.0
@@ -745,7 +753,8 @@ class SynchronizingController:
         c2 = time.perf_counter()
         if self._law is not None and zeta is not None:
             s = float(self._Pb.dot(e))
-            self._theta = self._law.update(s, zeta)
+            law = self._law  # advance: the law's own array (read here, never written)
+            self._theta = getattr(law, "advance", law.update)(s, zeta)
             self.f_network.theta = self._theta
         c3 = time.perf_counter()
         tm = self._timings

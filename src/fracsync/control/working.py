@@ -473,11 +473,12 @@ class WorkingPredictiveController:
 
         In plain Python floats: a step is a few dozen operations on 2-5 numbers, for which a
         numpy call costs more than the arithmetic (about 6 times faster than calling the
-        network at every step). Each value is computed as :meth:`_phi` and the network compute it (memberships
-        ``exp(((x - m)(x - m)) (-a))``, ``zeta = (lower + upper) / (total / scale)``,
-        ``kron(zeta, phi) . theta``); only the sums are Python's ``sum`` instead of BLAS's
-        dot products (the same numbers in Example 1; Python 3.12's compensated ``sum`` can
-        differ in the last bits). The test suite checks the rollout against one built on
+        network at every step). Each value is computed as :meth:`_phi` and the network
+        compute it (memberships ``exp(((x - m)(x - m)) (-a))``, ``zeta = (lower + upper) /
+        (total / scale)``, ``kron(zeta, phi) . theta``); only the sums are Python's ``sum``
+        instead of BLAS's dot products (the same numbers in Example 1; Python 3.12's
+        compensated ``sum`` can differ in the last bits). The test suite checks the rollout
+        against one built on
         :meth:`~fracsync.fuzzy.FuzzyNetwork.regressor`.
         """
         n1, na, nb = self.n - 1, self.na, self.nb

@@ -4,9 +4,10 @@
 for one group of states (one order): ``u = c u_in``, the corrector's lag sum from the
 sum-of-exponentials memory (row 1 of ``tables[n mod 2W] @ state``) and
 ``y = ((y0 + corr) + L1 u) + R1 u`` -- the numpy path's operations in its order, except
-that the lag sum runs left to right (numpy's is BLAS's), so ``y`` agrees to round-off. The
-memory's bookkeeping (the ring slot, the folds) stays with
-:class:`~fracsync.fde.fastmemory.FastMemory`.
+that the lag sum runs left to right (numpy's is BLAS's), so ``y`` agrees to round-off; then
+``u`` into the interval's ring slot (as ``fp`` and ``fm``). The rest of the memory's
+bookkeeping (the count, the folds) stays with :class:`~fracsync.fde.fastmemory.FastMemory`
+(:meth:`~fracsync.fde.fastmemory.FastMemory.appended`).
 """
 
 from __future__ import annotations
@@ -34,11 +35,14 @@ def held_fast_step(
     L1: Array,
     R1: Array,
     y: Array,
+    state: Array,
+    slot: int,
 ) -> bool:
-    """``uu = c u`` and ``y``, in place; ``False`` (and ``y`` untouched) if ``uu`` is not finite.
+    """``uu = c u``, ``y`` and ring slot ``slot`` of ``state``, in place; ``False`` (and ``y``
+    and ``state`` untouched) if ``uu`` is not finite.
 
-    ``table`` is ``tables[n mod 2W]`` (``(2, 2J)``) of the memory's group and ``flat`` its
-    state (``(2J, d)``).
+    ``table`` is ``tables[n mod 2W]`` (``(2, 2J)``) of the memory's group, ``state`` its
+    state (``(2, J, d)``), ``flat`` the same as ``(2J, d)`` and ``slot = n mod 2W``.
     """
     d = u.shape[0]
     tot = 0.0
@@ -57,4 +61,7 @@ def held_fast_step(
         v = y0[i] + corr
         v = v + L1[i] * uu[i]
         y[i] = v + R1[i] * uu[i]
+    for i in range(d):  # interval n: fp[n] = fm[n+1] = u (the input is held)
+        state[0, slot, i] = uu[i]
+        state[1, slot, i] = uu[i]
     return True

@@ -112,7 +112,7 @@ class HeldInputIntegrator:
             _, self._L1, self._R1 = self._fast.local_weights()
             self._cap = 0
             # The kernel reads the memory's tables and state through its kernel view and
-            # leaves the bookkeeping (ring slot, folds) to FastMemory.append.
+            # writes the ring slot; the bookkeeping (count, folds) is FastMemory.appended's.
             self._compiled = resolve_use_jit(use_jit) and self._fast.kernel_view() is not None
             self._bind_view()
         else:
@@ -189,13 +189,14 @@ class HeldInputIntegrator:
         view = self._view
         if view is not None:
             assert mem is not None
+            slot = n % view.ring
             ok = _kernels.held_fast_step(
-                u, c, self._u, self._y0, view.tables[n % view.ring], view.flat, self._L1,
-                self._R1, self._y,
+                u, c, self._u, self._y0, view.tables[slot], view.flat, self._L1,
+                self._R1, self._y, view.state, slot,
             )  # fmt: skip
             if not ok:
                 raise ValueError(f"the held input must be finite, got {self._u!r}")
-            mem.append(self._u, self._u)
+            mem.appended()  # the kernel wrote the ring slot
             self._n = n + 1
             return self._y
         if mem is not None:

@@ -327,6 +327,14 @@ class FractionalAdaptiveLaw:
 
     def update(self, s: float, zeta: Any) -> Array:
         """Advance one sample with ``s = e^T P b`` and ``zeta`` held; return ``theta(t_{n+1})``."""
+        return self.advance(s, zeta).copy()
+
+    def advance(self, s: float, zeta: Any) -> Array:
+        """:meth:`update` returning ``theta(t_{n+1})`` as an internal array (no copy).
+
+        For a loop that reads ``theta`` at once: the array is the law's own, overwritten by
+        the next step, and must not be modified.
+        """
         z = zeta if type(zeta) is np.ndarray else np.asarray(zeta, dtype=np.float64)
         if z.shape != (self._n,) or z.dtype != np.float64:
             z = np.asarray(z, dtype=np.float64)
@@ -337,8 +345,9 @@ class FractionalAdaptiveLaw:
             raise ValueError(f"s must be finite, got {s!r}")
         if self._integrator is not None:
             # u = (gamma s) zeta is formed inside the integrator's own storage.
-            self._theta = self._integrator.step_scaled(z, self._gamma * sv).copy()
-            return self._theta.copy()
+            # the integrator's buffer, read through self._theta until the next step
+            self._theta = self._integrator.step_scaled(z, self._gamma * sv)
+            return self._theta
         u = (self._gamma * sv) * z
         if self._stepper is None:
             th = self._theta + self._dt * u
@@ -347,7 +356,7 @@ class FractionalAdaptiveLaw:
         else:
             th = self._stepper.step(u)
             self._theta = self._clip(th) if self._radius is not None else th
-        return self._theta.copy()
+        return self._theta
 
     def _clip(self, th: Array) -> Array:
         assert self._radius is not None

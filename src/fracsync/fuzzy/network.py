@@ -429,8 +429,9 @@ class FuzzyNetwork:
             and value.shape == (self._M,)
             and math.isfinite(float(value.sum()))  # inf or NaN anywhere makes the sum so
         ):
-            # The controllers set theta every sample: a copy without the general checks.
-            self._theta = value.copy()
+            # The controllers set theta every sample: copied into the network's own array
+            # (never handed out: the getter copies), without the general checks.
+            np.copyto(self._theta, value)
             return
         arr = _finite_array("theta", value)
         if arr.shape != (self._M,):
