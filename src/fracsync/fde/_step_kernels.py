@@ -282,6 +282,8 @@ def step(V: Array, K: Any, P: Array, U: Array, YD: Array) -> bool:
     t1 = (n + 1) * dt
     ft = K[2]
     fn = ft + 1
+    # The rows as run-time integers: a constant argument would compile _eval once per value.
+    y_, fp_, pred_, ynew_ = np.intp(Y), np.intp(FP), np.intp(PRED), np.intp(YNEW)
     # The left end: the last right end if the input did not change (the numpy path's
     # _same_input: equal values; a NaN is never equal), else the rhs with the new input.
     held = n > 0
@@ -294,15 +296,15 @@ def step(V: Array, K: Any, P: Array, U: Array, YD: Array) -> bool:
         for i in range(d):
             V[FP, i] = V[FM, i]
     else:
-        _eval(V, K, P, U, t0, Y, YD[n & 1], FP)
+        _eval(V, K, P, U, t0, y_, YD[n & 1], fp_)
     yd1 = YD[(n + 1) & 1]
     predict(V, V[FP], V[HP], V[HC])  # also reads the new delayed states
-    _eval(V, K, P, U, t1, PRED, yd1, ft)
+    _eval(V, K, P, U, t1, pred_, yd1, ft)
     correct(V, V[ft])
     for _ in range(K[1]):
-        _eval(V, K, P, U, t1, YNEW, yd1, ft)
+        _eval(V, K, P, U, t1, ynew_, yd1, ft)
         correct(V, V[ft])
-    _eval(V, K, P, U, t1, YNEW, yd1, fn)
+    _eval(V, K, P, U, t1, ynew_, yd1, fn)
     if not finish(V, V[fn]):
         return False
     for j in range(U.shape[1]):
