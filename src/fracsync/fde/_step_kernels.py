@@ -251,7 +251,7 @@ _call: Any = intrinsic(_call_typing) if intrinsic is not None else None
 
 
 @njit
-def _eval(V: Array, K: Any, P: Array, U: Array, t: float, src: int, xd: Array, dst: int) -> None:
+def _eval(V: Array, K: Any, P: Array, U: Array, t: float, src: Any, xd: Array, dst: Any) -> None:
     """``V[dst] = rhs(t, V[src], xd, U[0])``, block by block (a block without input reads
     ``U[2]``, zeros; a block's own delayed states are copied to the scratch at ``P[K[3]:]``)."""
     d = V.shape[1]
