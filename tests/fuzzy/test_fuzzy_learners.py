@@ -126,6 +126,22 @@ def test_adaptive_law_fast_memory_agrees_with_exact():
     assert np.allclose(a, b, rtol=0, atol=1e-7)
 
 
+@pytest.mark.parametrize(
+    ("q", "memory", "radius"), [(0.8, "fast", None), (0.8, "exact", 1.0), (1.0, "exact", None)]
+)
+def test_adaptive_law_advance_is_update_without_the_copy(q, memory, radius):
+    # the same numbers, bit for bit; update's result is the caller's, advance's the law's
+    rng = np.random.default_rng(3)
+    a = FractionalAdaptiveLaw(3, q, 0.01, 5.0, memory=memory, radius=radius)
+    b = FractionalAdaptiveLaw(3, q, 0.01, 5.0, memory=memory, radius=radius)
+    for _ in range(300):
+        s, z = rng.normal(), rng.uniform(size=3)
+        got, want = b.advance(s, z), a.update(s, z)
+        assert np.array_equal(got, want) and np.array_equal(b.theta, want)
+    want[:] = 7.0  # update returned a copy: the law is unchanged
+    assert not np.array_equal(a.theta, want)
+
+
 def test_rls_theta_setter():
     rls = RLS(2)
     rls.theta = [1.0, 2.0]
