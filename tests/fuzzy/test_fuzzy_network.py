@@ -224,3 +224,17 @@ def test_long_sequences_cross_chunk_boundaries_unchanged(rec):
     assert np.array_equal(peeked, many)
     assert np.allclose(many, one, rtol=1e-13, atol=1e-15)
     assert np.allclose(after, net.regressor(X[:2]), rtol=1e-13, atol=1e-15)
+
+
+def test_theta_setter_copies_and_the_getter_hands_out_copies():
+    # the fast path copies into the network's own array: neither side aliases the other
+    net = _net("paper", lam=0.5)
+    v = np.arange(net.n_rules, dtype=float)
+    net.theta = v
+    v[:] = -1.0
+    got = net.theta
+    assert np.array_equal(got, np.arange(net.n_rules, dtype=float))
+    got[:] = 5.0
+    assert np.array_equal(net.theta, np.arange(net.n_rules, dtype=float))
+    with pytest.raises(ValueError, match="finite"):
+        net.theta = np.full(net.n_rules, np.nan)
