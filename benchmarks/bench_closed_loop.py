@@ -21,7 +21,7 @@ descheduled is not the code's), per step, and the ratios of those medians:
     law, ``u_p`` (the whole predictive term) and the rest (the loop, ``u_c``, the glue).
 
 Each for the compiled path and the numpy path (``FRACSYNC_JIT=0``; ``--no-numpy`` skips it:
-the working predictor's numpy path takes about 40 s per 10 s run), for the working tree and,
+the working predictor's numpy path takes about 10 s CPU per 10 s run), for the working tree and,
 with ``--baseline SRC``, for the ``fracsync`` under ``SRC`` (e.g. an unpacked
 ``git archive <commit> src``). Printed: per cell, the medians and their ratios to the floor,
 numpy/compiled, and baseline/after; the metrics of the first run of each variant, so that a
