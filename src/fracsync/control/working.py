@@ -98,6 +98,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from operator import add, mul
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -378,6 +379,16 @@ class WorkingPredictiveController:
         self._SLL = self.S * (L.T @ L) + self.R * np.eye(self.Nc)
         self._SL1 = self.S * L.sum(axis=0)
         self._kernel_blocks()
+        # the rollout's constants as Python floats: per rule (m, -a) of its lower and upper MF
+        view = network.kernel_view()
+        mf, nga, gat = view.m_flat.tolist(), view.neg_a_flat.tolist(), view.gather[0].tolist()
+        pairs = [(gat[r], gat[self.M + r]) for r in range(self.M)]
+        self._scalar_model = (
+            [(mf[lo], nga[lo], mf[up], nga[up]) for lo, up in pairs],
+            view.scale,
+            self.K.tolist(),
+            list(compensator.Pb),
+        )
         self.reset()
 
     # -- state -----------------------------------------------------------------------------
@@ -458,30 +469,57 @@ class WorkingPredictiveController:
         return out
 
     def _rollout(self, e: Array, dE: Array, du0: float, theta: Array) -> Array:
-        """``e_1(t+1 .. t+Np)`` with ``Delta u(t) = du0``, then the known laws (module doc)."""
-        n, c, K, uc = self.n, self.c, self.K, self.compensator
-        e = e.copy()
-        dE = dE.copy()
-        dyl = self._dyl.copy()
-        dul = np.concatenate(([du0], self._dul[: self.nb - 1]))
+        """``e_1(t+1 .. t+Np)`` with ``Delta u(t) = du0``, then the known laws (module doc).
+
+        In plain Python floats: a step is a few dozen operations on 2-5 numbers, for which a
+        numpy call costs more than the arithmetic (about 6 times faster than calling the
+        network at every step). Each value is computed as :meth:`_phi` and the network
+        compute it (memberships ``exp(((x - m)(x - m)) (-a))``, ``zeta = (lower + upper) /
+        (total / scale)``, ``kron(zeta, phi) . theta``); only the sums are Python's ``sum``
+        instead of BLAS's dot products (the same numbers in Example 1; Python 3.12's
+        compensated ``sum`` can differ in the last bits). The test suite checks the rollout
+        against one built on
+        :meth:`~fracsync.fuzzy.FuzzyNetwork.regressor`.
+        """
+        n1, na, nb = self.n - 1, self.na, self.nb
+        c, sy, su, se = self.c, self.sy, self.su, self.se
+        rules, scale, K, Pb = self._scalar_model
+        kind, gain, width = self.compensator.kind, self.compensator.gain, self.compensator.width
+        exp, tanh = math.exp, math.tanh
+        th = theta.tolist()
+        e_, dE_ = e.tolist(), dE.tolist()
+        # phi's lags of Delta e_n and Delta u, divided by their scales as phi holds them
+        yl = [v / sy for v in self._dyl.tolist()]
+        ul = [v / su for v in [du0, *self._dul[: nb - 1].tolist()]]
         uc_prev = self._uc_prev
-        Phi = np.empty(self.M * self.p)
-        out = np.empty(self.Np)
-        for k in range(self.Np):
-            dy = self.sy * float(self._phi(dyl, dE, dul, float(e[n - 1]), Phi).dot(theta))
-            new = dE.copy()
-            for i in range(n - 1):
-                new[i] = dE[i] + c * dE[i + 1]
-            new[n - 1] = dy
-            dE = new
-            e += dE
-            out[k] = e[0]
-            dyl = np.concatenate(([dy], dyl[:-1]))
-            u_c = uc(e)
-            du = -float(K.dot(dE)) + (u_c - uc_prev)
+        out = []
+        for _ in range(self.Np):
+            # zeta(e_n / s_e): lower + upper firing of each rule (one input: one MF each)
+            x = e_[n1] / se
+            s = [exp(((x - ml) * (x - ml)) * al) + exp(((x - mu) * (x - mu)) * au)
+                 for ml, al, mu, au in rules]  # fmt: skip
+            tot = sum(s)
+            if tot > 0.0:
+                den = tot / scale
+                s = [v / den for v in s]
+            elif tot != 0.0:  # NaN (0: no rule fires, zeta = 0)
+                raise FloatingPointError(f"psi's firing total is {tot} in the rollout")
+            phi = [1.0, *yl, *[v / sy for v in dE_[:n1]], *ul]
+            dy = sy * sum(map(mul, [z * f for z in s for f in phi], th))
+            # the kinematics of (5) from the old increments, then the known laws of u
+            dE_ = [dE_[i] + c * dE_[i + 1] for i in range(n1)] + [dy]
+            e_ = list(map(add, e_, dE_))
+            out.append(e_[0])
+            yl = [dy / sy, *yl[: na - 1]]
+            if kind == "none":
+                u_c = 0.0
+            else:
+                r = sum(map(mul, Pb, e_)) / width
+                u_c = -gain * (tanh(r) if kind == "tanh" else min(1.0, max(-1.0, r)))
+            du = -sum(map(mul, K, dE_)) + (u_c - uc_prev)
             uc_prev = u_c
-            dul = np.concatenate(([du], dul[:-1]))
-        return out
+            ul = [du / su, *ul[: nb - 1]]
+        return np.array(out)
 
     # -- one sample ------------------------------------------------------------------------
     def step(self, e: Any, u_c: float, u_rest: float) -> float:
