@@ -72,7 +72,8 @@ def _numba() -> Any:
                 _NUMBA = None
                 warnings.warn(
                     "numba is not installed for this interpreter: fracsync runs its numpy "
-                    "path (the reference; same numbers to round-off, about 3x slower). "
+                    "path (the reference; same numbers to round-off, 4x to 14x slower in a "
+                    "closed loop). "
                     "Set FRACSYNC_NO_JIT=1 to silence this.",
                     RuntimeWarning,
                     stacklevel=3,
