@@ -10,6 +10,9 @@ is one call. The arithmetic is the numpy path's except for the order of the sums
 dot and matrix products and in the Cholesky factorisation (plain loops instead of
 BLAS/LAPACK), so the results agree to round-off (times the conditioning of
 ``G^T Q G + R`` for ``dU``).
+
+(Over 500 lines: the package's compiled kernels, each the mirror of a numpy method named in
+its docstring, kept in one module so that numba compiles and caches them together.)
 """
 
 from __future__ import annotations

@@ -45,6 +45,9 @@ Timing convention: :meth:`PredictiveController.step` is called at sample ``t`` w
 newly measured ``e(t)`` and the compensator value ``u_c(t)`` that will be applied at ``t``;
 ``u_c`` is held at that value over the horizon (it is the last one known when ``u_p(t)`` is
 chosen).
+
+(Over 500 lines, kept whole: the printed NMPC of eqs. (18)-(35), its inputs, dynamic matrix
+and controller read together.)
 """
 
 from __future__ import annotations

@@ -10,6 +10,10 @@ predictive term ``u_p`` of Section 4. Every part can be switched off for ablatio
 Per-channel systems (Example 2) are controlled with one :class:`SynchronizingController` per
 state (``channel=i``, ``K`` of length 1, the network fed the whole slave state); see
 :class:`ChannelBank` and :func:`channel_bank`.
+
+(Over 500 lines: ``ControllerConfig`` and its checks are about 300 of them. They leave this
+module with the nested controller config, which is not done yet; the controller itself is
+about 240.)
 """
 
 from __future__ import annotations

@@ -92,6 +92,9 @@ without ``u_p`` that will be applied at ``t``; it returns ``u_p(t)``.
 Compiled path (``use_jit``): one numba call per sample (:func:`fracsync.control._kernels.
 working_sample`), the same arithmetic as the numpy path (the reference) up to the order of the
 sums; the test suite bounds the difference.
+
+(Over 500 lines, kept whole: one controller, with the rules of its horizon and weights
+beside it, read together.)
 """
 
 from __future__ import annotations

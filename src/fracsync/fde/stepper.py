@@ -1,4 +1,8 @@
-"""The Caputo stepper: Adams-Bashforth-Moulton PECE with delays and zero-order-held inputs."""
+"""The Caputo stepper: Adams-Bashforth-Moulton PECE with delays and zero-order-held inputs.
+
+(Over 500 lines, kept whole: ``FractionalStepper`` is one class of about 560 lines whose
+predictor, corrector, delays, memory and recorder share one state.)
+"""
 
 from __future__ import annotations
 

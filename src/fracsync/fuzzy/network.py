@@ -44,6 +44,9 @@ Batches
     are independent and the evaluation is fully vectorised; with recurrence only the
     recurrence itself runs in time order (a first-order linear filter,
     :func:`scipy.signal.lfilter`).
+
+(Over 500 lines, kept whole: ``FuzzyNetwork`` is one class of about 430 lines whose forms of
+eqs. (10)-(17), batch paths and kernel view share its arrays; RNT2FNN and RNT1FNN are thin.)
 """
 
 from __future__ import annotations

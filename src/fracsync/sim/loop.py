@@ -6,6 +6,8 @@ scalar input is checked with :func:`math.isfinite`, and plant and master advance
 stepper. When both have a compiled right-hand side (``compiled_rhs()``, as the shipped
 systems do) that stepper runs each step as one compiled call
 (:mod:`fracsync.fde.compiled`); otherwise their Python ``rhs`` are called as written.
+
+(A little over 500 lines: ``simulate`` and the checks it makes before it allocates.)
 """
 
 from __future__ import annotations
