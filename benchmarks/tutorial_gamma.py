@@ -13,27 +13,14 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "docs" / "examples"
 from chen import ChenSlave, LuMaster
 
 from fracsync import SimulationDiverged
-from fracsync.control import ControllerConfig, make_channel_bank
+from fracsync.control import make_channel_bank
 from fracsync.sim import simulate
+from predictive_population import tutorial_config  # the tutorial's configuration, once
 
 master, slave = LuMaster(), ChenSlave()
 comp = sys.argv[1] if len(sys.argv) > 1 else "tanh"
 for g in (1e7, 3e8, 5e8, 1e9, 2e9, 3e9, 1e10):
-    cfg = ControllerConfig(
-        K=(300.0,),
-        order=0.95,
-        dt=1e-3,
-        H=1.0,
-        f_centers=(-20.0, 0.0, 20.0),
-        f_sigma=(10.0, 20.0),
-        f_input_sigma=(0.1, 0.5),
-        f_recurrent_weight=0.95,
-        gamma=g,
-        max_up=10.0,
-        max_eps=1.0,
-        Np=10,
-        compensator=comp,
-    )
+    cfg = tutorial_config(gamma=g, compensator=comp)
     try:
         bank = make_channel_bank(master, slave, cfg)
         res = simulate(slave, bank, master=master, t_final=1.5, dt=1e-3)

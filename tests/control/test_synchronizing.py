@@ -139,6 +139,10 @@ def test_compensator_width_rule() -> None:
     pb = lyapunov_P(companion_matrix(cfg.K), cfg.H) @ input_vector(2)
     want = 2.0 * pb[-1] * 6.0 * 5e-4**0.9 / math.gamma(1.9)
     assert cfg.compensator_width == pytest.approx(want, rel=1e-12)
+    from fracsync.control import boundary_layer
+
+    assert boundary_layer(pb[-1], 6.0, 0.9, 5e-4) == pytest.approx(want, rel=1e-12)
+    assert boundary_layer(pb[-1], 6.0, 0.9, 5e-4, loop_gain=1.0) == pytest.approx(want / 2)
     assert cfg.replace(uc_width=0.25).compensator_width == 0.25
     # the controller uses it: one sample's u_c is -G tanh(s / w)
     x, y = np.array([1e-4, -2e-4]), np.zeros(2)

@@ -16,7 +16,7 @@ pair check ``check_compatible`` stay importable from here and from their modules
 internals.
 """
 
-from .compensators import SignCompensator, SmoothCompensator
+from .compensators import SignCompensator, SmoothCompensator, boundary_layer
 from .design import check_matignon, companion_matrix, input_vector, lyapunov_P, matignon_margin
 from .predictive import Learner, PredictiveController, RegressorModel
 from .predictive import PredictionInfo as PredictionInfo
@@ -53,6 +53,7 @@ __all__ = [
     "SynchronizingController",
     "WorkingInfo",
     "WorkingPredictiveController",
+    "boundary_layer",
     "build_f_network",
     "build_psi_network",
     "check_matignon",

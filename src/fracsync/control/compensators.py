@@ -17,9 +17,27 @@ from numpy.typing import NDArray
 
 from .._validation import check_choice, check_nonnegative, check_positive_finite
 
-__all__ = ["SignCompensator", "SmoothCompensator"]
+__all__ = ["SignCompensator", "SmoothCompensator", "boundary_layer"]
 
 Array = NDArray[np.float64]
+
+
+def boundary_layer(
+    pb_n: float, gain: float, order: float, dt: float, loop_gain: float = 0.5
+) -> float:
+    r"""The width ``w`` giving ``-gain phi(s / w)`` the one-sample loop gain ``loop_gain`` on ``s``.
+
+    One sample of ``u_c = +-gain`` moves the last error state by ``gain c`` with
+    ``c = dt^q / Gamma(1 + q)`` and ``s = e^T P b`` by ``(P b)_n`` times that, so
+
+    .. math:: w = |(P b)_n| \, c \, G / \text{loop\_gain}.
+
+    With the default ``1/2`` the smooth law does not alternate from sample to sample (it starts
+    at 1): the rule of ``ControllerConfig.uc_width`` unset. With ``1`` it is the layer over
+    which one sample of the sign law averages out (the working predictor's model of it).
+    """
+    c = float(dt**order / math.gamma(order + 1.0))
+    return abs(float(pb_n)) * c * float(gain) / float(loop_gain)
 
 
 def _surface_weights(P: Any, b: Any) -> tuple[Array, Array, Array]:

@@ -29,7 +29,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..fde.delay import DelayBuffer
-from .compensators import SignCompensator, SmoothCompensator
+from .compensators import SignCompensator, SmoothCompensator, boundary_layer
 from .design import check_matignon, companion_matrix, input_vector, lyapunov_P
 from .predictive import PredictiveController, PsiInputs, RegressorModel, _weight
 from .working import CompensatorModel, WorkingPredictiveController
@@ -390,10 +390,8 @@ class ControllerConfig:
         """
         if self.uc_width is not None:
             return float(self.uc_width)
-        A = companion_matrix(self.K)
-        pb_n = float((lyapunov_P(A, self.H) @ input_vector(self.n))[-1])
-        q = float(self.order)
-        return 2.0 * pb_n * self.compensator_gain * self.dt**q / math.gamma(1.0 + q)
+        pb_n = (lyapunov_P(companion_matrix(self.K), self.H) @ input_vector(self.n))[-1]
+        return boundary_layer(pb_n, self.compensator_gain, self.order, self.dt)
 
     def replace(self, **changes: Any) -> ControllerConfig:
         """A copy with some fields changed (unknown names raise ``ValueError``)."""

@@ -110,6 +110,7 @@ from numpy.typing import NDArray
 from .._jit import resolve_use_jit
 from .._validation import check_positive_finite as _pos
 from . import _kernels
+from .compensators import boundary_layer
 from .design import companion_matrix
 
 __all__ = [
@@ -241,7 +242,7 @@ class CompensatorModel:
         if kind is None:
             return cls("none", 0.0, 1.0, tuple(pb))
         if kind == "sign":
-            width = abs(float(pb[-1])) * fractional_step(order, dt) * float(gain)
+            width = boundary_layer(pb[-1], gain, order, dt, loop_gain=1.0)
         return cls(kind, gain, width, tuple(pb))
 
     def __call__(self, e: Any) -> float:

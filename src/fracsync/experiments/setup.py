@@ -400,7 +400,9 @@ def derive_setup(
     )
     c = dt**q / math.gamma(1.0 + q)
     if ctrl.get("compensator", "sign") != "sign":
-        w = 2.0 * Pb_n * G * c
+        from ..control import boundary_layer
+
+        w = boundary_layer(Pb_n, G, q, dt)
         put(
             "controller.uc_width",
             float(f"{w:.6g}"),
