@@ -4,7 +4,9 @@ For each pair (the tutorial's Chen/Lu plant, Examples 1 and 2, and a delayed fra
 Lorenz master with a delayed fractional Rossler slave that no one tuned), derive a set-up from
 the hand-tuned file (:func:`fracsync.experiments.setup.derive_setup`), then compare the two
 with ``fracsync compare``'s paired statistics on 12 seeded initial states (root seed 2, not
-used by setup, whose probes run the file's own initial state only). Reported: steady RMS of
+used by setup: its stabilised probe starts from the file's own state and from 4 draws of the
+same population with root seed 101, ``--tuning-draws``; its adaptation-rate probes from the
+file's state only). Reported: steady RMS of
 every error over the window, the geometric-mean ratio setup / hand-tuned and the mean paired
 relative difference with its 95 % interval.
 
@@ -19,6 +21,9 @@ import tempfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
+
+#: Root seed of the tuning draws setup may see (the held-out population's is 2).
+TUNING_SEED = 101
 
 PAIRS = {
     "tutorial": {
@@ -77,6 +82,13 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--only", nargs="*", default=list(PAIRS))
     ap.add_argument("--n", type=int, default=12)
+    ap.add_argument(
+        "--tuning-draws",
+        type=int,
+        default=4,
+        help="initial states of the tuning population (root seed 101) setup's stabilised "
+        "probe also starts from (0: the file's own state only)",
+    )
     args = ap.parse_args()
     tmp = Path(tempfile.mkdtemp(prefix="setup_vs_hand_"))
     for name in args.only:
@@ -89,39 +101,62 @@ def main() -> None:
             src.write_text(str(pair["text"]))
         else:
             src = Path(str(pair["file"]))
-        setup = derive_setup(src)
-        derived = {d.key.split(".", 1)[1]: d.value for d in setup.derived}
-        print(f"== {name}: setup derived {derived}", flush=True)
-        common = {
-            "run": {"t_final": pair["t_final"], "memory": "fast"},
-            "controller": {"memory": "fast"},
-        }
         if "master_x0" in pair:  # the file leaves the master's x0 to its class: state it
-            common["master"] = {"params": {"x0": pair["master_x0"]}}
-        spec = {
-            "name": f"{name}: setup vs hand-tuned",
-            "base": str(src),
-            "root_seed": 2,
-            "window": pair["window"],
-            "metrics": ["win_rms_e*", "win_max_e*", "peak_u*"],
-            "common": common,
-            "variants": {"hand": {}, "setup": {"controller": derived}},
-            "population": {"name": f"{name}-heldout", "n": args.n, **pair["population"]},
-            "comparisons": [{"a": "hand", "b": "setup", "claim": f"{name}: setup vs hand"}],
-        }
-        res = run_compare(
-            spec, args.out / name, workers=args.workers, progress=False, figures=False, force=True
-        )
-        for r in res.rows:
-            print(
-                f"{name:15s} {r['metric']:12s} hand {r['mean_a']:.4g} setup {r['mean_b']:.4g} "
-                f"ratio {r['ratio']:.3g} d {100 * r['mean_rel_diff']:+.1f} % "
-                f"[{100 * r['ci_low']:+.1f}, {100 * r['ci_high']:+.1f}] n {r['n']} "
-                f"excl {r['n_excluded']} {r['verdict']}",
-                flush=True,
+            text, x0 = src.read_text(), f"x0 = {list(pair['master_x0'])}\n"
+            if "\n[master.params]\n" in text:  # the table's header line, not a comment
+                text = text.replace("\n[master.params]\n", "\n[master.params]\n" + x0, 1)
+            else:
+                text += "\n[master.params]\n" + x0
+            if name == "tutorial":
+                src.unlink()
+            src = src.with_name(f"_setup_vs_hand_{name}.toml")  # beside it: its imports
+            src.write_text(text)
+        try:
+            drawn = None
+            if args.tuning_draws:
+                drawn = {
+                    "population": pair["population"],
+                    "root_seed": TUNING_SEED,
+                    "n": args.tuning_draws,
+                    "source": "the tuning population",
+                }
+            setup = derive_setup(src, initial_states=drawn)
+            derived = {d.key.split(".", 1)[1]: d.value for d in setup.derived}
+            print(f"== {name}: setup derived {derived}", flush=True)
+            common = {
+                "run": {"t_final": pair["t_final"], "memory": "fast"},
+                "controller": {"memory": "fast"},
+            }
+            spec = {
+                "name": f"{name}: setup vs hand-tuned",
+                "base": str(src),
+                "root_seed": 2,
+                "window": pair["window"],
+                "metrics": ["win_rms_e*", "win_max_e*", "peak_u*"],
+                "common": common,
+                "variants": {"hand": {}, "setup": {"controller": derived}},
+                "population": {"name": f"{name}-heldout", "n": args.n, **pair["population"]},
+                "comparisons": [{"a": "hand", "b": "setup", "claim": f"{name}: setup vs hand"}],
+            }
+            res = run_compare(
+                spec,
+                args.out / name,
+                workers=args.workers,
+                progress=False,
+                figures=False,
+                force=True,
             )
-        if name == "tutorial":
-            src.unlink()
+            for r in res.rows:
+                print(
+                    f"{name:15s} {r['metric']:12s} hand {r['mean_a']:.4g} setup {r['mean_b']:.4g} "
+                    f"ratio {r['ratio']:.3g} d {100 * r['mean_rel_diff']:+.1f} % "
+                    f"[{100 * r['ci_low']:+.1f}, {100 * r['ci_high']:+.1f}] n {r['n']} "
+                    f"excl {r['n_excluded']} {r['verdict']}",
+                    flush=True,
+                )
+        finally:  # the files written beside the hand-tuned ones go
+            if src.name.startswith("_setup_vs_hand_"):
+                src.unlink()
 
 
 if __name__ == "__main__":

@@ -11,12 +11,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from fracsync._errors import ConfigError
 from fracsync.cli import main
 from fracsync.experiments.setup import (
     check_gains,
     derive_setup,
     gamma_rule,
     horizon_rule,
+    input_ranges,
     partition_rule,
     plant_time_scale,
     setup_text,
@@ -53,6 +55,21 @@ def test_partition_of_a_constant_signal_is_widened() -> None:
 def test_partition_refuses_bad_input(bad: tuple[float, float, int]) -> None:
     with pytest.raises(ValueError):
         partition_rule(*bad)
+
+
+def test_input_ranges_are_the_union_of_the_runs_inside_the_window() -> None:
+    t = np.linspace(0.0, 1.0, 1001)
+    up = np.column_stack([10.0 + t, t])
+    down = np.column_stack([-10.0 - 2 * t, 0.5 * t])
+    lows, highs = input_ranges([(t, up)], 0.5, 1.0)
+    assert lows == pytest.approx([10.505, 0.505]) and highs == pytest.approx([10.995, 0.995])
+    # a second run from another state widens each input's range to cover both runs
+    lows2, highs2 = input_ranges([(t, up), (t, down)], 0.5, 1.0)
+    assert lows2 == pytest.approx([-11.99, 0.2525]) and highs2 == pytest.approx([10.995, 0.995])
+    with pytest.raises(ValueError, match="no sample"):
+        input_ranges([(t, up)], 2.0, 3.0)
+    with pytest.raises(ValueError, match="no run"):
+        input_ranges([], 0.0, 1.0)
 
 
 def test_plant_time_scale_of_a_sinusoid_is_one_over_omega() -> None:
@@ -158,6 +175,55 @@ def test_a_smooth_compensator_gets_the_boundary_layer_rule() -> None:
     assert res.value("controller.uc_width") == pytest.approx(8.962e-4, rel=1e-3)  # compare.md
 
 
+def test_the_stabilised_probe_covers_drawn_initial_states() -> None:
+    base = {"experiment": "example1", "plant": {"params": {"x0": [0.1, 0.0]}}}
+    kw = {"probe_time": 0.2, "max_probes": 1}
+    alone = derive_setup(base, **kw)
+    assert alone.signals["starts"] == 1  # type: ignore[attr-defined]
+    assert alone.signals["cover_time"] == pytest.approx(8 * 0.2)  # type: ignore[attr-defined]
+    drawn = {
+        "population": {"plant.params.x0": {"uniform": [[2.0, 3.0], [-1.0, 1.0]]}},
+        "root_seed": 101,
+        "n": 2,
+        "source": "space.toml",
+    }
+    both = derive_setup(base, initial_states=drawn, **kw)
+    assert both.signals["starts"] == 3  # type: ignore[attr-defined]
+    lo1, hi1 = alone.signals["envelope"]  # type: ignore[attr-defined]
+    lo3, hi3 = both.signals["envelope"]  # type: ignore[attr-defined]
+    assert lo3 <= lo1 and hi3 >= hi1 and (lo3, hi3) != (lo1, hi1)
+    rule = next(d.rule for d in both.derived if d.key == "controller.f_centers")
+    assert "3 initial states" in rule and "space.toml, root seed 101" in rule
+    # a shorter stabilised probe than the adaptation probes is refused
+    with pytest.raises(ConfigError, match="--cover-time"):
+        derive_setup(base, cover_time=0.1, **kw)
+
+
+@pytest.mark.parametrize(
+    ("change", "key"),
+    [
+        ({"root_seed": -1}, "root_seed"),
+        ({"n": 0}, "'n'"),
+        ({"population": {}}, "'population'"),
+        ({"population": {"plant.params.x9": {"uniform": [0.0, 1.0]}}}, "population.plant"),
+        ({"population": {"grid": {"plant.params.order": [0.9]}}}, "population.grid"),
+    ],
+)
+def test_bad_initial_states_are_refused_naming_the_file_and_key(
+    change: dict[str, object], key: str
+) -> None:
+    drawn = {
+        "population": {"plant.params.x0": {"uniform": [[0.0, 1.0], [0.0, 1.0]]}},
+        "root_seed": 1,
+        "n": 1,
+        "source": "space.toml",
+        **change,
+    }
+    with pytest.raises(ConfigError, match=key) as info:
+        derive_setup({"experiment": "example1"}, initial_states=drawn, probe_time=0.1)
+    assert "space.toml" in str(info.value)
+
+
 # ---------------------------------------------------------------------------- the command
 
 
@@ -205,6 +271,10 @@ def test_command_refuses_to_overwrite_and_bad_flags(
     assert "missing.toml: file not found" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         main(["setup", str(cfg), "--out", str(tmp_path / "z.toml"), "--probe-time", "-1"])
+    space = tmp_path / "space.toml"
+    space.write_text('[population]\n"plant.params.x0" = { uniform = [[0.0, 1.0], [0, 1]] }\n')
+    assert _setup(cfg, tmp_path / "p.toml", "--population", str(space)) == 2
+    assert "space.toml: key 'tuning': expected a [tuning] table" in capsys.readouterr().err
 
 
 def _run_written(tmp_path: Path, cfg: Path, t_final: float, settle: float) -> dict[str, float]:

@@ -34,7 +34,22 @@ def add_setup_parser(subparsers: Any) -> argparse.ArgumentParser:
         "--probe-time",
         type=positive_float,
         metavar="S",
-        help="seconds of each probe (default: min(run.t_final, 2))",
+        help="seconds of each adaptation-rate probe (default: min(run.t_final, 2))",
+    )
+    p.add_argument(
+        "--cover-time",
+        type=positive_float,
+        metavar="S",
+        help="seconds of the stabilised probe that gives the partitions (default: 8 x probe)",
+    )
+    p.add_argument(
+        "--population",
+        type=Path,
+        metavar="SPACE.toml",
+        help=(
+            "also start the stabilised probe from the tuning draws of this file's [population] "
+            "([tuning] root_seed and n; a tune space), so the partitions cover them"
+        ),
     )
     p.add_argument(
         "--max-probes", type=positive_int, default=14, metavar="N", help="adaptation probes"
@@ -50,6 +65,27 @@ def add_setup_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.set_defaults(func=setup_command)
     return p
+
+
+def _tuning_draws(path: Path) -> dict[str, Any]:
+    """``derive_setup``'s ``initial_states`` from a tune space's [population] and [tuning]."""
+    from .._errors import ConfigError
+    from ..experiments._files import read_toml
+
+    _, raw = read_toml(path, "population file")
+    tuning = raw.get("tuning")
+    if not isinstance(tuning, dict):
+        raise ConfigError(
+            "expected a [tuning] table with root_seed and n (the draws setup may see)",
+            source=str(path),
+            key="tuning",
+        )
+    return {
+        "population": raw.get("population"),
+        "root_seed": tuning.get("root_seed"),
+        "n": tuning.get("n"),
+        "source": str(path),
+    }
 
 
 def setup_command(args: argparse.Namespace) -> int:
@@ -72,6 +108,8 @@ def setup_command(args: argparse.Namespace) -> int:
     result = derive_setup(
         args.config,
         probe_time=args.probe_time,
+        cover_time=args.cover_time,
+        initial_states=None if args.population is None else _tuning_draws(args.population),
         max_probes=args.max_probes,
         keep=args.keep,
         progress=say,

@@ -7,9 +7,10 @@ a comment saying where it came from.
 
 The probes
     1. *Stabilised run*: the config's loop with only the linear part of eq. (6) (``f_hat``,
-       ``u_c`` and ``u_p`` off: ``u = -K^T e + D^q y_n``) for ``probe_time`` seconds. Its slave
-       states are the inputs ``f_hat`` will see (synchronised, the slave follows the master),
-       its master trajectory gives the plant's time scale.
+       ``u_c`` and ``u_p`` off: ``u = -K^T e + D^q y_n``) for ``cover_time`` seconds (8
+       probe times: it is cheap, and one short passage from one state can miss part of the
+       master's attractor). Its slave states are the inputs ``f_hat`` will see (synchronised,
+       the slave follows the master), its master trajectory gives the plant's time scale.
     2. *Adaptation-rate probes*: the full loop with the derived partitions on a geometric grid
        of ``gamma`` (ratio ``sqrt(10)``), from a rate whose one-sample loop gain is small
        upwards, until a probe diverges or its score stops improving.
@@ -18,8 +19,10 @@ The rules (each one is a function here, with its test)
     * Matignon: ``K`` must satisfy ``|arg(eig(A))| > q pi / 2`` and make ``A`` Hurwitz
       (eqs. 8, 37); a ``K`` that does not is refused (:func:`check_gains`).
     * MF partition of ``f_hat`` (:func:`partition_rule`): per input, the 1st to 99th
-      percentile of the measured signal; the controller uses one partition for every input
-      (``ControllerConfig.f_centers``), so their envelope ``[lo, hi]`` is used; ``m`` centres
+      percentile of the measured signal (:func:`input_ranges`, after the first tenth of a
+      probe time; with drawn initial states, the union of every start's range); the
+      controller uses one partition for every input (``ControllerConfig.f_centers``), so
+      their envelope ``[lo, hi]`` is used; ``m`` centres
       (the config's count) evenly over it, spacing ``d = (hi - lo) / (m - 1)``; antecedent
       widths ``[d / 2, d]`` (the ratio of both shipped examples and the tutorial: centres
       10 apart, widths ``[5, 10]``); non-singleton input widths ``[max(d / 200, s), max(d / 40,
@@ -54,14 +57,17 @@ from typing import Any
 import numpy as np
 
 from .._errors import ConfigError, SimulationDiverged, SimulationError
+from .._validation import is_int
 
 __all__ = [
+    "COVER_FACTOR",
     "Derived",
     "SetupResult",
     "check_gains",
     "derive_setup",
     "gamma_rule",
     "horizon_rule",
+    "input_ranges",
     "partition_rule",
     "plant_time_scale",
     "setup_text",
@@ -132,6 +138,42 @@ def check_gains(K: Sequence[float], order: float, H: Any = 1.0) -> tuple[float, 
     P = lyapunov_P(A, float(Hm) if Hm.ndim == 0 else Hm)
     Pb = P @ input_vector(len(K))
     return margin, float(Pb[-1])
+
+
+#: The stabilised probe runs this many times as long as the adaptation-rate probes.
+COVER_FACTOR = 8.0
+
+
+def input_ranges(
+    runs: Sequence[tuple[np.ndarray, np.ndarray]], t_from: float, t_to: float
+) -> tuple[list[float], list[float]]:
+    """Per input, the union over ``runs`` of its 1st-99th percentile range in a time window.
+
+    ``runs`` are ``(t, x)`` pairs (``x`` one column per input); each run's percentiles are
+    taken over its samples with ``t_from <= t <= t_to``, and the lowest low and the highest
+    high kept, so a run from another initial state can only widen the range.
+
+    Examples
+    --------
+    >>> t = np.linspace(0.0, 1.0, 101)
+    >>> input_ranges([(t, np.column_stack([t, -t]))], 0.0, 1.0)
+    ([0.01, -0.99], [0.99, -0.01])
+    """
+    lows: list[float] = []
+    highs: list[float] = []
+    for t, x in runs:
+        t = np.asarray(t, dtype=float)
+        x = np.asarray(x, dtype=float).reshape(len(t), -1)
+        sel = x[(t >= t_from) & (t <= t_to)]
+        if len(sel) == 0:
+            raise ValueError(f"no sample in [{t_from}, {t_to}]")
+        lo = [float(np.percentile(sel[:, k], 1.0)) for k in range(sel.shape[1])]
+        hi = [float(np.percentile(sel[:, k], 99.0)) for k in range(sel.shape[1])]
+        lows = lo if not lows else [min(a, b) for a, b in zip(lows, lo, strict=True)]
+        highs = hi if not highs else [max(a, b) for a, b in zip(highs, hi, strict=True)]
+    if not lows:
+        raise ValueError("no run given")
+    return lows, highs
 
 
 def partition_rule(
@@ -227,6 +269,40 @@ def _probe(
     return run_closed_loop(cfg, source=source)
 
 
+def _drawn_starts(
+    resolved: Mapping[str, Any], initial_states: Mapping[str, Any], source: str
+) -> list[tuple[str, dict[str, Any]]]:
+    """The configs of the drawn initial states (``derive_setup``'s ``initial_states``)."""
+    from .closedloop import resolve_config
+    from .compare.population import PopulationReader
+    from .compare.spec import draw_population
+    from .registry import set_path
+
+    where = str(initial_states.get("source", "<initial states>"))
+    reader = PopulationReader()
+    reader.source = where
+    seed, n = initial_states.get("root_seed"), initial_states.get("n")
+    if not is_int(seed) or seed < 0:
+        raise ConfigError(f"expected an integer >= 0, got {seed!r}", source=where, key="root_seed")
+    if not is_int(n) or n < 1:
+        raise ConfigError(f"expected an integer >= 1, got {n!r}", source=where, key="n")
+    table = initial_states.get("population")
+    if not isinstance(table, Mapping) or not table:
+        raise ConfigError("expected a table of drawn values", source=where, key="population")
+    _, params, grid, _ = reader.population({**dict(table), "n": n}, resolved, True)
+    if grid:
+        raise ConfigError(
+            "setup draws initial states; a grid is not used", source=where, key="population.grid"
+        )
+    out = []
+    for j in range(int(n)):
+        cfg = copy.deepcopy(dict(resolved))
+        for path, value in draw_population(params, int(seed), j).items():
+            set_path(cfg, path, value)
+        out.append((f"draw {j}", resolve_config(cfg, source=source)))
+    return out
+
+
 def _noise_level(run: Mapping[str, Any]) -> float:
     noise = np.atleast_1d(np.asarray(run.get("noise", 0.0), dtype=float))
     return float(np.max(noise)) if noise.size else 0.0
@@ -237,6 +313,8 @@ def derive_setup(
     *,
     source: str | None = None,
     probe_time: float | None = None,
+    cover_time: float | None = None,
+    initial_states: Mapping[str, Any] | None = None,
     max_probes: int = 14,
     keep: Sequence[str] = (),
     progress: Callable[[str], None] | None = None,
@@ -251,7 +329,19 @@ def derive_setup(
         The file name used in messages and for ``module:attr`` imports (default: ``config``
         when it is a path).
     probe_time
-        Horizon of each probe in seconds (default ``min(run.t_final, 2)``).
+        Horizon of each adaptation-rate probe in seconds (default ``min(run.t_final, 2)``).
+    cover_time
+        Horizon of the stabilised probe whose signals give the partitions (default
+        ``COVER_FACTOR * probe_time``, 8 times as long: it has no network and is cheap, and
+        one passage of ``probe_time`` from one state may see only part of the master's
+        attractor, e.g. one wing of a Lorenz attractor).
+    initial_states
+        More initial states for the stabilised probe: ``{"population": table, "root_seed":
+        int, "n": int, "source": str}``, the ``[population]`` table of a compare spec or tune
+        space (drawn as ``fracsync compare`` draws) with the *tuning* seed and size (never the
+        held-out ones). The partitions then cover the states the loop meets from all of
+        them (a Lorenz master, for one, settles on either wing by its initial state). The
+        adaptation-rate probes still run from the file's own state.
     max_probes
         Most adaptation-rate probes.
     keep
@@ -343,23 +433,45 @@ def derive_setup(
         )
     )
 
-    # 1. the stabilised probe: u = -K^T e + D^q y_n
-    try:
-        lin = _probe(resolved, {"use_fhat": False, "use_uc": False, "use_up": False}, t_probe, src)
-    except (SimulationDiverged, SimulationError) as exc:
+    # 1. the stabilised probe: u = -K^T e + D^q y_n, over cover_time (it is cheap: no network)
+    t_cover = COVER_FACTOR * t_probe if cover_time is None else float(cover_time)
+    if not (math.isfinite(t_cover) and t_cover >= t_probe):
         raise ConfigError(
-            f"the stabilised probe (u = -K^T e + D^q y_n, {t_probe:g} s) failed: {exc}; "
-            "a larger K may be needed",
-            source=src,
-            key="controller.K",
-        ) from None
-    say(f"setup: stabilised probe ({t_probe:g} s) done")
-    t = np.asarray(lin.t)
-    after = t >= 0.1 * t_probe
-    x = np.asarray(lin.x)[after]
-    lows = [float(np.percentile(x[:, j], 1.0)) for j in range(x.shape[1])]
-    highs = [float(np.percentile(x[:, j], 99.0)) for j in range(x.shape[1])]
+            f"expected a stabilised probe at least as long as the others ({t_probe:g} s), "
+            f"got {cover_time!r}",
+            source="--cover-time",
+        )
+    starts = [("the file's initial state", resolved)]
+    drawn = dict(initial_states or {})
+    if initial_states is not None:
+        starts += _drawn_starts(resolved, drawn, src)
+    linear = {"use_fhat": False, "use_uc": False, "use_up": False}
+    runs = []
+    for what, start in starts:
+        try:
+            lin = _probe(start, linear, t_cover, src)
+        except (SimulationDiverged, SimulationError) as exc:
+            raise ConfigError(
+                f"the stabilised probe (u = -K^T e + D^q y_n, {t_cover:g} s) from {what} "
+                f"failed: {exc}; a larger K may be needed",
+                source=src,
+                key="controller.K",
+            ) from None
+        say(f"setup: stabilised probe ({t_cover:g} s) from {what} done")
+        runs.append((np.asarray(lin.t), np.asarray(lin.x), np.asarray(lin.y)))
+    t = runs[0][0]
+    pooled = [(r[0], r[1]) for r in runs]
+    lows, highs = input_ranges(pooled, 0.1 * t_probe, t_cover)
+    short = input_ranges(pooled[:1], 0.1 * t_probe, t_probe)
     lo, hi = min(lows), max(highs)
+    lo_short, hi_short = min(short[0]), max(short[1])
+    n_starts = len(runs)
+    start_text = (
+        "the file's initial state"
+        if n_starts == 1
+        else f"{n_starts} initial states (the file's and {n_starts - 1} drawn from "
+        f"{drawn.get('source', 'a population')}, root seed {drawn.get('root_seed')})"
+    )
     noise = _noise_level(run)
     n_mf = len(ctrl["f_centers"])
     centres, sigma, in_sigma = partition_rule(lo, hi, n_mf, noise)
@@ -369,7 +481,9 @@ def derive_setup(
         "controller.f_centers",
         [round(c, 6) for c in centres],
         f"{n_mf} centres evenly over [{lo:.4g}, {hi:.4g}], the envelope of the inputs' 1st-99th "
-        f"percentiles in the stabilised probe ({ranges}); one partition serves every input",
+        f"percentiles in the stabilised probe over [{0.1 * t_probe:g}, {t_cover:g}] s from "
+        f"{start_text} ({ranges}; the file's state over its first {t_probe:g} s alone gave "
+        f"[{lo_short:.4g}, {hi_short:.4g}]); one partition serves every input",
     )
     spacing = (centres[-1] - centres[0]) / (n_mf - 1)
     put(
@@ -382,8 +496,7 @@ def derive_setup(
         [round(v, 6) for v in in_sigma],
         f"[max(d/200, s), max(d/40, 3 s)], s = {noise:g} the measurement noise (run.noise)",
     )
-    y = np.asarray(lin.y)
-    t_plant = plant_time_scale(t, y)
+    t_plant = plant_time_scale(t, runs[0][2])
     T, Np, t_err = horizon_rule(K, t_plant, dt)
     put(
         "controller.wp_time_constant",
@@ -411,7 +524,7 @@ def derive_setup(
 
     # 2. the adaptation-rate probes
     derived_ctrl = {d.key.split(".", 1)[1]: d.value for d in derived}
-    n_err = len(K) if kind == "synchronizing" else (1 if kind == "channel" else x.shape[1])
+    n_err = len(K) if kind == "synchronizing" else (1 if kind == "channel" else len(lows))
     # start where the one-sample loop gain gamma (P b)_n c^2 of the law (40) is 1e-3 (the
     # shipped examples' rates lie at 0.05 to 4 of it)
     g0 = 1e-3 / (Pb_n * c * c)
@@ -472,6 +585,8 @@ def derive_setup(
         "t_err": t_err,
         "probes": probes,
         "probe_time": t_probe,
+        "cover_time": t_cover,
+        "starts": n_starts,
     }
     return SetupResult(out_user, tuple(derived), signals, src)
 

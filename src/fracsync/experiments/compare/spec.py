@@ -31,6 +31,7 @@ __all__ = [
     "Comparison",
     "PopulationParameter",
     "describe_knowledge",
+    "draw_population",
     "load_compare_spec",
 ]
 
@@ -107,6 +108,24 @@ class PopulationParameter:
             short = {"uniform": "U", "loguniform": "logU", "integers": "int"}[self.kind]
             text = f"{self.path} ~ {short}[{self.args[0]:g}, {self.args[1]:g}]"
         return text + (f" (also {', '.join(self.also)})" if self.also else "")
+
+
+def draw_population(
+    population: tuple[PopulationParameter, ...] | list[PopulationParameter], root_seed: int, j: int
+) -> dict[str, Any]:
+    """Draw ``j`` of a population: its values by path (``also`` paths included).
+
+    The values come from ``default_rng(SeedSequence(root_seed, spawn_key=(j, 0)))``, the
+    parameters in order (so a draw is the same whatever the number of draws).
+    """
+    rng = np.random.default_rng(np.random.SeedSequence(root_seed, spawn_key=(j, 0)))
+    out: dict[str, Any] = {}
+    for p in population:
+        value = p.draw(rng)
+        out[p.path] = value
+        for other in p.also:
+            out[other] = copy.deepcopy(value)
+    return out
 
 
 @dataclass(frozen=True)
@@ -212,14 +231,7 @@ class CompareSpec:
 
     def draw(self, j: int) -> dict[str, Any]:
         """The population values of draw ``j`` (by path; ``also`` paths included)."""
-        rng = np.random.default_rng(np.random.SeedSequence(self.root_seed, spawn_key=(j, 0)))
-        out: dict[str, Any] = {}
-        for p in self.population:
-            value = p.draw(rng)
-            out[p.path] = value
-            for other in p.also:
-                out[other] = copy.deepcopy(value)
-        return out
+        return draw_population(self.population, self.root_seed, j)
 
     def seed(self, j: int) -> np.random.SeedSequence:
         """The seed of every run of draw ``j`` (noise, random delay)."""
