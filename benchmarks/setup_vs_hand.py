@@ -89,7 +89,17 @@ def main() -> None:
         help="initial states of the tuning population (root seed 101) setup's stabilised "
         "probe also starts from (0: the file's own state only)",
     )
+    ap.add_argument(
+        "--cover-factor",
+        type=float,
+        default=None,
+        help="stabilised probe / adaptation probe length (default: setup's COVER_FACTOR)",
+    )
     args = ap.parse_args()
+    if args.cover_factor is not None:
+        import fracsync.experiments.setup as setup_module
+
+        setup_module.COVER_FACTOR = args.cover_factor
     tmp = Path(tempfile.mkdtemp(prefix="setup_vs_hand_"))
     for name in args.only:
         pair = PAIRS[name]

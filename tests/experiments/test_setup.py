@@ -180,7 +180,7 @@ def test_the_stabilised_probe_covers_drawn_initial_states() -> None:
     kw = {"probe_time": 0.2, "max_probes": 1}
     alone = derive_setup(base, **kw)
     assert alone.signals["starts"] == 1  # type: ignore[attr-defined]
-    assert alone.signals["cover_time"] == pytest.approx(8 * 0.2)  # type: ignore[attr-defined]
+    assert alone.signals["cover_time"] == pytest.approx(0.2)  # type: ignore[attr-defined]
     drawn = {
         "population": {"plant.params.x0": {"uniform": [[2.0, 3.0], [-1.0, 1.0]]}},
         "root_seed": 101,

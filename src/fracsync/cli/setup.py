@@ -40,7 +40,7 @@ def add_setup_parser(subparsers: Any) -> argparse.ArgumentParser:
         "--cover-time",
         type=positive_float,
         metavar="S",
-        help="seconds of the stabilised probe that gives the partitions (default: 8 x probe)",
+        help="seconds of the stabilised probe that gives the partitions (default: --probe-time)",
     )
     p.add_argument(
         "--population",

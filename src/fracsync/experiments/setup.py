@@ -7,9 +7,9 @@ a comment saying where it came from.
 
 The probes
     1. *Stabilised run*: the config's loop with only the linear part of eq. (6) (``f_hat``,
-       ``u_c`` and ``u_p`` off: ``u = -K^T e + D^q y_n``) for ``cover_time`` seconds (8
-       probe times: it is cheap, and one short passage from one state can miss part of the
-       master's attractor). Its slave states are the inputs ``f_hat`` will see (synchronised,
+       ``u_c`` and ``u_p`` off: ``u = -K^T e + D^q y_n``) for ``cover_time`` seconds (one
+       probe time by default), from the file's initial state and, given ``initial_states``,
+       from drawn ones too. Its slave states are the inputs ``f_hat`` will see (synchronised,
        the slave follows the master), its master trajectory gives the plant's time scale.
     2. *Adaptation-rate probes*: the full loop with the derived partitions on a geometric grid
        of ``gamma`` (ratio ``sqrt(10)``), from a rate whose one-sample loop gain is small
@@ -140,8 +140,11 @@ def check_gains(K: Sequence[float], order: float, H: Any = 1.0) -> tuple[float, 
     return margin, float(Pb[-1])
 
 
-#: The stabilised probe runs this many times as long as the adaptation-rate probes.
-COVER_FACTOR = 8.0
+#: The stabilised probe runs this many times as long as the adaptation-rate probes. One: a
+#: longer probe (8 was measured) narrowed the delayed Lorenz master's ranges, which settles
+#: on an equilibrium, and did not help the tutorial's plant (docs/own_plant.md); other
+#: initial states (``initial_states``) are what widens the coverage.
+COVER_FACTOR = 1.0
 
 
 def input_ranges(
@@ -332,9 +335,8 @@ def derive_setup(
         Horizon of each adaptation-rate probe in seconds (default ``min(run.t_final, 2)``).
     cover_time
         Horizon of the stabilised probe whose signals give the partitions (default
-        ``COVER_FACTOR * probe_time``, 8 times as long: it has no network and is cheap, and
-        one passage of ``probe_time`` from one state may see only part of the master's
-        attractor, e.g. one wing of a Lorenz attractor).
+        ``COVER_FACTOR * probe_time``, the probe time; at least that). A longer one is cheap
+        (no network) and helps a master whose attractor one short passage misses.
     initial_states
         More initial states for the stabilised probe: ``{"population": table, "root_seed":
         int, "n": int, "source": str}``, the ``[population]`` table of a compare spec or tune
@@ -433,7 +435,7 @@ def derive_setup(
         )
     )
 
-    # 1. the stabilised probe: u = -K^T e + D^q y_n, over cover_time (it is cheap: no network)
+    # 1. the stabilised probe: u = -K^T e + D^q y_n, over cover_time, from every start
     t_cover = COVER_FACTOR * t_probe if cover_time is None else float(cover_time)
     if not (math.isfinite(t_cover) and t_cover >= t_probe):
         raise ConfigError(
@@ -464,7 +466,12 @@ def derive_setup(
     lows, highs = input_ranges(pooled, 0.1 * t_probe, t_cover)
     short = input_ranges(pooled[:1], 0.1 * t_probe, t_probe)
     lo, hi = min(lows), max(highs)
-    lo_short, hi_short = min(short[0]), max(short[1])
+    alone = ""
+    if len(runs) > 1 or t_cover > t_probe:  # say what the file's state alone would give
+        alone = (
+            f"; the file's state over its first {t_probe:g} s alone gave "
+            f"[{min(short[0]):.4g}, {max(short[1]):.4g}]"
+        )
     n_starts = len(runs)
     start_text = (
         "the file's initial state"
@@ -482,8 +489,7 @@ def derive_setup(
         [round(c, 6) for c in centres],
         f"{n_mf} centres evenly over [{lo:.4g}, {hi:.4g}], the envelope of the inputs' 1st-99th "
         f"percentiles in the stabilised probe over [{0.1 * t_probe:g}, {t_cover:g}] s from "
-        f"{start_text} ({ranges}; the file's state over its first {t_probe:g} s alone gave "
-        f"[{lo_short:.4g}, {hi_short:.4g}]); one partition serves every input",
+        f"{start_text} ({ranges}{alone}); one partition serves every input",
     )
     spacing = (centres[-1] - centres[0]) / (n_mf - 1)
     put(
