@@ -5,6 +5,8 @@
 - :mod:`~fracsync.control.predictive`: the NMPC ``u_p`` of Section 4 (eqs. 18-35) as printed;
 - :mod:`~fracsync.control.working`: the working ``u_p`` (an identifiable error model, a
   skill gate);
+- :mod:`~fracsync.control.config`: :class:`ControllerConfig`, the law's configuration as a
+  tree of one part per term of eq. (6) (feedback, estimator, compensator, predictor);
 - :mod:`~fracsync.control.synchronizing`: the law (6) with (40), (44) and ``u_p``;
   :class:`ChannelBank` (one law per channel, called as one controller) and
   :func:`make_channel_bank` (builds one for a ``"channels"`` pair, Example 2 of the paper);
@@ -17,6 +19,17 @@ internals.
 """
 
 from .compensators import SignCompensator, SmoothCompensator, boundary_layer
+from .config import (
+    CompensatorConfig,
+    ConfigFieldError,
+    ControllerConfig,
+    EstimatorConfig,
+    FeedbackConfig,
+    NetworkSpec,
+    PredictorConfig,
+    PrintedPredictorConfig,
+    WorkingPredictorConfig,
+)
 from .design import check_matignon, companion_matrix, input_vector, lyapunov_P, matignon_margin
 from .predictive import Learner, PredictiveController, RegressorModel
 from .predictive import PredictionInfo as PredictionInfo
@@ -25,7 +38,6 @@ from .predictive import dynamic_matrix as dynamic_matrix
 from .predictive import predictive_increments as predictive_increments
 from .synchronizing import (
     ChannelBank,
-    ControllerConfig,
     ControlOutput,
     IdealEstimator,
     OracleResidual,
@@ -40,19 +52,27 @@ from .working import CompensatorModel, WorkingInfo, WorkingPredictiveController
 
 __all__ = [
     "ChannelBank",
+    "CompensatorConfig",
     "CompensatorModel",
+    "ConfigFieldError",
     "ControlOutput",
     "ControllerConfig",
+    "EstimatorConfig",
+    "FeedbackConfig",
     "IdealEstimator",
     "Learner",
+    "NetworkSpec",
     "OracleResidual",
     "PredictiveController",
+    "PredictorConfig",
+    "PrintedPredictorConfig",
     "RegressorModel",
     "SignCompensator",
     "SmoothCompensator",
     "SynchronizingController",
     "WorkingInfo",
     "WorkingPredictiveController",
+    "WorkingPredictorConfig",
     "boundary_layer",
     "build_f_network",
     "build_psi_network",

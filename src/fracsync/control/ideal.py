@@ -34,8 +34,8 @@ class IdealChannelBank:
         A ``"channels"`` slave providing ``unknown(t, x, x_delayed)`` (one entry per channel),
         ``delays`` and ``x0`` (e.g. :class:`fracsync.systems.LiuSlave`).
     config
-        The per-channel law (``K`` of length 1); ``use_fhat`` is switched off, ``channel`` and
-        ``state_dim`` are filled in.
+        The per-channel law (``feedback.K`` of length 1); ``estimator.enabled`` is switched
+        off, ``channel`` and ``state_dim`` are filled in.
 
     Notes
     -----
@@ -51,7 +51,7 @@ class IdealChannelBank:
                 raise ValueError(f"plant must provide {attr!r} for the ideal estimator")
         if getattr(plant, "structure", None) != "channels":
             raise ValueError("IdealChannelBank needs a 'channels' plant; use IdealEstimator")
-        self.config = config.replace(use_fhat=False)
+        self.config = config.replace(estimator={"enabled": False})
         self.bank = channel_bank(master, plant, self.config)
         self._plant = plant
         self._x0 = np.asarray(plant.x0, dtype=np.float64).reshape(-1)

@@ -11,27 +11,28 @@ Per-channel systems (Example 2) are controlled with one :class:`SynchronizingCon
 state (``channel=i``, ``K`` of length 1, the network fed the whole slave state); see
 :class:`ChannelBank` and :func:`channel_bank`.
 
-(Over 500 lines: ``ControllerConfig`` and its checks are about 300 of them. They leave this
-module with the nested controller config, which is not done yet; the controller itself is
-about 240.)
+The configuration, :class:`~fracsync.control.config.ControllerConfig` (a tree of one part per
+term of eq. 6), and its checks live in :mod:`fracsync.control.config`.
+
+(Over 500 lines: the controller is about 240 of them, the two reference controllers
+(:class:`IdealEstimator`, :class:`OracleResidual`) and the network builders the rest; kept
+whole because they share the controller's internals.)
 """
 
 from __future__ import annotations
 
-import dataclasses
-import math
 import time
-from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
-from typing import Any, Literal, NamedTuple
+from collections.abc import Sequence
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
 from ..fde.delay import DelayBuffer
-from .compensators import SignCompensator, SmoothCompensator, boundary_layer
+from .compensators import SignCompensator, SmoothCompensator
+from .config import ConfigFieldError, ControllerConfig, NetworkSpec
 from .design import check_matignon, companion_matrix, input_vector, lyapunov_P
-from .predictive import PredictiveController, PsiInputs, RegressorModel, _weight
+from .predictive import PredictiveController, RegressorModel
 from .working import CompensatorModel, WorkingPredictiveController
 
 __all__ = [
@@ -58,350 +59,6 @@ def _vector(x: Any) -> Array:
     return np.asarray(x, dtype=np.float64).reshape(-1)
 
 
-def _floats(name: str, value: Any, length: int | None = None) -> tuple[float, ...]:
-    if np.ndim(value) == 0:
-        value = (value,)
-    try:
-        out = tuple(float(v) for v in value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a sequence of numbers, got {value!r}") from None
-    if not out or not all(math.isfinite(v) for v in out):
-        raise ValueError(f"{name} must be non-empty and finite, got {value!r}")
-    if length is not None and len(out) != length:
-        raise ValueError(f"{name} must have {length} entries, got {value!r}")
-    return out
-
-
-def _pos(name: str, value: Any, *, allow_zero: bool = False) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a number, got {value!r}") from None
-    ok = v >= 0.0 if allow_zero else v > 0.0
-    if not (math.isfinite(v) and ok):
-        raise ValueError(
-            f"{name} must be {'>= 0' if allow_zero else '> 0'} and finite, got {value!r}"
-        )
-    return v
-
-
-def _weight_value(name: str, value: Any) -> float | tuple[tuple[float, ...], ...]:
-    """A weight as a float or a tuple of rows (a 1-D sequence is a diagonal)."""
-    if np.ndim(value) == 0:
-        return _pos(name, value)
-    try:
-        arr = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a positive number or a matrix, got {value!r}") from None
-    if arr.ndim == 1:
-        arr = np.diag(arr)
-    if arr.ndim != 2 or not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be a positive number or a finite matrix, got {value!r}")
-    return tuple(tuple(float(v) for v in row) for row in arr)
-
-
-def _int_field(name: str, value: Any, lo: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < lo:
-        raise ValueError(f"{name} must be an integer >= {lo}, got {value!r}")
-    return int(value)
-
-
-def _interval(name: str, value: Any) -> tuple[float, float]:
-    lo, up = _floats(name, value, 2)
-    if not (0.0 < lo <= up):
-        raise ValueError(f"{name} must be an interval (lower, upper) with 0 < lower <= upper")
-    return lo, up
-
-
-@dataclass(frozen=True)
-class ControllerConfig:
-    """Everything that defines a :class:`SynchronizingController`.
-
-    The declared defaults follow Example 1's printed values; the values chosen where the paper
-    is silent (``H``, ``gamma``, ``f_recurrent_weight``, ...) are those of
-    ``fracsync/experiments/data/example1.toml``, not these defaults.
-
-    Feedback
-        ``K`` (eq. 8; must satisfy Matignon's condition for ``order``), ``order`` (``q``),
-        ``dt`` (sample time), ``H`` (eq. 37: a positive scalar meaning ``H I``, or an SPD
-        matrix as nested tuples).
-    Structure
-        ``channel``: ``None`` for the chain form (``e = x - y``, ``len(K)`` states), or the
-        index ``i`` of the state controlled by this instance (``e = x_i - y_i``, ``len(K) = 1``).
-        ``state_dim``: the slave's number of states (the network's inputs); default ``len(K)``
-        for the chain form, required for a channel.
-    f_hat (eqs. 10-17, 40)
-        ``use_fhat`` (``False``: ``f_hat = 0``), ``network`` (``"type2"`` or ``"type1"``),
-        ``fuzzifier`` (``"nonsingleton"`` or ``"singleton"``), ``f_centers`` (MF centres for
-        every input; Example 1's ``[10, 0, 10]`` with the lost minus sign restored),
-        ``f_sigma`` and ``f_input_sigma`` (width intervals; a type-1 network uses their
-        midpoints), ``f_recurrent_weight``, ``gamma`` (``>= 0``; 0 freezes ``theta``),
-        ``adaptive_order`` (``None``: ``order``; 1: integer-order law), ``theta_radius``
-        (projection ball or ``None``), ``memory`` (the law's integrator memory).
-    u_c (eq. 44)
-        ``use_uc``, ``compensator`` (``"tanh"``, the default: ``-G tanh(s / w)``, the
-        recommended smooth form; ``"sign"``: eq. (44) as printed, which alternates every
-        sample; or ``"saturation"``), ``max_eps``
-        (``Max_|eps|``), ``uc_gain`` (default ``max_up + max_eps``, eq. 44), ``uc_width``
-        (boundary layer of the smooth forms, in units of ``e^T P b``; ``None``, the default:
-        by the rule of :attr:`compensator_width`).
-    u_p (Section 4)
-        ``use_up``, ``max_up`` (``Max_up``, both sides, also used in the gain of ``u_c``),
-        ``predictor``: ``"working"`` (default, :mod:`fracsync.control.working`: a first-order
-        RNT2FNN of the error increments, Bryson-weighted NMPC, skill gate) or ``"printed"``
-        (eq. 51 as printed, the preset of the paper's tables).
-    u_p, the working predictor (``wp_*``, :class:`~fracsync.control.working.
-    WorkingPredictiveController`)
-        ``wp_lags_e`` (lags of ``Delta e_n``), ``wp_lags_u`` (lags of ``Delta u``),
-        ``wp_horizon`` (``Np``; default the rule ``T / dt``), ``wp_time_constant`` (``T`` in
-        seconds; default ``1 / min |Re eig(A)|``), ``wp_input_gain`` (the plant's input gain in
-        the nominal model of the weights, 1 as eq. 7), ``wp_control_horizon`` (``Nc``),
-        ``wp_effort``
-        (the factor on Bryson's effort weights), ``wp_skill_window`` (samples of the skill
-        gate's window), ``wp_p0``, ``wp_forgetting`` (its RLS). The antecedent MFs use
-        ``psi_sigma``, ``psi_input_sigma``, ``network`` and ``fuzzifier``.
-    u_p, the printed predictor (``predictor = "printed"``)
-        ``Np``, ``Nc``,
-        ``Q``, ``R`` (``delta``), ``du_min``, ``step_response_every``, ``step_tol`` (the
-        round-off floor of the step response, :class:`PredictiveController`), the inputs of ``psi``
-        (``psi_e_lags``, ``psi_use_uc``, ``psi_use_up``), its MFs (2 per input, centred at
-        ``+-`` the input's scale: ``psi_e_scale`` for errors, the ``u_c`` gain and ``max_up``
-        for the inputs; widths ``psi_sigma`` times the scale, input widths
-        ``psi_input_sigma`` times the scale), ``psi_recurrent_weight``, RLS ``p0`` and
-        ``forgetting``.
-    """
-
-    K: tuple[float, ...] = (900.0, 30.0)
-    order: float = 0.98
-    dt: float = 1e-3
-    H: float | tuple[tuple[float, ...], ...] = 1.0
-    channel: int | None = None
-    state_dim: int | None = None
-    # f_hat
-    use_fhat: bool = True
-    network: Literal["type2", "type1"] = "type2"
-    fuzzifier: Literal["nonsingleton", "singleton"] = "nonsingleton"
-    f_centers: tuple[float, ...] = (-10.0, 0.0, 10.0)
-    f_sigma: tuple[float, float] = (5.0, 10.0)
-    f_input_sigma: tuple[float, float] = (0.01, 0.1)
-    f_recurrent_weight: float = 0.0
-    recurrence: Literal["convex", "paper", "none"] = "convex"
-    fuzzification: Literal["exact", "paper"] = "exact"
-    normalization: Literal["nie-tan", "paper"] = "nie-tan"
-    gamma: float = 1000.0
-    adaptive_order: float | None = None
-    theta_radius: float | None = None
-    memory: str = "exact"
-    # u_c
-    use_uc: bool = True
-    compensator: Literal["sign", "tanh", "saturation"] = "tanh"
-    max_eps: float = 1.0
-    uc_gain: float | None = None
-    uc_width: float | None = None
-    # u_p
-    use_up: bool = True
-    max_up: float = 10.0
-    Np: int = 10
-    Nc: int | None = None
-    Q: float | tuple[tuple[float, ...], ...] = 1.0
-    R: float | tuple[tuple[float, ...], ...] = 1e-3
-    du_min: float = 1e-3
-    step_response_every: int = 1
-    step_tol: float = 1e-12
-    psi_e_lags: tuple[int, ...] = (1, 2)
-    psi_use_uc: bool = True
-    psi_use_up: bool = True
-    psi_e_scale: float = 1.0
-    psi_sigma: tuple[float, float] = (0.5, 1.0)
-    psi_input_sigma: tuple[float, float] = (0.01, 0.1)
-    psi_recurrent_weight: float = 0.0
-    p0: float = 100.0
-    forgetting: float = 1.0
-    # which u_p (the printed NMPC above, or the working one below)
-    predictor: Literal["working", "printed"] = "working"
-    # the working predictor (fracsync.control.working)
-    wp_lags_e: int = 2
-    wp_lags_u: int = 1
-    wp_horizon: int | None = None
-    wp_time_constant: float | None = None
-    wp_input_gain: float = 1.0
-    wp_control_horizon: int = 1
-    wp_effort: float = 2.0
-    wp_skill_window: int = 100
-    wp_p0: float = 100.0
-    wp_forgetting: float = 1.0
-
-    def __post_init__(self) -> None:
-        K = _floats("K", self.K)
-        object.__setattr__(self, "K", K)
-        q = float(self.order)
-        if not (math.isfinite(q) and 0.0 < q <= 1.0):
-            raise ValueError(f"order must lie in (0, 1], got {self.order!r}")
-        object.__setattr__(self, "order", q)
-        object.__setattr__(self, "dt", _pos("dt", self.dt))
-        if self.channel is not None:
-            if isinstance(self.channel, bool) or not isinstance(self.channel, (int, np.integer)):
-                raise ValueError(f"channel must be None or a state index, got {self.channel!r}")
-            if self.channel < 0:
-                raise ValueError(f"channel must be >= 0, got {self.channel!r}")
-            if len(K) != 1:
-                raise ValueError(f"K must have length 1 for a per-channel controller, got {K}")
-            if self.state_dim is None:
-                raise ValueError("state_dim is required for a per-channel controller")
-        sd = len(K) if self.state_dim is None else self.state_dim
-        if isinstance(sd, bool) or not isinstance(sd, (int, np.integer)) or sd < 1:
-            raise ValueError(f"state_dim must be a positive integer, got {self.state_dim!r}")
-        if self.channel is None and sd != len(K):
-            raise ValueError(
-                f"state_dim ({sd}) must equal len(K) ({len(K)}) in the chain form (eq. 8)"
-            )
-        if self.channel is not None and self.channel >= sd:
-            raise ValueError(f"channel must be < state_dim = {sd}, got {self.channel}")
-        object.__setattr__(self, "state_dim", int(sd))
-        if self.network not in ("type2", "type1"):
-            raise ValueError(f"network must be 'type2' or 'type1', got {self.network!r}")
-        if self.fuzzifier not in ("nonsingleton", "singleton"):
-            raise ValueError(
-                f"fuzzifier must be 'nonsingleton' or 'singleton', got {self.fuzzifier!r}"
-            )
-        for name, allowed in (
-            ("recurrence", ("convex", "paper", "none")),
-            ("fuzzification", ("exact", "paper")),
-            ("normalization", ("nie-tan", "paper")),
-        ):
-            if getattr(self, name) not in allowed:
-                raise ValueError(f"{name} must be one of {allowed}, got {getattr(self, name)!r}")
-        if self.compensator not in ("sign", "tanh", "saturation"):
-            raise ValueError(
-                f"compensator must be 'sign', 'tanh' or 'saturation', got {self.compensator!r}"
-            )
-        object.__setattr__(self, "f_centers", _floats("f_centers", self.f_centers))
-        object.__setattr__(self, "f_sigma", _interval("f_sigma", self.f_sigma))
-        object.__setattr__(self, "f_input_sigma", _interval("f_input_sigma", self.f_input_sigma))
-        object.__setattr__(self, "gamma", _pos("gamma", self.gamma, allow_zero=True))
-        if self.adaptive_order is not None:
-            a = float(self.adaptive_order)
-            if not (math.isfinite(a) and 0.0 < a <= 1.0):
-                raise ValueError(f"adaptive_order must lie in (0, 1], got {self.adaptive_order!r}")
-        if self.theta_radius is not None:
-            _pos("theta_radius", self.theta_radius)
-        object.__setattr__(self, "max_up", _pos("max_up", self.max_up))
-        object.__setattr__(self, "max_eps", _pos("max_eps", self.max_eps, allow_zero=True))
-        if self.uc_gain is not None:
-            object.__setattr__(self, "uc_gain", _pos("uc_gain", self.uc_gain))
-        if self.uc_width is not None:
-            object.__setattr__(self, "uc_width", _pos("uc_width", self.uc_width))
-        object.__setattr__(self, "psi_e_scale", _pos("psi_e_scale", self.psi_e_scale))
-        object.__setattr__(self, "psi_sigma", _interval("psi_sigma", self.psi_sigma))
-        object.__setattr__(
-            self, "psi_input_sigma", _interval("psi_input_sigma", self.psi_input_sigma)
-        )
-        for name in ("f_recurrent_weight", "psi_recurrent_weight"):
-            w = float(getattr(self, name))
-            if not (0.0 <= w < 1.0):
-                raise ValueError(f"{name} must lie in [0, 1), got {getattr(self, name)!r}")
-        # horizons and weights are checked by PredictiveController; the cheap ones here too
-        if isinstance(self.Np, bool) or not isinstance(self.Np, (int, np.integer)) or self.Np < 1:
-            raise ValueError(f"Np must be an integer >= 1, got {self.Np!r}")
-        if self.Nc is not None:
-            if isinstance(self.Nc, bool) or not isinstance(self.Nc, (int, np.integer)):
-                raise ValueError(f"Nc must be an integer >= 1, got {self.Nc!r}")
-            if not 1 <= self.Nc <= self.Np:
-                raise ValueError(f"Nc must satisfy 1 <= Nc <= Np = {self.Np}, got {self.Nc}")
-        if self.predictor not in ("working", "printed"):
-            raise ValueError(f"predictor must be 'working' or 'printed', got {self.predictor!r}")
-        for name, lo in (
-            ("wp_lags_e", 1),
-            ("wp_lags_u", 1),
-            ("wp_control_horizon", 1),
-            ("wp_skill_window", 1),
-        ):
-            _int_field(name, getattr(self, name), lo)
-        if self.wp_horizon is not None:
-            _int_field("wp_horizon", self.wp_horizon, 1)
-            if self.wp_control_horizon > self.wp_horizon:
-                raise ValueError(
-                    f"wp_control_horizon ({self.wp_control_horizon}) must be <= wp_horizon "
-                    f"({self.wp_horizon})"
-                )
-        if self.wp_time_constant is not None:
-            object.__setattr__(
-                self, "wp_time_constant", _pos("wp_time_constant", self.wp_time_constant)
-            )
-        object.__setattr__(self, "wp_effort", _pos("wp_effort", self.wp_effort))
-        object.__setattr__(self, "wp_input_gain", _pos("wp_input_gain", self.wp_input_gain))
-        object.__setattr__(self, "wp_p0", _pos("wp_p0", self.wp_p0))
-        rho = _pos("wp_forgetting", self.wp_forgetting)
-        if rho > 1.0:
-            raise ValueError(f"wp_forgetting must lie in (0, 1], got {self.wp_forgetting!r}")
-        object.__setattr__(self, "wp_forgetting", rho)
-        inputs = PsiInputs(self.psi_e_lags, self.psi_use_uc, self.psi_use_up)  # validates
-        object.__setattr__(self, "psi_e_lags", inputs.e_lags)
-        # matrices from a TOML/JSON mapping arrive as lists: keep the config hashable
-        for name in ("H", "Q", "R"):
-            object.__setattr__(self, name, _weight_value(name, getattr(self, name)))
-        # the printed NMPC's settings are checked here too, whichever predictor is used (a bad
-        # value is an error even while it is not in use)
-        _weight("Q", self.Q, self.Np)
-        _weight("R", self.R, self.Np if self.Nc is None else self.Nc)
-        object.__setattr__(self, "du_min", _pos("du_min", self.du_min))
-        _int_field("step_response_every", self.step_response_every, 1)
-        tol = self.step_tol
-        if isinstance(tol, bool) or not isinstance(tol, (int, float)) or not 0.0 <= tol < 1.0:
-            raise ValueError(f"step_tol must be a number in [0, 1), got {tol!r}")
-        object.__setattr__(self, "p0", _pos("p0", self.p0))
-        fg = _pos("forgetting", self.forgetting)
-        if fg > 1.0:
-            raise ValueError(f"forgetting must lie in (0, 1], got {self.forgetting!r}")
-
-    @classmethod
-    def from_dict(cls, mapping: Mapping[str, Any]) -> ControllerConfig:
-        """Build from a mapping (e.g. a TOML table); unknown keys raise ``ValueError``."""
-        valid = {f.name for f in dataclasses.fields(cls)}
-        bad = sorted(set(mapping) - valid)
-        if bad:
-            names = ", ".join(sorted(valid))
-            raise ValueError(f"unknown ControllerConfig field(s): {', '.join(bad)}; valid: {names}")
-        return cls(**dict(mapping))
-
-    @property
-    def n(self) -> int:
-        """Length of the error vector ``e`` (``len(K)``)."""
-        return len(self.K)
-
-    @property
-    def compensator_gain(self) -> float:
-        """``Max_up + Max_eps`` (eq. 44) unless ``uc_gain`` is given."""
-        return self.uc_gain if self.uc_gain is not None else self.max_up + self.max_eps
-
-    @property
-    def compensator_width(self) -> float:
-        r"""The smooth compensator's boundary layer ``w``: ``uc_width``, or by rule if ``None``.
-
-        One sample of ``u_c = +-G`` (``G`` = :attr:`compensator_gain`) moves the last error
-        state by ``G dt^q / Gamma(1 + q)`` and ``s = e^T P b`` by ``(P b)_n`` times that, so
-        ``u_c = -G tanh(s / w)`` has a one-sample loop gain on ``s`` of that over ``w`` and
-        alternates from sample to sample above 1. The rule gives it a gain of 1/2:
-
-        .. math:: w = 2 (P b)_n G \, dt^q / \Gamma(1 + q),
-
-        with ``P`` the Lyapunov matrix of ``K`` and ``H`` (eq. 37). Example 1's gains give
-        ``w = 8.962e-4``.
-        """
-        if self.uc_width is not None:
-            return float(self.uc_width)
-        pb_n = (lyapunov_P(companion_matrix(self.K), self.H) @ input_vector(self.n))[-1]
-        return boundary_layer(pb_n, self.compensator_gain, self.order, self.dt)
-
-    def replace(self, **changes: Any) -> ControllerConfig:
-        """A copy with some fields changed (unknown names raise ``ValueError``)."""
-        valid = {f.name for f in dataclasses.fields(self)}
-        bad = sorted(set(changes) - valid)
-        if bad:
-            raise ValueError(f"unknown ControllerConfig field(s): {', '.join(bad)}")
-        return dataclasses.replace(self, **changes)
-
-
 class ControlOutput(NamedTuple):
     """The input and its parts (eq. 6): ``u = u_fhat + u_fb + dqy_n + u_c + u_p - known``."""
 
@@ -416,124 +73,92 @@ class ControlOutput(NamedTuple):
     """The master's ``D^q y_n`` that was fed forward."""
 
 
-def build_f_network(config: ControllerConfig) -> Any:
-    """The network ``f_hat`` of ``config`` (RNT2FNN or RNT1FNN on the slave state)."""
-    from ..fuzzy import RNT1FNN, RNT2FNN
+def _network(spec: NetworkSpec, centers: Any, sigma: Any, scale: Any = 1.0) -> Any:
+    """An RNT2FNN (or, for ``spec.kind = "type1"``, an RNT1FNN on the interval midpoints).
 
-    assert config.state_dim is not None
-    centers = np.tile(np.asarray(config.f_centers), (config.state_dim, 1))
-    single = config.fuzzifier == "singleton"
-    if config.network == "type2":
-        return RNT2FNN(
-            centers,
-            config.f_sigma,
-            input_sigma=None if single else config.f_input_sigma,
-            recurrent_weight=config.f_recurrent_weight,
-            **_net_options(config, config.f_recurrent_weight),
-        )
-    return RNT1FNN(
-        centers,
-        0.5 * sum(config.f_sigma),
-        input_sigma=None if single else 0.5 * sum(config.f_input_sigma),
-        recurrent_weight=config.f_recurrent_weight,
-        **_net_options(config, config.f_recurrent_weight),
-    )
-
-
-def _net_options(config: ControllerConfig, weight: float) -> dict[str, Any]:
-    """The printed-vs-sound options of eqs. (11)-(17) for a network with recurrent ``weight``."""
-    # A zero weight means no recurrence whatever the form (and keeps psi's fast rollouts).
-    recurrence = "none" if weight == 0.0 else config.recurrence
-    return {
-        "recurrence": recurrence,
-        "fuzzification": config.fuzzification,
-        "normalization": config.normalization,
-    }
-
-
-def build_psi_network(config: ControllerConfig) -> Any:
-    """The error model ``psi`` of ``config``: 2 MFs per input at ``+-`` the input's scale."""
-    from ..fuzzy import RNT1FNN, RNT2FNN
-
-    scales = [config.psi_e_scale] * len(config.psi_e_lags)
-    if config.psi_use_uc:
-        scales.append(config.compensator_gain)
-    if config.psi_use_up:
-        scales.append(config.max_up)
-    s = np.asarray(scales)
-    centers = np.stack([-s, s], axis=1)
-    lo, up = config.psi_sigma
-    slo = np.stack([lo * s, lo * s], axis=1)
-    sup = np.stack([up * s, up * s], axis=1)
-    xlo, xup = config.psi_input_sigma
-    single = config.fuzzifier == "singleton"
-    if config.network == "type2":
-        return RNT2FNN(
-            centers,
-            (slo, sup),
-            input_sigma=None if single else (xlo * s, xup * s),
-            recurrent_weight=config.psi_recurrent_weight,
-            **_net_options(config, config.psi_recurrent_weight),
-        )
-    return RNT1FNN(
-        centers,
-        0.5 * (slo + sup),
-        input_sigma=None if single else 0.5 * (xlo + xup) * s,
-        recurrent_weight=config.psi_recurrent_weight,
-        **_net_options(config, config.psi_recurrent_weight),
-    )
-
-
-def build_working_psi(config: ControllerConfig) -> Any:
-    """The antecedent network of the working ``psi``: one input ``e_n / s_e``, 2 MFs at ``+-1``.
-
-    Widths ``psi_sigma`` and input widths ``psi_input_sigma`` (in units of the scale), type and
-    fuzzifier as ``network`` and ``fuzzifier``; no recurrence (the model is stateless, so its
-    rollouts need no rewinding).
+    ``sigma`` is the MF width interval; the input widths are ``spec.input_sigma`` times
+    ``scale`` (a number or one per input).
     """
     from ..fuzzy import RNT1FNN, RNT2FNN
 
-    centers = [[-1.0, 1.0]]
-    lo, up = config.psi_sigma
-    xlo, xup = config.psi_input_sigma
-    single = config.fuzzifier == "singleton"
-    opts: dict[str, Any] = {
-        "recurrence": "none",
-        "fuzzification": config.fuzzification,
-        "normalization": config.normalization,
-    }
-    if config.network == "type2":
-        return RNT2FNN(centers, (lo, up), input_sigma=None if single else (xlo, xup), **opts)
-    return RNT1FNN(
-        centers, 0.5 * (lo + up), input_sigma=None if single else 0.5 * (xlo + xup), **opts
-    )
+    w = spec.recurrent_weight
+    opts = spec.options()
+    xlo, xup = spec.input_sigma
+    if spec.kind == "type2":
+        xs = None if spec.singleton else (xlo * scale, xup * scale)
+        return RNT2FNN(centers, sigma, input_sigma=xs, recurrent_weight=w, **opts)
+    lo, up = sigma
+    xm = None if spec.singleton else 0.5 * (xlo + xup) * scale
+    return RNT1FNN(centers, 0.5 * (lo + up), input_sigma=xm, recurrent_weight=w, **opts)
+
+
+def build_f_network(config: ControllerConfig) -> Any:
+    """The network ``f_hat`` of ``config`` (``estimator.network`` on the slave state)."""
+    spec = config.estimator.network
+    assert config.state_dim is not None
+    centers = np.tile(np.asarray(spec.centers), (config.state_dim, 1))
+    return _network(spec, centers, spec.sigma)
+
+
+def build_psi_network(config: ControllerConfig) -> Any:
+    """The printed error model ``psi`` of ``config``: MFs at ``centers`` times each input's scale.
+
+    The scales are ``e_scale`` for the errors, the compensator's gain for ``u_c`` and
+    ``max_up`` for ``u_p``; widths and input widths are ``predictor.printed.network``'s times
+    the scale.
+    """
+    pc = config.predictor.printed
+    spec = pc.network
+    scales = [pc.e_scale] * len(pc.e_lags)
+    if pc.input_uc:
+        scales.append(config.compensator_gain)
+    if pc.input_up:
+        scales.append(config.predictor.max_up)
+    s = np.asarray(scales)
+    k = len(spec.centers)
+    centers = np.stack([c * s for c in spec.centers], axis=1)
+    lo, up = spec.sigma
+    slo = np.stack([lo * s] * k, axis=1)
+    sup = np.stack([up * s] * k, axis=1)
+    return _network(spec, centers, (slo, sup), s)
+
+
+def build_working_psi(config: ControllerConfig) -> Any:
+    """The antecedent network of the working ``psi``: one input ``e_n / s_e``.
+
+    ``predictor.working.network`` (default: 2 MFs at ``+-1``, in units of the scale); no
+    recurrence (the model is stateless, so its rollouts need no rewinding).
+    """
+    spec = config.predictor.working.network
+    return _network(spec, [list(spec.centers)], spec.sigma)
 
 
 def build_working_predictor(
     config: ControllerConfig, Pb: Any, *, use_jit: bool | None = None
 ) -> WorkingPredictiveController:
     """The working NMPC of ``config`` (``P b`` of the controller's Lyapunov matrix)."""
-    kind = config.compensator if config.use_uc else None
+    fb, wp = config.feedback, config.predictor.working
+    kind = config.compensator.kind if config.compensator.enabled else None
     uc = CompensatorModel.of(
-        kind, config.compensator_gain, config.compensator_width, Pb, config.order, config.dt
+        kind, config.compensator_gain, config.compensator_width, Pb, fb.order, config.dt
     )
     return WorkingPredictiveController(
         build_working_psi(config),
-        K=config.K,
-        order=config.order,
+        K=fb.K,
+        order=fb.order,
         dt=config.dt,
-        max_up=config.max_up,
+        max_up=config.predictor.max_up,
         compensator=uc,
-        lags_e=config.wp_lags_e,
-        lags_u=config.wp_lags_u,
-        Np=config.wp_horizon,
-        time_constant=config.wp_time_constant,
-        input_gain=config.wp_input_gain,
-        Nc=config.wp_control_horizon,
-        effort=config.wp_effort,
-        skill_window=config.wp_skill_window,
-        p0=config.wp_p0,
-        forgetting=config.wp_forgetting,
+        lags_e=wp.lags_e,
+        lags_u=wp.lags_u,
+        Np=wp.Np,
+        time_constant=wp.time_constant,
+        input_gain=wp.input_gain,
+        Nc=wp.Nc,
+        effort=wp.effort,
+        skill_window=wp.skill_window,
+        p0=wp.p0,
+        forgetting=wp.forgetting,
         use_jit=use_jit,
     )
 
@@ -566,7 +191,8 @@ class SynchronizingController:
     Examples
     --------
     >>> from fracsync.control import ControllerConfig, SynchronizingController
-    >>> ctrl = SynchronizingController(ControllerConfig(use_up=False))
+    >>> cfg = ControllerConfig().replace(predictor={"enabled": False})
+    >>> ctrl = SynchronizingController(cfg.replace(compensator={"kind": "sign"}))
     >>> u, parts = ctrl(0.0, [1.0, -1.0], [0.0, 0.0], [0.0, 62.5])
     >>> sorted(parts)
     ['u_c', 'u_fb', 'u_fhat', 'u_p']
@@ -586,27 +212,38 @@ class SynchronizingController:
         if not isinstance(cfg, ControllerConfig):
             raise ValueError(f"config must be a ControllerConfig, got {config!r}")
         self.config = cfg
-        self.A = companion_matrix(cfg.K)
-        check_matignon(self.A, cfg.order, name="K")
+        fb = cfg.feedback
+        self.A = companion_matrix(fb.K)
+        # the field's path in the message and on the error, for the TOML layer
+        for name, check in (
+            ("K", lambda: check_matignon(self.A, fb.order, name="K")),
+            ("H", lambda: lyapunov_P(self.A, fb.H)),
+        ):
+            try:
+                check()
+            except ValueError as exc:
+                raise ConfigFieldError(
+                    f"feedback.{name}", str(exc).removeprefix(f"{name} ")
+                ) from None
+        self.P = lyapunov_P(self.A, fb.H)
         self.b = input_vector(cfg.n)
-        self.P = lyapunov_P(self.A, cfg.H)
-        self._K = np.asarray(cfg.K)
+        self._K = np.asarray(fb.K)
         self._Pb = self.P @ self.b
         self._ch = cfg.channel
         assert cfg.state_dim is not None
         self._d = cfg.state_dim
         self._e = np.zeros(self._d if self._ch is None else 1)
         self._uc: SignCompensator | SmoothCompensator | None = None
-        if cfg.use_uc:
+        if cfg.compensator.enabled:
             gain = cfg.compensator_gain
-            if cfg.compensator == "sign":
+            if cfg.compensator.kind == "sign":
                 self._uc = SignCompensator(self.P, self.b, gain)
             else:
                 width = cfg.compensator_width
-                self._uc = SmoothCompensator(self.P, self.b, gain, width, cfg.compensator)
+                self._uc = SmoothCompensator(self.P, self.b, gain, width, cfg.compensator.kind)
         self.f_network: Any = None
         self._law: Any = None
-        if cfg.use_fhat:
+        if cfg.estimator.enabled:
             net = build_f_network(cfg) if f_network is None else f_network
             n_in = getattr(net, "n_inputs", cfg.state_dim)
             if n_in != cfg.state_dim:
@@ -616,7 +253,7 @@ class SynchronizingController:
             self.f_network = net
             self._theta0 = np.array(net.theta, dtype=np.float64)
         self.nmpc: PredictiveController | WorkingPredictiveController | None = None
-        self._working = cfg.use_up and cfg.predictor == "working"
+        self._working = cfg.predictor.enabled and cfg.predictor.kind == "working"
         if self._working:
             if psi_network is not None or psi_learner is not None:
                 raise ValueError(
@@ -624,22 +261,23 @@ class SynchronizingController:
                     "predictor builds its own psi (build_working_psi)"
                 )
             self.nmpc = build_working_predictor(cfg, self._Pb)
-        elif cfg.use_up:
+        elif cfg.predictor.enabled:
+            pc = cfg.predictor.printed
             psi = build_psi_network(cfg) if psi_network is None else psi_network
             self.nmpc = PredictiveController(
                 psi,
                 psi_learner,
-                Np=cfg.Np,
-                Nc=cfg.Nc,
-                Q=cfg.Q,
-                R=cfg.R,
-                max_up=cfg.max_up,
-                du_min=cfg.du_min,
-                inputs=PsiInputs(cfg.psi_e_lags, cfg.psi_use_uc, cfg.psi_use_up),
-                step_response_every=cfg.step_response_every,
-                step_tol=cfg.step_tol,
-                p0=cfg.p0,
-                forgetting=cfg.forgetting,
+                Np=pc.Np,
+                Nc=pc.Nc,
+                Q=pc.Q,
+                R=pc.R,
+                max_up=cfg.predictor.max_up,
+                du_min=pc.du_min,
+                inputs=pc.inputs,
+                step_response_every=pc.step_response_every,
+                step_tol=pc.step_tol,
+                p0=pc.p0,
+                forgetting=pc.forgetting,
             )
         self._timings: dict[str, float] = {}
         self.reset()
@@ -647,15 +285,15 @@ class SynchronizingController:
     def _new_law(self) -> Any:
         from ..fuzzy import FractionalAdaptiveLaw
 
-        cfg = self.config
+        cfg, est = self.config, self.config.estimator
         return FractionalAdaptiveLaw(
             self._theta0.shape[0],
-            order=cfg.order if cfg.adaptive_order is None else cfg.adaptive_order,
+            order=cfg.feedback.order if est.adaptive_order is None else est.adaptive_order,
             dt=cfg.dt,
-            gamma=cfg.gamma,
+            gamma=est.gamma,
             theta0=self._theta0,
-            radius=cfg.theta_radius,
-            memory=cfg.memory,
+            radius=est.theta_radius,
+            memory=est.memory,
         )
 
     def reset(self) -> None:
@@ -664,7 +302,7 @@ class SynchronizingController:
             self.f_network.reset()
             self.f_network.theta = self._theta0.copy()
             self._theta = self._theta0.copy()
-            self._law = self._new_law() if self.config.gamma > 0.0 else None
+            self._law = self._new_law() if self.config.estimator.gamma > 0.0 else None
         if self.nmpc is not None:
             self.nmpc.reset()
         self._timings = {"fhat_s": 0.0, "adaptive_law_s": 0.0, "nmpc_s": 0.0}
@@ -828,24 +466,32 @@ def check_compatible(master: Any, slave: Any, config: ControllerConfig) -> None:
         raise ValueError(f"master structure {ms!r} differs from slave structure {ss!r}")
     if ss == "chain":
         if config.channel is not None:
-            raise ValueError("config.channel must be None for a chain-of-integrators slave")
+            raise ConfigFieldError(
+                "channel", "must be None for a chain-of-integrators slave (unset it)"
+            )
         if config.n != slave.dim:
-            raise ValueError(f"K has {config.n} gains but the slave has {slave.dim} states")
+            raise ConfigFieldError(
+                "feedback.K", f"has {config.n} gains but the slave has {slave.dim} states"
+            )
     elif config.channel is None:
-        raise ValueError("a per-channel slave needs config.channel (see channel_bank)")
+        raise ConfigFieldError("channel", "is needed for a per-channel slave (see channel_bank)")
     if config.state_dim != slave.dim:
-        raise ValueError(f"config.state_dim ({config.state_dim}) != slave.dim ({slave.dim})")
+        raise ConfigFieldError(
+            "state_dim", f"({config.state_dim}) must equal the slave's dimension ({slave.dim})"
+        )
     qs = {float(np.atleast_1d(master.order)[0]), float(np.atleast_1d(slave.order)[0])}
-    if len(qs) != 1 or abs(next(iter(qs)) - config.order) > 1e-12:
-        raise ValueError(
-            f"orders differ: master {master.order}, slave {slave.order}, config {config.order}"
+    q = config.feedback.order
+    if len(qs) != 1 or abs(next(iter(qs)) - q) > 1e-12:
+        raise ConfigFieldError(
+            "feedback.order",
+            f"({q}) must equal the orders of master ({master.order}) and slave ({slave.order})",
         )
 
 
 def channel_bank(master: Any, slave: Any, config: ControllerConfig) -> ChannelBank:
     """One controller per channel of a ``"channels"`` pair (Example 2), from one config.
 
-    ``config.K`` must have length 1; ``channel`` and ``state_dim`` are filled in.
+    ``config.feedback.K`` must have length 1; ``channel`` and ``state_dim`` are filled in.
     """
     ctrls = []
     for i in range(slave.dim):
@@ -863,7 +509,7 @@ class IdealEstimator:
     with ``f`` from ``plant.unknown`` evaluated on the measured states (and their delayed
     values, kept in a :class:`~fracsync.fde.delay.DelayBuffer` with the plant's delays and
     constant history ``plant.x0``). Every other part is the :class:`SynchronizingController`
-    of ``config`` (``use_fhat`` is switched off). For Example 1 it shows that the 10 s MSEs
+    of ``config`` (``estimator.enabled`` is switched off). For Example 1 it shows that the 10 s MSEs
     sit at the transient of the linear error dynamics: the ideal estimator's MSE(e2) is
     *higher* than the learned ones (docs/method.md, "What Table 1's MSEs measure").
 
@@ -899,7 +545,7 @@ class IdealEstimator:
 
     @staticmethod
     def _inner_config(config: ControllerConfig) -> ControllerConfig:
-        return config.replace(use_fhat=False)
+        return config.replace(estimator={"enabled": False})
 
     def reset(self) -> None:
         """Back to the initial state (the law and the buffer of delayed states)."""
@@ -954,12 +600,12 @@ class OracleResidual(IdealEstimator):
 
     def __init__(self, config: ControllerConfig, plant: Any) -> None:
         super().__init__(config, plant)
-        self.max_up = config.max_up
+        self.max_up = config.predictor.max_up
         self._dist = getattr(plant, "disturbance", None)
 
     @staticmethod
     def _inner_config(config: ControllerConfig) -> ControllerConfig:
-        return config.replace(use_up=False)
+        return config.replace(predictor={"enabled": False})
 
     def step(self, t: float, x: Any, y: Any, dqy: Any) -> ControlOutput:
         """The input ``u(t)`` with the oracle ``u_p``."""

@@ -3,7 +3,8 @@
 A config has the tables ``run`` (horizon, step, memory, noise, seed), ``master`` (a system by
 catalogue name or ``"module:attribute"``, with ``params``), ``plant`` (likewise), ``reference``
 (``kind = "master"`` for synchronization, or a reference signal) and ``controller`` (``kind``
-plus the fields of :class:`fracsync.control.ControllerConfig`). The paper's examples are such
+plus the tree of :class:`fracsync.control.ControllerConfig` as sub-tables ``feedback``,
+``estimator``, ``compensator``, ``predictor``). The paper's examples are such
 configs, shipped as TOML in ``fracsync/experiments/data``; ``fracsync run FILE.toml`` reads a
 file that names a base (``experiment = "example1"``) and overrides any of its values.
 Every key is checked against the base before anything runs: an unknown key or a wrong type is a
@@ -252,6 +253,7 @@ def build_controller(
     plant's config table, to build that model).
     """
     from ..control import (
+        ConfigFieldError,
         ControllerConfig,
         IdealEstimator,
         OracleResidual,
@@ -271,22 +273,8 @@ def build_controller(
             baseline=baseline,
             plant_section=plant_section,
         )
-    valid = {f.name for f in dataclasses.fields(ControllerConfig)}
-    kwargs: dict[str, Any] = {}
-    for k, v in fields.items():
-        if k not in valid:
-            raise ConfigError(
-                f"unknown controller field; expected one of: {', '.join(sorted(valid))}",
-                source=source,
-                key=f"controller.{k}",
-            )
-        if v is None:
-            continue
-        kwargs[k] = (
-            _tupled(v) if k != "H" else (np.asarray(v, dtype=float) if isinstance(v, list) else v)
-        )
     try:
-        cfg = ControllerConfig(**kwargs)
+        cfg = ControllerConfig.from_dict(_controller_fields(fields))
         if kind == "synchronizing":
             if master is not None:
                 check_compatible(master, plant, cfg)
@@ -308,6 +296,8 @@ def build_controller(
             return channel_bank(ref, plant, cfg)
         if kind == "channel":
             return SynchronizingController(cfg)
+    except ConfigFieldError as exc:  # names the field: the file's key
+        raise ConfigError(exc.what, source=source, key=f"controller.{exc.path}") from None
     except (ValueError, TypeError) as exc:
         raise ConfigError(str(exc), source=source, key="controller") from None
     raise ConfigError(
@@ -318,6 +308,19 @@ def build_controller(
         source=source,
         key="controller.kind",
     )
+
+
+def _controller_fields(tree: Mapping[str, Any]) -> dict[str, Any]:
+    """A ``[controller]`` table as :meth:`ControllerConfig.from_dict` takes it.
+
+    Unset values (``None``: a default by rule) are left out and lists become tuples, at any
+    depth.
+    """
+    return {
+        k: _controller_fields(v) if isinstance(v, Mapping) else _tupled(v)
+        for k, v in tree.items()
+        if v is not None
+    }
 
 
 def _tupled(v: Any) -> Any:

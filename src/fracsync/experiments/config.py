@@ -11,7 +11,6 @@ config describes are built by :mod:`fracsync.experiments.closedloop`.
 from __future__ import annotations
 
 import copy
-import dataclasses
 import math
 import tomllib
 from collections.abc import Mapping
@@ -31,7 +30,9 @@ __all__ = ["EXAMPLES", "PRINTED", "example_config", "load_toml", "resolve_config
 #: recommended configuration instead (the working predictive term, a smooth compensator with
 #: its boundary layer by rule); Table 1's and Table 2's paper columns, Figs. 4-12 and the
 #: noise study reproduce the paper with this preset.
-PRINTED: Mapping[str, Any] = {"controller": {"predictor": "printed", "compensator": "sign"}}
+PRINTED: Mapping[str, Any] = {
+    "controller": {"predictor": {"kind": "printed"}, "compensator": {"kind": "sign"}}
+}
 
 #: Tables whose keys are not fixed by the base config (checked by the object they build).
 _FREE_TABLES = (
@@ -85,13 +86,9 @@ def load_toml(path: str | Path) -> dict[str, Any]:
 
 
 def _controller_defaults() -> dict[str, Any]:
-    from ..control import ControllerConfig
+    from ..control.config import declared_defaults
 
-    out: dict[str, Any] = {"kind": "synchronizing"}
-    for f in dataclasses.fields(ControllerConfig):
-        # the declared default, not the instance's value (__post_init__ fills some in)
-        out[f.name] = _tomlish(f.default)
-    return out
+    return {"kind": "synchronizing", **declared_defaults()}
 
 
 def _tomlish(v: Any) -> Any:
@@ -119,6 +116,8 @@ def example_config(name: str) -> dict[str, Any]:
 def _check_against(
     base: Mapping[str, Any], user: Mapping[str, Any], source: str, prefix: str = ""
 ) -> dict[str, Any]:
+    from ..control.config import MOVED, moved_to
+
     out: dict[str, Any] = {}
     for key, value in user.items():
         path = f"{prefix}{key}"
@@ -127,6 +126,13 @@ def _check_against(
                 raise ConfigError("expected a table of parameters", source=source, key=path)
             out[key] = dict(value)
             continue
+        if prefix == "controller." and key in MOVED and not isinstance(base.get(key), Mapping):
+            raise ConfigError(moved_to(key, prefix), source=source, key=path)
+        if prefix == "controller." and key in MOVED and not isinstance(value, Mapping):
+            # 0.x's controller.compensator = "sign", controller.predictor = "printed"
+            raise ConfigError(
+                f"{moved_to(key, prefix)} ([{path}] is a table now)", source=source, key=path
+            )
         if key not in base:
             known = ", ".join(sorted(base)) or "(none)"
             raise ConfigError(f"unknown key; expected one of: {known}", source=source, key=path)
@@ -150,7 +156,11 @@ def _check_against(
 
 
 #: Weights that are a positive number (times the identity) or a matrix, whatever the base has.
-_SCALAR_OR_MATRIX = ("controller.H", "controller.Q", "controller.R")
+_SCALAR_OR_MATRIX = (
+    "controller.feedback.H",
+    "controller.predictor.printed.Q",
+    "controller.predictor.printed.R",
+)
 
 
 def _compatible_list(default: Any, value: Any) -> bool:

@@ -1,0 +1,843 @@
+r"""The configuration of the synchronizing controller of eq. (6), as a small tree.
+
+.. math::  u = -\hat f - K^T e + D^q y_n + u_c + u_p                     \qquad (6)
+
+:class:`ControllerConfig` holds the sample time and the structure (chain form or one channel)
+and one part per term of eq. (6):
+
+``feedback`` (:class:`FeedbackConfig`)
+    ``K`` of ``-K^T e`` (eq. 8), the order ``q`` it is checked for (Matignon's condition) and
+    the weight ``H`` of the Lyapunov equation (37) that gives ``P`` and so ``s = e^T P b``.
+``estimator`` (:class:`EstimatorConfig`)
+    ``f_hat = theta^T zeta(x)`` (eqs. 10-17) and its adaptive law
+    ``D^q theta = gamma e^T P b zeta`` (eq. 40).
+``compensator`` (:class:`CompensatorConfig`)
+    ``u_c`` of eq. (44), ``-G sign(e^T P b)`` as printed or a smooth form.
+``predictor`` (:class:`PredictorConfig`)
+    The predictive term ``u_p`` of Section 4: the working NMPC
+    (:class:`WorkingPredictorConfig`, the default) or eq. (51) as printed
+    (:class:`PrintedPredictorConfig`).
+
+Each fuzzy network (the estimator's, the printed ``psi``, the working ``psi``) is described by
+one :class:`NetworkSpec`. The fields of 0.x's flat config were renamed into this tree;
+:data:`MOVED` maps each old name to its new place, and an old name is refused with that place
+named (in Python and in a TOML file alike).
+
+Every check names the field by its path in the tree (``estimator.gamma must be >= 0 ...``) and
+raises :class:`ConfigFieldError` (a ``ValueError`` that carries the path), so that the TOML
+layer names the file's key.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any, Literal, TypeVar
+
+import numpy as np
+
+from .compensators import boundary_layer
+from .design import companion_matrix, input_vector, lyapunov_P
+from .predictive import PsiInputs, _weight
+
+__all__ = [
+    "MOVED",
+    "CompensatorConfig",
+    "ConfigFieldError",
+    "ControllerConfig",
+    "EstimatorConfig",
+    "FeedbackConfig",
+    "NetworkSpec",
+    "PredictorConfig",
+    "PrintedPredictorConfig",
+    "WorkingPredictorConfig",
+]
+
+
+class ConfigFieldError(ValueError):
+    """A bad value of a controller-config field; ``path`` is its dotted path in the tree.
+
+    The message starts with the path (``"estimator.gamma must be >= 0 ..."``; an old flat
+    name: ``"gamma: moved to estimator.gamma"``).
+    """
+
+    def __init__(self, path: str, what: str) -> None:
+        sep = ": " if what.startswith("moved to ") else " "
+        super().__init__(f"{path}{sep}{what}")
+        self.path = path
+        self.what = what
+
+    def under(self, prefix: str) -> ConfigFieldError:
+        """The same error with ``prefix.`` before the path."""
+        return ConfigFieldError(f"{prefix}.{self.path}", self.what)
+
+
+# -- checks (each returns the value normalised) ---------------------------------------------
+
+
+def _floats(name: str, value: Any, length: int | None = None) -> tuple[float, ...]:
+    if np.ndim(value) == 0:
+        value = (value,)
+    try:
+        out = tuple(float(v) for v in value)
+    except (TypeError, ValueError):
+        raise ConfigFieldError(name, f"must be a sequence of numbers, got {value!r}") from None
+    if not out or not all(math.isfinite(v) for v in out):
+        raise ConfigFieldError(name, f"must be non-empty and finite, got {value!r}")
+    if length is not None and len(out) != length:
+        raise ConfigFieldError(name, f"must have {length} entries, got {value!r}")
+    return out
+
+
+def _pos(name: str, value: Any, *, allow_zero: bool = False) -> float:
+    try:
+        if isinstance(value, bool):
+            raise TypeError
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ConfigFieldError(name, f"must be a number, got {value!r}") from None
+    ok = v >= 0.0 if allow_zero else v > 0.0
+    if not (math.isfinite(v) and ok):
+        bound = ">= 0" if allow_zero else "> 0"
+        raise ConfigFieldError(name, f"must be {bound} and finite, got {value!r}")
+    return v
+
+
+def _unit(name: str, value: Any, *, closed: bool) -> float:
+    """A number in ``(0, 1]`` (``closed``) or ``[0, 1)``."""
+    try:
+        if isinstance(value, bool):
+            raise TypeError
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ConfigFieldError(name, f"must be a number, got {value!r}") from None
+    ok = 0.0 < v <= 1.0 if closed else 0.0 <= v < 1.0
+    if not (math.isfinite(v) and ok):
+        raise ConfigFieldError(
+            name, f"must lie in {'(0, 1]' if closed else '[0, 1)'}, got {value!r}"
+        )
+    return v
+
+
+def _weight_value(name: str, value: Any) -> float | tuple[tuple[float, ...], ...]:
+    """A weight as a float or a tuple of rows (a 1-D sequence is a diagonal)."""
+    if np.ndim(value) == 0:
+        return _pos(name, value)
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ConfigFieldError(
+            name, f"must be a positive number or a matrix, got {value!r}"
+        ) from None
+    if arr.ndim == 1:
+        arr = np.diag(arr)
+    if arr.ndim != 2 or not np.all(np.isfinite(arr)):
+        raise ConfigFieldError(name, f"must be a positive number or a finite matrix, got {value!r}")
+    return tuple(tuple(float(v) for v in row) for row in arr)
+
+
+def _int(name: str, value: Any, lo: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < lo:
+        raise ConfigFieldError(name, f"must be an integer >= {lo}, got {value!r}")
+    return int(value)
+
+
+def _interval(name: str, value: Any) -> tuple[float, float]:
+    lo, up = _floats(name, value, 2)
+    if not (0.0 < lo <= up):
+        raise ConfigFieldError(
+            name, f"must be an interval (lower, upper) with 0 < lower <= upper, got {value!r}"
+        )
+    return lo, up
+
+
+def _choice(name: str, value: Any, allowed: tuple[str, ...]) -> None:
+    if value not in allowed:
+        raise ConfigFieldError(
+            name, f"must be one of {', '.join(map(repr, allowed))}, got {value!r}"
+        )
+
+
+def _flag(name: str, value: Any) -> None:
+    if not isinstance(value, (bool, np.bool_)):
+        raise ConfigFieldError(name, f"must be true or false, got {value!r}")
+
+
+def _set(obj: Any, name: str, value: Any) -> None:
+    object.__setattr__(obj, name, value)
+
+
+# -- the parts -------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class NetworkSpec:
+    """One recurrent interval type-2 (or type-1) fuzzy network's antecedents (eqs. 10-17).
+
+    Parameters
+    ----------
+    kind
+        ``"type2"`` (RNT2FNN, the paper's) or ``"type1"`` (RNT1FNN: the midpoints of the
+        width intervals).
+    fuzzifier
+        ``"nonsingleton"`` (the paper's: Gaussian inputs of widths ``input_sigma``) or
+        ``"singleton"``.
+    centers
+        The membership-function centres, the same for every input. For the estimator they are
+        in the units of the slave state (Example 1: ``[-10, 0, 10]``, the minus sign lost in
+        print restored); for the predictor's ``psi`` in units of each input's scale (the
+        default ``[-1, 1]``: 2 MFs at ``+-`` the scale).
+    sigma, input_sigma
+        Width intervals ``(lower, upper)`` of the MFs and of the non-singleton inputs, in the
+        same units as ``centers``.
+    recurrent_weight
+        ``lambda`` of the recurrent memberships, in ``[0, 1)``; 0 is no recurrence.
+    recurrence, fuzzification, normalization
+        The printed-vs-sound forms of eqs. (11)-(17): ``"convex"`` / ``"paper"`` / ``"none"``,
+        ``"exact"`` / ``"paper"``, ``"nie-tan"`` / ``"paper"`` (docs/fuzzy.md).
+    """
+
+    kind: Literal["type2", "type1"] = "type2"
+    fuzzifier: Literal["nonsingleton", "singleton"] = "nonsingleton"
+    centers: tuple[float, ...] = (-10.0, 0.0, 10.0)
+    sigma: tuple[float, float] = (5.0, 10.0)
+    input_sigma: tuple[float, float] = (0.01, 0.1)
+    recurrent_weight: float = 0.0
+    recurrence: Literal["convex", "paper", "none"] = "convex"
+    fuzzification: Literal["exact", "paper"] = "exact"
+    normalization: Literal["nie-tan", "paper"] = "nie-tan"
+
+    def __post_init__(self) -> None:
+        _choice("kind", self.kind, ("type2", "type1"))
+        _choice("fuzzifier", self.fuzzifier, ("nonsingleton", "singleton"))
+        _choice("recurrence", self.recurrence, ("convex", "paper", "none"))
+        _choice("fuzzification", self.fuzzification, ("exact", "paper"))
+        _choice("normalization", self.normalization, ("nie-tan", "paper"))
+        _set(self, "centers", _floats("centers", self.centers))
+        _set(self, "sigma", _interval("sigma", self.sigma))
+        _set(self, "input_sigma", _interval("input_sigma", self.input_sigma))
+        _set(
+            self, "recurrent_weight", _unit("recurrent_weight", self.recurrent_weight, closed=False)
+        )
+
+    @property
+    def singleton(self) -> bool:
+        """Whether the inputs are crisp (``fuzzifier = "singleton"``)."""
+        return self.fuzzifier == "singleton"
+
+    def options(self) -> dict[str, Any]:
+        """The keyword options of eqs. (11)-(17) for the network classes."""
+        # A zero weight means no recurrence whatever the form (and keeps psi's fast rollouts).
+        recurrence = "none" if self.recurrent_weight == 0.0 else self.recurrence
+        return {
+            "recurrence": recurrence,
+            "fuzzification": self.fuzzification,
+            "normalization": self.normalization,
+        }
+
+
+def _psi_network() -> NetworkSpec:
+    return NetworkSpec(centers=(-1.0, 1.0), sigma=(0.5, 1.0), input_sigma=(0.01, 0.1))
+
+
+@dataclass(frozen=True)
+class FeedbackConfig:
+    """The linear part ``-K^T e`` of eq. (6) and the Lyapunov design behind ``s = e^T P b``.
+
+    Parameters
+    ----------
+    K
+        The gains (eq. 8): the error dynamics ``D^q e = A e`` with ``A`` the companion matrix
+        of ``K`` must be stable for the order ``order`` (Matignon's condition,
+        ``|arg eig(A)| > q pi / 2``; checked when the controller is built). Length 1 for a
+        per-channel controller.
+    order
+        The commensurate order ``q`` of master, slave and error, in ``(0, 1]``.
+    H
+        The weight of the Lyapunov equation ``A^T P + P A = -H`` (eq. 37): a positive number
+        (``H I``) or a symmetric positive-definite matrix (nested sequences).
+    """
+
+    K: tuple[float, ...] = (900.0, 30.0)
+    order: float = 0.98
+    H: float | tuple[tuple[float, ...], ...] = 1.0
+
+    def __post_init__(self) -> None:
+        _set(self, "K", _floats("K", self.K))
+        _set(self, "order", _unit("order", self.order, closed=True))
+        _set(self, "H", _weight_value("H", self.H))
+
+
+@dataclass(frozen=True)
+class EstimatorConfig:
+    r"""The estimate ``f_hat = theta^T zeta(x)`` of the slave's unknown dynamics (eqs. 10-17, 40).
+
+    Parameters
+    ----------
+    enabled
+        ``False``: ``f_hat = 0`` (an ablation).
+    network
+        The network fed the slave state (:class:`NetworkSpec`; centres and widths in the
+        state's units).
+    gamma
+        The adaptation rate of ``D^q theta = gamma e^T P b zeta`` (eq. 40), ``>= 0``; 0 freezes
+        ``theta`` at ``theta(0) = 0``.
+    adaptive_order
+        The order of the law (40); ``None``: the feedback's ``order``; 1: an integer-order law.
+    theta_radius
+        Projection of ``theta`` onto the ball ``|theta| <= theta_radius`` (not in the paper;
+        ``None``: none).
+    memory
+        The law's integrator memory: ``"exact"`` (O(N)) or ``"fast"`` (sum of exponentials).
+    """
+
+    enabled: bool = True
+    network: NetworkSpec = field(default_factory=NetworkSpec)
+    gamma: float = 1000.0
+    adaptive_order: float | None = None
+    theta_radius: float | None = None
+    memory: str = "exact"
+
+    def __post_init__(self) -> None:
+        _flag("enabled", self.enabled)
+        _set(self, "network", _part("network", NetworkSpec, self.network))
+        _set(self, "gamma", _pos("gamma", self.gamma, allow_zero=True))
+        if self.adaptive_order is not None:
+            _set(self, "adaptive_order", _unit("adaptive_order", self.adaptive_order, closed=True))
+        if self.theta_radius is not None:
+            _set(self, "theta_radius", _pos("theta_radius", self.theta_radius))
+        if not isinstance(self.memory, str):
+            raise ConfigFieldError("memory", f"must be 'exact' or 'fast', got {self.memory!r}")
+
+
+@dataclass(frozen=True)
+class CompensatorConfig:
+    r"""The robust compensator ``u_c`` of eq. (44), acting on ``s = e^T P b``.
+
+    Parameters
+    ----------
+    enabled
+        ``False``: ``u_c = 0``.
+    kind
+        ``"tanh"`` (the default: ``-G tanh(s / w)``, the recommended smooth form),
+        ``"sign"`` (eq. 44 as printed, ``-G sign(s)``, which alternates every sample) or
+        ``"saturation"`` (``-G sat(s / w)``).
+    max_eps
+        ``Max_|eps|``, the bound on the approximation error of ``f_hat`` (eq. 44), ``>= 0``.
+    gain
+        ``G``; ``None``: ``Max_up + Max_|eps|`` as eq. (44) (``predictor.max_up + max_eps``).
+    width
+        The boundary layer ``w`` of the smooth forms, in units of ``s``; ``None``: by the rule
+        of :attr:`ControllerConfig.compensator_width`.
+    """
+
+    enabled: bool = True
+    kind: Literal["sign", "tanh", "saturation"] = "tanh"
+    max_eps: float = 1.0
+    gain: float | None = None
+    width: float | None = None
+
+    def __post_init__(self) -> None:
+        _flag("enabled", self.enabled)
+        _choice("kind", self.kind, ("sign", "tanh", "saturation"))
+        _set(self, "max_eps", _pos("max_eps", self.max_eps, allow_zero=True))
+        if self.gain is not None:
+            _set(self, "gain", _pos("gain", self.gain))
+        if self.width is not None:
+            _set(self, "width", _pos("width", self.width))
+
+
+@dataclass(frozen=True)
+class WorkingPredictorConfig:
+    """The working predictive term (:class:`~fracsync.control.working.WorkingPredictiveController`).
+
+    ``psi`` is a first-order fuzzy model of the increments of ``e_n`` (the error component
+    ``u`` acts on), learnt by RLS from the whole input; the NMPC weights follow Bryson's rule on
+    the nominal error dynamics (eq. 7); a skill gate lets ``u_p`` act only while ``psi``
+    predicts ``e_n`` better than persistence (docs/method.md, "The working predictive term").
+
+    Parameters
+    ----------
+    lags_e, lags_u
+        Lags of ``Delta e_n`` and of ``Delta u`` in the consequents.
+    Np
+        The prediction horizon; ``None``: ``T / dt`` with ``T = time_constant``.
+    time_constant
+        ``T`` in seconds; ``None``: ``1 / min |Re eig(A)|`` of the nominal error dynamics.
+    input_gain
+        The plant's input gain in the nominal model of the weights (1, as eq. 7).
+    Nc
+        The control horizon (moves), ``<= Np``.
+    effort
+        The factor on Bryson's effort weights.
+    skill_window
+        Samples of the skill gate's exponential window.
+    p0, forgetting
+        The RLS ``P(0) = p0 I`` and its forgetting factor in ``(0, 1]``.
+    network
+        The antecedents (:class:`NetworkSpec`): one input ``e_n`` over its scale, centres and
+        widths in units of that scale; no recurrence (the model is stateless, so its
+        rollouts need no rewinding).
+    """
+
+    lags_e: int = 2
+    lags_u: int = 1
+    Np: int | None = None
+    time_constant: float | None = None
+    input_gain: float = 1.0
+    Nc: int = 1
+    effort: float = 2.0
+    skill_window: int = 100
+    p0: float = 100.0
+    forgetting: float = 1.0
+    network: NetworkSpec = field(default_factory=_psi_network)
+
+    def __post_init__(self) -> None:
+        for name in ("lags_e", "lags_u", "Nc", "skill_window"):
+            _int(name, getattr(self, name), 1)
+        if self.Np is not None:
+            _int("Np", self.Np, 1)
+            if self.Nc > self.Np:
+                raise ConfigFieldError("Nc", f"({self.Nc}) must be <= Np ({self.Np})")
+        if self.time_constant is not None:
+            _set(self, "time_constant", _pos("time_constant", self.time_constant))
+        _set(self, "effort", _pos("effort", self.effort))
+        _set(self, "input_gain", _pos("input_gain", self.input_gain))
+        _set(self, "p0", _pos("p0", self.p0))
+        _set(self, "forgetting", _unit("forgetting", self.forgetting, closed=True))
+        net = _part("network", NetworkSpec, self.network)
+        if net.recurrent_weight != 0.0:
+            raise ConfigFieldError(
+                "network.recurrent_weight",
+                f"must be 0: the working psi has no recurrence, got {net.recurrent_weight!r}",
+            )
+        _set(self, "network", net)
+
+
+@dataclass(frozen=True)
+class PrintedPredictorConfig:
+    """The predictive term of eq. (51) as printed (:class:`~fracsync.control.PredictiveController`).
+
+    The preset of the paper's tables (``predictor.kind = "printed"``); its settings are checked
+    whichever predictor is used.
+
+    Parameters
+    ----------
+    Np, Nc
+        Prediction and control horizons (``Nc``: ``None`` is ``Np``).
+    Q, R
+        Weights of the NMPC cost (``R`` is the paper's ``delta``): positive numbers or matrices.
+    du_min
+        The smallest move the NMPC makes.
+    step_response_every, step_tol
+        How often the step response of ``psi`` is recomputed, and its round-off floor.
+    e_lags
+        The lags of ``e`` among the inputs of ``psi`` (Example 1: ``e(t-1), e(t-2)``).
+    input_uc, input_up
+        Whether ``u_c(t-1)`` and ``u_p(t-1)`` are inputs of ``psi``.
+    e_scale
+        The scale of the error inputs (the MFs sit at ``e_scale`` times ``network.centers``);
+        the scale of ``u_c`` is its gain, that of ``u_p`` is ``max_up``.
+    network
+        The antecedents of ``psi`` (:class:`NetworkSpec`, centres and widths in units of each
+        input's scale).
+    p0, forgetting
+        The RLS of ``psi``: ``P(0) = p0 I`` and the forgetting factor in ``(0, 1]``.
+    """
+
+    Np: int = 10
+    Nc: int | None = None
+    Q: float | tuple[tuple[float, ...], ...] = 1.0
+    R: float | tuple[tuple[float, ...], ...] = 1e-3
+    du_min: float = 1e-3
+    step_response_every: int = 1
+    step_tol: float = 1e-12
+    e_lags: tuple[int, ...] = (1, 2)
+    input_uc: bool = True
+    input_up: bool = True
+    e_scale: float = 1.0
+    network: NetworkSpec = field(default_factory=_psi_network)
+    p0: float = 100.0
+    forgetting: float = 1.0
+
+    def __post_init__(self) -> None:
+        _int("Np", self.Np, 1)
+        if self.Nc is not None:
+            _int("Nc", self.Nc, 1)
+            if not self.Nc <= self.Np:
+                raise ConfigFieldError(
+                    "Nc", f"must satisfy 1 <= Nc <= Np = {self.Np}, got {self.Nc}"
+                )
+        for name in ("Q", "R"):
+            _set(self, name, _weight_value(name, getattr(self, name)))
+        for name, size in (("Q", self.Np), ("R", self.Np if self.Nc is None else self.Nc)):
+            try:
+                _weight(name, getattr(self, name), size)
+            except ValueError as exc:
+                raise ConfigFieldError(name, str(exc).removeprefix(f"{name} ")) from None
+        _set(self, "du_min", _pos("du_min", self.du_min))
+        _int("step_response_every", self.step_response_every, 1)
+        tol = self.step_tol
+        if isinstance(tol, bool) or not isinstance(tol, (int, float)) or not 0.0 <= tol < 1.0:
+            raise ConfigFieldError("step_tol", f"must be a number in [0, 1), got {tol!r}")
+        _flag("input_uc", self.input_uc)
+        _flag("input_up", self.input_up)
+        try:
+            inputs = PsiInputs(self.e_lags, self.input_uc, self.input_up)
+        except ValueError as exc:
+            raise ConfigFieldError("e_lags", str(exc)) from None
+        _set(self, "e_lags", inputs.e_lags)
+        _set(self, "e_scale", _pos("e_scale", self.e_scale))
+        _set(self, "network", _part("network", NetworkSpec, self.network))
+        _set(self, "p0", _pos("p0", self.p0))
+        _set(self, "forgetting", _unit("forgetting", self.forgetting, closed=True))
+
+    @property
+    def inputs(self) -> PsiInputs:
+        """The inputs of ``psi``."""
+        return PsiInputs(self.e_lags, self.input_uc, self.input_up)
+
+
+@dataclass(frozen=True)
+class PredictorConfig:
+    """The predictive term ``u_p`` of Section 4.
+
+    Parameters
+    ----------
+    enabled
+        ``False``: ``u_p = 0``.
+    kind
+        ``"working"`` (the default, :class:`WorkingPredictorConfig`) or ``"printed"``
+        (eq. 51 as printed, :class:`PrintedPredictorConfig`).
+    max_up
+        ``Max_up``: ``|u_p| <= max_up``; also in the compensator's default gain (eq. 44).
+    working, printed
+        The settings of each predictor.
+    """
+
+    enabled: bool = True
+    kind: Literal["working", "printed"] = "working"
+    max_up: float = 10.0
+    working: WorkingPredictorConfig = field(default_factory=WorkingPredictorConfig)
+    printed: PrintedPredictorConfig = field(default_factory=PrintedPredictorConfig)
+
+    def __post_init__(self) -> None:
+        _flag("enabled", self.enabled)
+        _choice("kind", self.kind, ("working", "printed"))
+        _set(self, "max_up", _pos("max_up", self.max_up))
+        _set(self, "working", _part("working", WorkingPredictorConfig, self.working))
+        _set(self, "printed", _part("printed", PrintedPredictorConfig, self.printed))
+
+
+# -- the whole -------------------------------------------------------------------------------
+
+_NETS = ("estimator.network", "predictor.printed.network", "predictor.working.network")
+
+#: The fields of 0.x's flat ``ControllerConfig`` and where each is now (dotted paths; a field
+#: that configured every network names the three).
+MOVED: Mapping[str, str] = {
+    "K": "feedback.K",
+    "order": "feedback.order",
+    "H": "feedback.H",
+    "use_fhat": "estimator.enabled",
+    "network": " and ".join(f"{p}.kind" for p in _NETS),
+    "fuzzifier": " and ".join(f"{p}.fuzzifier" for p in _NETS),
+    "f_centers": "estimator.network.centers",
+    "f_sigma": "estimator.network.sigma",
+    "f_input_sigma": "estimator.network.input_sigma",
+    "f_recurrent_weight": "estimator.network.recurrent_weight",
+    "recurrence": " and ".join(f"{p}.recurrence" for p in _NETS[:2]),
+    "fuzzification": " and ".join(f"{p}.fuzzification" for p in _NETS),
+    "normalization": " and ".join(f"{p}.normalization" for p in _NETS),
+    "gamma": "estimator.gamma",
+    "adaptive_order": "estimator.adaptive_order",
+    "theta_radius": "estimator.theta_radius",
+    "memory": "estimator.memory",
+    "use_uc": "compensator.enabled",
+    "compensator": "compensator.kind",
+    "max_eps": "compensator.max_eps",
+    "uc_gain": "compensator.gain",
+    "uc_width": "compensator.width",
+    "use_up": "predictor.enabled",
+    "predictor": "predictor.kind",
+    "max_up": "predictor.max_up",
+    **{k: f"predictor.printed.{k}" for k in ("Np", "Nc", "Q", "R", "du_min")},
+    **{k: f"predictor.printed.{k}" for k in ("step_response_every", "step_tol", "p0")},
+    "forgetting": "predictor.printed.forgetting",
+    "psi_e_lags": "predictor.printed.e_lags",
+    "psi_use_uc": "predictor.printed.input_uc",
+    "psi_use_up": "predictor.printed.input_up",
+    "psi_e_scale": "predictor.printed.e_scale",
+    "psi_sigma": "predictor.printed.network.sigma and predictor.working.network.sigma",
+    "psi_input_sigma": (
+        "predictor.printed.network.input_sigma and predictor.working.network.input_sigma"
+    ),
+    "psi_recurrent_weight": "predictor.printed.network.recurrent_weight",
+    "wp_lags_e": "predictor.working.lags_e",
+    "wp_lags_u": "predictor.working.lags_u",
+    "wp_horizon": "predictor.working.Np",
+    "wp_time_constant": "predictor.working.time_constant",
+    "wp_input_gain": "predictor.working.input_gain",
+    "wp_control_horizon": "predictor.working.Nc",
+    "wp_effort": "predictor.working.effort",
+    "wp_skill_window": "predictor.working.skill_window",
+    "wp_p0": "predictor.working.p0",
+    "wp_forgetting": "predictor.working.forgetting",
+}
+
+
+def moved_to(name: str, prefix: str = "") -> str:
+    """``"moved to <prefix><new place>"`` for an old flat field ``name``."""
+    return "moved to " + " and ".join(prefix + p for p in MOVED[name].split(" and "))
+
+
+P = TypeVar("P")
+
+
+def _part(name: str, cls: type[P], value: Any) -> P:
+    """``value`` as a ``cls`` (a mapping is built by :func:`_from_mapping`), errors under ``name``."""
+    if isinstance(value, cls):
+        return value
+    if isinstance(value, Mapping):
+        try:
+            return _from_mapping(cls, value)
+        except ConfigFieldError as exc:
+            raise exc.under(name) from None
+    raise ConfigFieldError(
+        name, f"must be a {cls.__name__} or a table of its fields, got {value!r}"
+    )
+
+
+def _from_mapping(cls: type[P], mapping: Mapping[str, Any]) -> P:
+    """Build ``cls`` from a mapping: sub-tables become their parts; unknown keys are refused."""
+    kwargs: dict[str, Any] = {}
+    fields = {f.name: f for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
+    for key, value in mapping.items():
+        if key not in fields:
+            raise ConfigFieldError(
+                str(key), f"is not a field of {cls.__name__}; expected one of: {', '.join(fields)}"
+            )
+        kwargs[key] = value  # a part given as a mapping is built by its owner's checks
+    return cls(**kwargs)
+
+
+def _refuse_moved(cls: type[P]) -> type[P]:
+    """Refuse 0.x's flat field names in the constructor, naming the new place."""
+    init = cls.__init__
+
+    @functools.wraps(init)
+    def __init__(self: Any, *args: Any, **kwargs: Any) -> None:
+        moved = [k for k in kwargs if k in MOVED and k not in _TOP]
+        if moved:
+            raise ConfigFieldError(moved[0], moved_to(moved[0]))
+        init(self, *args, **kwargs)
+
+    setattr(cls, "__init__", __init__)  # noqa: B010 - a wrapped dataclass __init__
+    return cls
+
+
+@_refuse_moved
+@dataclass(frozen=True)
+class ControllerConfig:
+    r"""Everything that defines a :class:`~fracsync.control.SynchronizingController` (eq. 6).
+
+    The declared defaults follow Example 1's printed values; the values chosen where the paper
+    is silent (``H``, ``gamma``, the recurrent weight, ...) are those of
+    ``fracsync/experiments/data/example1.toml``, not these defaults.
+
+    Parameters
+    ----------
+    dt
+        The sample time (the loop's step).
+    channel
+        ``None`` for the chain form (``e = x - y``, ``len(K)`` states), or the index ``i`` of
+        the state controlled by this instance (``e = x_i - y_i``, ``len(K) = 1``).
+    state_dim
+        The slave's number of states (the estimator's inputs); default ``len(K)`` for the
+        chain form, required for a channel.
+    feedback
+        ``K``, ``order``, ``H`` (:class:`FeedbackConfig`, eqs. 8 and 37).
+    estimator
+        ``f_hat`` and its adaptive law (:class:`EstimatorConfig`, eqs. 10-17 and 40).
+    compensator
+        ``u_c`` (:class:`CompensatorConfig`, eq. 44).
+    predictor
+        ``u_p`` (:class:`PredictorConfig`, Section 4).
+
+    Notes
+    -----
+    The parts are frozen dataclasses; :meth:`replace` changes fields at any depth, e.g.
+    ``cfg.replace(estimator={"gamma": 1e5}, predictor={"enabled": False})``.
+    :meth:`from_dict` builds the tree from nested mappings (a TOML ``[controller]`` table).
+
+    Examples
+    --------
+    >>> from fracsync.control import ControllerConfig
+    >>> cfg = ControllerConfig(dt=1e-3).replace(estimator={"gamma": 1e6})
+    >>> cfg.estimator.gamma, cfg.feedback.K, cfg.compensator_gain
+    (1000000.0, (900.0, 30.0), 11.0)
+    >>> ControllerConfig.from_dict({"gamma": 1.0})
+    Traceback (most recent call last):
+    ...
+    fracsync.control.config.ConfigFieldError: gamma: moved to estimator.gamma
+    """
+
+    dt: float = 1e-3
+    channel: int | None = None
+    state_dim: int | None = None
+    feedback: FeedbackConfig = field(default_factory=FeedbackConfig)
+    estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
+    compensator: CompensatorConfig = field(default_factory=CompensatorConfig)
+    predictor: PredictorConfig = field(default_factory=PredictorConfig)
+
+    def __post_init__(self) -> None:
+        for name in _PARTS:
+            value = getattr(self, name)
+            if name in MOVED and isinstance(value, str):  # 0.x's compensator/predictor = "..."
+                raise ConfigFieldError(name, f"{moved_to(name)} (got {value!r})")
+            _set(self, name, _part(name, _PARTS[name], value))
+        _set(self, "dt", _pos("dt", self.dt))
+        K = self.feedback.K
+        if self.channel is not None:
+            if isinstance(self.channel, bool) or not isinstance(self.channel, (int, np.integer)):
+                raise ConfigFieldError(
+                    "channel", f"must be None or a state index, got {self.channel!r}"
+                )
+            if self.channel < 0:
+                raise ConfigFieldError("channel", f"must be >= 0, got {self.channel!r}")
+            if len(K) != 1:
+                raise ConfigFieldError(
+                    "feedback.K", f"must have length 1 for a per-channel controller, got {K}"
+                )
+            if self.state_dim is None:
+                raise ConfigFieldError("state_dim", "is required for a per-channel controller")
+        sd = len(K) if self.state_dim is None else self.state_dim
+        if isinstance(sd, bool) or not isinstance(sd, (int, np.integer)) or sd < 1:
+            raise ConfigFieldError(
+                "state_dim", f"must be a positive integer, got {self.state_dim!r}"
+            )
+        if self.channel is None and sd != len(K):
+            raise ConfigFieldError(
+                "state_dim",
+                f"({sd}) must equal len(feedback.K) ({len(K)}) in the chain form (eq. 8)",
+            )
+        if self.channel is not None and self.channel >= sd:
+            raise ConfigFieldError("channel", f"must be < state_dim = {sd}, got {self.channel}")
+        _set(self, "state_dim", int(sd))
+
+    @classmethod
+    def from_dict(cls, mapping: Mapping[str, Any]) -> ControllerConfig:
+        """Build from nested mappings (e.g. a TOML ``[controller]`` table without ``kind``).
+
+        Unknown keys and 0.x's flat names raise :class:`ConfigFieldError` naming the path
+        (the old names with their new place).
+        """
+        for key in mapping:
+            if key in MOVED and not (key in _PARTS and isinstance(mapping[key], Mapping)):
+                raise ConfigFieldError(key, moved_to(key))
+        return _from_mapping(cls, mapping)
+
+    @property
+    def n(self) -> int:
+        """Length of the error vector ``e`` (``len(K)``)."""
+        return len(self.feedback.K)
+
+    @property
+    def compensator_gain(self) -> float:
+        """``G = Max_up + Max_eps`` (eq. 44) unless ``compensator.gain`` is given."""
+        c = self.compensator
+        return c.gain if c.gain is not None else self.predictor.max_up + c.max_eps
+
+    @property
+    def compensator_width(self) -> float:
+        r"""The smooth compensator's boundary layer ``w``: ``compensator.width``, or by rule.
+
+        One sample of ``u_c = +-G`` (``G`` = :attr:`compensator_gain`) moves the last error
+        state by ``G dt^q / Gamma(1 + q)`` and ``s = e^T P b`` by ``(P b)_n`` times that, so
+        ``u_c = -G tanh(s / w)`` has a one-sample loop gain on ``s`` of that over ``w`` and
+        alternates from sample to sample above 1. The rule gives it a gain of 1/2:
+
+        .. math:: w = 2 (P b)_n G \, dt^q / \Gamma(1 + q),
+
+        with ``P`` the Lyapunov matrix of ``K`` and ``H`` (eq. 37). Example 1's gains give
+        ``w = 8.962e-4``.
+        """
+        if self.compensator.width is not None:
+            return float(self.compensator.width)
+        fb = self.feedback
+        pb_n = (lyapunov_P(companion_matrix(fb.K), fb.H) @ input_vector(self.n))[-1]
+        return boundary_layer(pb_n, self.compensator_gain, fb.order, self.dt)
+
+    def replace(self, **changes: Any) -> ControllerConfig:
+        """A copy with some fields changed, at any depth.
+
+        A part (``feedback``, ``estimator``, ``compensator``, ``predictor``) takes a new part
+        or a mapping of changes to the current one (nested: ``predictor={"working": {"Np":
+        5}}``). Unknown names and 0.x's flat names raise :class:`ConfigFieldError`.
+        """
+        out: dict[str, Any] = {}
+        for key, value in changes.items():
+            if key in MOVED and not (key in _PARTS and not isinstance(value, str)):
+                raise ConfigFieldError(key, moved_to(key))
+            if key not in _TOP:
+                raise ConfigFieldError(
+                    key, f"is not a field of ControllerConfig; expected one of: {', '.join(_TOP)}"
+                )
+            if key in _PARTS and isinstance(value, Mapping):
+                try:
+                    value = _changed(getattr(self, key), value)
+                except ConfigFieldError as exc:
+                    raise exc.under(key) from None
+            out[key] = value
+        return dataclasses.replace(self, **out)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The tree as nested dicts of TOML values (tuples as lists)."""
+        return _plain(self)
+
+
+def _changed(part: Any, changes: Mapping[str, Any]) -> Any:
+    """``part`` with ``changes`` (nested mappings change nested parts)."""
+    names = [f.name for f in dataclasses.fields(part)]
+    out: dict[str, Any] = {}
+    for key, value in changes.items():
+        if key not in names:
+            raise ConfigFieldError(
+                str(key),
+                f"is not a field of {type(part).__name__}; expected one of: {', '.join(names)}",
+            )
+        current = getattr(part, key)
+        if dataclasses.is_dataclass(current) and isinstance(value, Mapping):
+            try:
+                value = _changed(current, value)
+            except ConfigFieldError as exc:
+                raise exc.under(key) from None
+        out[key] = value
+    return dataclasses.replace(part, **out)
+
+
+def _plain(value: Any) -> Any:
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        return {f.name: _plain(getattr(value, f.name)) for f in dataclasses.fields(value)}
+    if isinstance(value, (tuple, list)):
+        return [_plain(v) for v in value]
+    return value
+
+
+_PARTS: dict[str, type] = {
+    "feedback": FeedbackConfig,
+    "estimator": EstimatorConfig,
+    "compensator": CompensatorConfig,
+    "predictor": PredictorConfig,
+}
+_TOP = tuple(f.name for f in dataclasses.fields(ControllerConfig))
+
+
+def declared_defaults() -> dict[str, Any]:
+    """The declared defaults of the tree as nested dicts (``state_dim`` as declared: ``None``)."""
+    out = ControllerConfig().to_dict()
+    out["state_dim"] = None
+    return out
