@@ -61,6 +61,14 @@ from typing import Any
 
 import numpy as np
 
+from fracsync.control.config import (
+    CompensatorConfig,
+    EstimatorConfig,
+    FeedbackConfig,
+    NetworkSpec,
+    PredictorConfig,
+    PrintedPredictorConfig,
+)
 from fracsync.experiments.closedloop import (
     build_controller,
     build_reference,
@@ -216,18 +224,19 @@ def tutorial_config(**changes: Any) -> Any:
     from fracsync.control import ControllerConfig
 
     cfg = ControllerConfig(
-        K=(300.0,),
-        order=0.95,
+        feedback=FeedbackConfig(K=(300.0,), order=0.95, H=1.0),
         dt=1e-3,
-        H=1.0,
-        f_centers=(-20.0, 0.0, 20.0),
-        f_sigma=(10.0, 20.0),
-        f_input_sigma=(0.1, 0.5),
-        f_recurrent_weight=0.95,
-        gamma=1e9,
-        max_up=10.0,
-        max_eps=1.0,
-        Np=10,
+        estimator=EstimatorConfig(
+            network=NetworkSpec(
+                centers=(-20.0, 0.0, 20.0),
+                sigma=(10.0, 20.0),
+                input_sigma=(0.1, 0.5),
+                recurrent_weight=0.95,
+            ),
+            gamma=1e9,
+        ),
+        predictor=PredictorConfig(max_up=10.0, printed=PrintedPredictorConfig(Np=10)),
+        compensator=CompensatorConfig(max_eps=1.0),
     )
     return cfg.replace(**changes)
 

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from fracsync.control import ControllerConfig, IdealEstimator
+from fracsync.control.config import EstimatorConfig, FeedbackConfig, NetworkSpec, PredictorConfig
 from fracsync.experiments.closedloop import (
     ConfigError,
     build_controller,
@@ -27,7 +28,10 @@ def _pair() -> tuple[DuffingMaster, DuffingSlave]:
 
 def test_it_cancels_the_exact_f_of_the_measured_states() -> None:
     master, slave = _pair()
-    cfg = ControllerConfig(H=((1000.0, 0.0), (0.0, 1.0)), use_up=False)
+    cfg = ControllerConfig(
+        feedback=FeedbackConfig(H=((1000.0, 0.0), (0.0, 1.0))),
+        predictor=PredictorConfig(enabled=False),
+    )
     res = simulate(slave, IdealEstimator(cfg, slave), master=master, t_final=0.2, dt=1e-3)
     x = res.x
     # f(t_n, x_n, x_{n-1}) with the constant history x0 before t = 0, recomputed here
@@ -52,7 +56,7 @@ def test_config_kind_builds_it_and_unknown_kinds_name_it() -> None:
     plant = build_system(cfg["plant"], key="plant")
     section = dict(cfg["controller"], kind="ideal_estimator")
     ctrl = build_controller(section, master, plant)
-    assert isinstance(ctrl, IdealEstimator) and ctrl.config.use_fhat is False
+    assert isinstance(ctrl, IdealEstimator) and ctrl.config.estimator.enabled is False
     with pytest.raises(ConfigError, match="ideal_estimator"):
         build_controller(dict(cfg["controller"], kind="oracle"), master, plant)
 
@@ -60,7 +64,9 @@ def test_config_kind_builds_it_and_unknown_kinds_name_it() -> None:
 def test_bad_plants_and_configs_are_refused() -> None:
     _, slave = _pair()
     with pytest.raises(ValueError, match="chain-form"):
-        IdealEstimator(ControllerConfig(K=(300.0,), channel=0, state_dim=3), slave)
+        IdealEstimator(
+            ControllerConfig(feedback=FeedbackConfig(K=(300.0,)), channel=0, state_dim=3), slave
+        )
     with pytest.raises(ValueError, match="unknown"):
         IdealEstimator(ControllerConfig(), object())
 
@@ -69,7 +75,10 @@ def test_oracle_u_p_is_minus_the_clipped_true_residual() -> None:
     from fracsync.control import OracleResidual
 
     master, slave = _pair()
-    cfg = ControllerConfig(H=((1000.0, 0.0), (0.0, 1.0)), gamma=1e6, f_recurrent_weight=0.95)
+    cfg = ControllerConfig(
+        feedback=FeedbackConfig(H=((1000.0, 0.0), (0.0, 1.0))),
+        estimator=EstimatorConfig(gamma=1e6, network=NetworkSpec(recurrent_weight=0.95)),
+    )
     res = simulate(slave, OracleResidual(cfg, slave), master=master, t_final=0.3, dt=1e-3)
     x = res.x
     prev = np.vstack([x[:1], x[:-1]])

@@ -20,6 +20,7 @@ import pytest
 import fracsync.fuzzy
 from fracsync import FractionalStepper
 from fracsync.control import ControllerConfig, PredictiveController, SynchronizingController
+from fracsync.control.config import NetworkSpec, PredictorConfig, PrintedPredictorConfig
 from fracsync.control.predictive import PsiInputs
 from fracsync.control.synchronizing import build_psi_network
 from fracsync.experiments.closedloop import build_controller, build_system, example_config
@@ -109,17 +110,21 @@ class StepperLaw:
 
 
 def _pair(config: ControllerConfig, **kw: Any) -> tuple[PredictiveController, PredictiveController]:
-    inputs = PsiInputs(config.psi_e_lags, config.psi_use_uc, config.psi_use_up)
+    inputs = PsiInputs(
+        config.predictor.printed.e_lags,
+        config.predictor.printed.input_uc,
+        config.predictor.printed.input_up,
+    )
     opts = dict(
-        Np=config.Np,
-        Nc=config.Nc,
-        Q=config.Q,
-        R=config.R,
-        max_up=config.max_up,
-        du_min=config.du_min,
+        Np=config.predictor.printed.Np,
+        Nc=config.predictor.printed.Nc,
+        Q=config.predictor.printed.Q,
+        R=config.predictor.printed.R,
+        max_up=config.predictor.max_up,
+        du_min=config.predictor.printed.du_min,
         inputs=inputs,
-        p0=config.p0,
-        step_tol=config.step_tol,
+        p0=config.predictor.printed.p0,
+        step_tol=config.predictor.printed.step_tol,
         **kw,
     )
     fast = PredictiveController(build_psi_network(config), **opts)
@@ -129,7 +134,7 @@ def _pair(config: ControllerConfig, **kw: Any) -> tuple[PredictiveController, Pr
 
 def _example1(t_final: float) -> tuple[Any, Any, Any, dict[str, Any]]:
     cfg = example_config("example1")
-    cfg["controller"]["predictor"] = "printed"  # these tests pin the printed NMPC's paths
+    cfg["controller"]["predictor"]["kind"] = "printed"  # these tests pin the printed NMPC's paths
     master = build_system(cfg["master"], key="master")
     plant = build_system(cfg["plant"], key="plant")
     ctrl = build_controller(cfg["controller"], master, plant)
@@ -199,22 +204,23 @@ def test_real_example1_loop_u_p_sequence_agrees_with_the_general_path() -> None:
     "changes",
     [
         {},
-        {"network": "type1"},
-        {"network": "type1", "step_tol": 0.0},
+        {"network": {"kind": "type1"}},
+        {"network": {"kind": "type1"}, "step_tol": 0.0},
         {"Nc": 3, "Q": 2.0},
         {"step_response_every": 3},
-        {"psi_use_up": False},
-        {"psi_use_uc": False},
-        {"psi_e_lags": (1, 2, 3)},
-        {"psi_e_lags": (2,)},
-        {"psi_e_lags": (), "psi_use_uc": True},
-        {"fuzzifier": "singleton"},
+        {"input_up": False},
+        {"input_uc": False},
+        {"e_lags": (1, 2, 3)},
+        {"e_lags": (2,)},
+        {"e_lags": (), "input_uc": True},
+        {"network": {"fuzzifier": "singleton"}},
     ],
     ids=lambda c: ",".join(f"{k}={v}" for k, v in c.items()) or "example1",
 )
 def test_fast_and_general_give_the_same_u_p(changes: dict[str, Any]) -> None:
-    cfg = ControllerConfig().replace(**changes)
-    fast, general = _pair(cfg, step_response_every=cfg.step_response_every)
+    # changes of the printed predictor (predictor.printed)
+    cfg = ControllerConfig().replace(predictor={"printed": changes})
+    fast, general = _pair(cfg, step_response_every=cfg.predictor.printed.step_response_every)
     assert fast._rollout is not None and general._rollout is None
     t = np.arange(300) * 1e-3
     es = 0.3 * np.exp(-3 * t) * np.cos(40 * t) + 0.01 * np.sin(400 * t)
@@ -224,11 +230,11 @@ def test_fast_and_general_give_the_same_u_p(changes: dict[str, Any]) -> None:
     assert np.max(np.abs(a - b)) <= 1e-12
     assert np.array_equal(fast.last.E_free, general.last.E_free)
     assert np.array_equal(fast.last.g, general.last.g)
-    if cfg.network == "type1" and cfg.step_tol > 0.0:
+    if cfg.predictor.printed.network.kind == "type1" and cfg.predictor.printed.step_tol > 0.0:
         # symmetric u_p MFs and theta(0) = 0: the step response is round-off, filtered to 0
         # (tests/control/test_startup.py)
         assert np.all(a == 0.0)
-    elif cfg.psi_use_up:
+    elif cfg.predictor.printed.input_up:
         assert np.ptp(a) > 1.0  # not a trivially constant sequence
     else:
         assert np.all(a == 0.0)  # without u_p in psi the step response is zero
@@ -265,7 +271,8 @@ def test_no_rule_fires_gives_zero_like_the_network() -> None:
 
 
 def test_recurrent_psi_keeps_the_general_path() -> None:
-    cfg = ControllerConfig(psi_recurrent_weight=0.3)
+    recurrent = PrintedPredictorConfig(network=NetworkSpec(recurrent_weight=0.3))
+    cfg = ControllerConfig(predictor=PredictorConfig(printed=recurrent))
     psi = build_psi_network(cfg)
     assert not is_stateless(psi)
     ctrl = PredictiveController(psi, Np=10)
@@ -295,12 +302,12 @@ def test_example1_mse_unchanged_against_the_general_paths(monkeypatch: Any) -> N
     monkeypatch.setattr(fracsync.fuzzy, "FractionalAdaptiveLaw", StepperLaw)
     psi = Opaque(build_psi_network(cfg))
     ref_ctrl = SynchronizingController(
-        cfg, psi_network=psi, psi_learner=TextbookRLS(16, cfg.p0, np.zeros(16))
+        cfg, psi_network=psi, psi_learner=TextbookRLS(16, cfg.predictor.printed.p0, np.zeros(16))
     )
     assert ref_ctrl.nmpc is not None and ref_ctrl.nmpc._rollout is None
     assert isinstance(ref_ctrl._law, StepperLaw)
     ref = simulate(plant, ref_ctrl, master=master, t_final=t_final, dt=1e-3)
-    assert psi.calls == (2 * cfg.Np + 1) * 1001
+    assert psi.calls == (2 * cfg.predictor.printed.Np + 1) * 1001
     m_new, m_ref = new.metrics(settle_time=0.0), ref.metrics(settle_time=0.0)
     for key in ("mse_e1", "mse_e2"):
         assert abs(m_new[key] - m_ref[key]) <= 1e-9 * abs(m_ref[key]), key

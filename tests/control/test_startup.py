@@ -17,6 +17,11 @@ import pytest
 
 from fracsync._jit import jit_available
 from fracsync.control import ControllerConfig, PredictiveController
+from fracsync.control.config import (
+    NetworkSpec,
+    PredictorConfig,
+    PrintedPredictorConfig,
+)
 from fracsync.control.predictive import PsiInputs
 from fracsync.control.synchronizing import build_psi_network
 
@@ -31,14 +36,15 @@ def _signals(n: int = 200) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _nmpc(network: str, use_jit: bool = False, **kw: Any) -> PredictiveController:
-    cfg = ControllerConfig(network=network)
+    printed = PrintedPredictorConfig(network=NetworkSpec(kind=network))
+    cfg = ControllerConfig(predictor=PredictorConfig(printed=printed))
     return PredictiveController(
         build_psi_network(cfg),
-        Np=cfg.Np,
-        R=cfg.R,
-        max_up=cfg.max_up,
-        du_min=cfg.du_min,
-        p0=cfg.p0,
+        Np=cfg.predictor.printed.Np,
+        R=cfg.predictor.printed.R,
+        max_up=cfg.predictor.max_up,
+        du_min=cfg.predictor.printed.du_min,
+        p0=cfg.predictor.printed.p0,
         use_jit=use_jit,
         **kw,
     )
@@ -125,4 +131,5 @@ def test_a_bad_step_tol_in_a_config_names_it() -> None:
     master = build_system(cfg["master"], key="master")
     plant = build_system(cfg["plant"], key="plant")
     with pytest.raises(ConfigError, match="step_tol"):
-        build_controller(dict(cfg["controller"], step_tol=-1.0), master, plant)
+        cfg["controller"]["predictor"]["printed"]["step_tol"] = -1.0
+        build_controller(cfg["controller"], master, plant)

@@ -20,6 +20,13 @@ from fracsync.control import (
     SynchronizingController,
     WorkingPredictiveController,
 )
+from fracsync.control.config import (
+    CompensatorConfig,
+    EstimatorConfig,
+    FeedbackConfig,
+    PredictorConfig,
+    WorkingPredictorConfig,
+)
 from fracsync.control.synchronizing import build_working_psi
 from fracsync.control.working import (
     bryson_weights,
@@ -33,7 +40,9 @@ K1 = 50.0  # the feedback gain of the test loop: T = 1 / K1 = 20 ms, Np = 20
 
 
 def _predictor(use_jit: bool = False, **kw: Any) -> WorkingPredictiveController:
-    cfg = ControllerConfig(K=(K1,), order=1.0, dt=DT, channel=0, state_dim=1)
+    cfg = ControllerConfig(
+        feedback=FeedbackConfig(K=(K1,), order=1.0), dt=DT, channel=0, state_dim=1
+    )
     args: dict[str, Any] = {
         "K": (K1,),
         "order": 1.0,
@@ -266,34 +275,36 @@ def test_working_is_the_default_and_printed_is_a_preset() -> None:
     assert c.nmpc.Np == 67 and c.nmpc.Nc == 1
     from fracsync.control import PredictiveController
 
-    p = SynchronizingController(ControllerConfig(predictor="printed"))
+    p = SynchronizingController(ControllerConfig(predictor=PredictorConfig(kind="printed")))
     assert isinstance(p.nmpc, PredictiveController) and p.nmpc.Np == 10
-    assert SynchronizingController(ControllerConfig(use_up=False)).nmpc is None
+    assert (
+        SynchronizingController(ControllerConfig(predictor=PredictorConfig(enabled=False))).nmpc
+        is None
+    )
 
 
 @pytest.mark.parametrize(
     ("field", "bad"),
     [
-        ("predictor", "best"),
-        ("wp_lags_e", 0),
-        ("wp_lags_e", 1.5),
-        ("wp_lags_u", 0),
-        ("wp_horizon", 0),
-        ("wp_time_constant", -0.1),
-        ("wp_time_constant", float("nan")),
-        ("wp_control_horizon", 0),
-        ("wp_effort", 0.0),
-        ("wp_input_gain", -1.0),
-        ("wp_skill_window", 0),
-        ("wp_skill_window", True),
-        ("wp_p0", -1.0),
-        ("wp_forgetting", 0.0),
-        ("wp_forgetting", 1.5),
+        ("lags_e", 0),
+        ("lags_e", 1.5),
+        ("lags_u", 0),
+        ("Np", 0),
+        ("time_constant", -0.1),
+        ("time_constant", float("nan")),
+        ("Nc", 0),
+        ("effort", 0.0),
+        ("input_gain", -1.0),
+        ("skill_window", 0),
+        ("skill_window", True),
+        ("p0", -1.0),
+        ("forgetting", 0.0),
+        ("forgetting", 1.5),
     ],
 )
 def test_bad_working_fields_are_refused_by_name(field: str, bad: Any) -> None:
-    with pytest.raises(ValueError, match=field):
-        ControllerConfig(**{field: bad})
+    with pytest.raises(ValueError, match=rf"^{field} must"):
+        WorkingPredictorConfig(**{field: bad})
     from fracsync.experiments.closedloop import (
         ConfigError,
         build_controller,
@@ -304,13 +315,19 @@ def test_bad_working_fields_are_refused_by_name(field: str, bad: Any) -> None:
     cfg = example_config("example1")
     master = build_system(cfg["master"], key="master")
     plant = build_system(cfg["plant"], key="plant")
-    with pytest.raises(ConfigError, match=field):
-        build_controller(dict(cfg["controller"], **{field: bad}), master, plant)
+    cfg["controller"]["predictor"]["working"][field] = bad
+    with pytest.raises(ConfigError, match=rf"key 'controller\.predictor\.working\.{field}': must"):
+        build_controller(cfg["controller"], master, plant)
+
+
+def test_an_unknown_predictor_kind_is_refused_by_its_path() -> None:
+    with pytest.raises(ValueError, match=r"^predictor\.kind must be one of 'working', 'printed'"):
+        ControllerConfig.from_dict({"predictor": {"kind": "best"}})
 
 
 def test_control_horizon_must_fit_the_horizon() -> None:
-    with pytest.raises(ValueError, match="wp_control_horizon"):
-        ControllerConfig(wp_horizon=3, wp_control_horizon=4)
+    with pytest.raises(ValueError, match=r"predictor\.working\.Nc \(4\) must be <= Np \(3\)"):
+        ControllerConfig.from_dict({"predictor": {"working": {"Np": 3, "Nc": 4}}})
     with pytest.raises(ValueError, match="Nc must be <= Np"):
         _predictor(Np=3, Nc=4)
 
@@ -344,7 +361,7 @@ def test_step_checks_its_input() -> None:
 
 def test_sign_compensator_is_predicted_by_its_one_sample_boundary_layer() -> None:
     # Example 1: u_c = -11 sign(e^T P b); one sample of switching moves s by |Pb|_2 c 11
-    ctrl = SynchronizingController(ControllerConfig(compensator="sign"))
+    ctrl = SynchronizingController(ControllerConfig(compensator=CompensatorConfig(kind="sign")))
     uc = ctrl.nmpc.compensator
     c = DT**0.98 / math.gamma(1.98)
     assert uc.kind == "sign" and uc.width == pytest.approx(abs(ctrl._Pb[1]) * c * 11.0)
@@ -358,7 +375,7 @@ def test_the_default_smooth_compensator_is_predicted_as_it_acts() -> None:
     cfg = ControllerConfig()
     ctrl = SynchronizingController(cfg)
     uc = ctrl.nmpc.compensator
-    assert cfg.compensator == "tanh" and uc.kind == "tanh"
+    assert cfg.compensator.kind == "tanh" and uc.kind == "tanh"
     assert uc.width == pytest.approx(cfg.compensator_width)
     for s_val in (-3.0, -0.4, 0.0, 0.2, 5.0):
         e = np.array([0.0, s_val * uc.width / ctrl._Pb[1]])
@@ -366,7 +383,7 @@ def test_the_default_smooth_compensator_is_predicted_as_it_acts() -> None:
 
 
 def test_the_predictor_gets_eq6_without_u_p_and_the_parts_add_up() -> None:
-    cfg = ControllerConfig(gamma=1e3)
+    cfg = ControllerConfig(estimator=EstimatorConfig(gamma=1e3))
     ctrl = SynchronizingController(cfg)
     seen: list[tuple[float, float]] = []
     step = ctrl.nmpc.step

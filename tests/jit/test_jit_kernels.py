@@ -184,12 +184,12 @@ def test_nmpc_step_from_the_same_state(recorded: dict[str, Any]) -> None:
     cfg = recorded["config"]
     jit = PredictiveController(
         build_psi_network(cfg),
-        Np=cfg.Np,
-        Q=cfg.Q,
-        R=cfg.R,
-        max_up=cfg.max_up,
-        du_min=cfg.du_min,
-        p0=cfg.p0,
+        Np=cfg.predictor.printed.Np,
+        Q=cfg.predictor.printed.Q,
+        R=cfg.predictor.printed.R,
+        max_up=cfg.predictor.max_up,
+        du_min=cfg.predictor.printed.du_min,
+        p0=cfg.predictor.printed.p0,
         learn=False,
         use_jit=True,
     )
@@ -208,9 +208,16 @@ def test_nmpc_step_from_the_same_state(recorded: dict[str, Any]) -> None:
         E = max(float(np.max(np.abs(last.E_free))), 1e-300)
         assert float(np.max(np.abs(got.g - last.g))) <= RTOL * E / abs(du) + 1e-300
         # the compiled solve against LAPACK's on the same g and E_free
-        ref = predictive_increments(dynamic_matrix(got.g, cfg.Nc), got.E_free, cfg.Q, cfg.R)
+        ref = predictive_increments(
+            dynamic_matrix(got.g, cfg.predictor.printed.Nc),
+            got.E_free,
+            cfg.predictor.printed.Q,
+            cfg.predictor.printed.R,
+        )
         worst = max(worst, _rel(got.dU, ref))
-        assert np.isclose(got.u_p, np.clip(u_p + got.dU[0], -cfg.max_up, cfg.max_up))
+        assert np.isclose(
+            got.u_p, np.clip(u_p + got.dU[0], -cfg.predictor.max_up, cfg.predictor.max_up)
+        )
     assert worst <= RTOL
 
 

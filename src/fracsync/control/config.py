@@ -60,18 +60,30 @@ __all__ = [
 class ConfigFieldError(ValueError):
     """A bad value of a controller-config field; ``path`` is its dotted path in the tree.
 
-    The message starts with the path (``"estimator.gamma must be >= 0 ..."``; an old flat
-    name: ``"gamma: moved to estimator.gamma"``).
+    The message starts with the path (``"estimator.gamma must be >= 0 ..."``). An old flat
+    name carries its new places in ``moved`` (``"gamma: moved to estimator.gamma"``).
     """
 
-    def __init__(self, path: str, what: str) -> None:
-        sep = ": " if what.startswith("moved to ") else " "
+    def __init__(self, path: str, what: str = "", *, moved: tuple[str, ...] = ()) -> None:
+        if moved:
+            what = "moved to " + " and ".join(moved) + (f" {what}" if what else "")
+        sep = ": " if moved else " "
         super().__init__(f"{path}{sep}{what}")
         self.path = path
         self.what = what
+        self.moved = moved
+
+    @classmethod
+    def old_name(cls, name: str, note: str = "") -> ConfigFieldError:
+        """The error for 0.x's flat field ``name`` (a key of :data:`MOVED`)."""
+        return cls(name, note, moved=tuple(MOVED[name].split(" and ")))
 
     def under(self, prefix: str) -> ConfigFieldError:
-        """The same error with ``prefix.`` before the path."""
+        """The same error with ``prefix.`` before the path (and before the new places)."""
+        if self.moved:
+            note = self.what.split(" and ".join(self.moved), 1)[1].strip()
+            places = tuple(f"{prefix}.{p}" for p in self.moved)
+            return ConfigFieldError(f"{prefix}.{self.path}", note, moved=places)
         return ConfigFieldError(f"{prefix}.{self.path}", self.what)
 
 
@@ -187,12 +199,14 @@ class NetworkSpec:
         ``"singleton"``.
     centers
         The membership-function centres, the same for every input. For the estimator they are
-        in the units of the slave state (Example 1: ``[-10, 0, 10]``, the minus sign lost in
-        print restored); for the predictor's ``psi`` in units of each input's scale (the
-        default ``[-1, 1]``: 2 MFs at ``+-`` the scale).
+        in the units of the slave state (default Example 1's ``[-10, 0, 10]``, the minus sign
+        lost in print restored); for the predictor's ``psi`` in units of each input's scale
+        (default ``[-1, 1]``: 2 MFs at ``+-`` the scale). ``None``: the default of the
+        network's role, filled in by the part that owns it.
     sigma, input_sigma
         Width intervals ``(lower, upper)`` of the MFs and of the non-singleton inputs, in the
-        same units as ``centers``.
+        same units as ``centers`` (defaults: ``[5, 10]`` and ``[0.01, 0.1]`` for the
+        estimator, ``[0.5, 1]`` and ``[0.01, 0.1]`` for ``psi``; ``None``: that default).
     recurrent_weight
         ``lambda`` of the recurrent memberships, in ``[0, 1)``; 0 is no recurrence.
     recurrence, fuzzification, normalization
@@ -202,9 +216,9 @@ class NetworkSpec:
 
     kind: Literal["type2", "type1"] = "type2"
     fuzzifier: Literal["nonsingleton", "singleton"] = "nonsingleton"
-    centers: tuple[float, ...] = (-10.0, 0.0, 10.0)
-    sigma: tuple[float, float] = (5.0, 10.0)
-    input_sigma: tuple[float, float] = (0.01, 0.1)
+    centers: tuple[float, ...] | None = None
+    sigma: tuple[float, float] | None = None
+    input_sigma: tuple[float, float] | None = None
     recurrent_weight: float = 0.0
     recurrence: Literal["convex", "paper", "none"] = "convex"
     fuzzification: Literal["exact", "paper"] = "exact"
@@ -216,9 +230,11 @@ class NetworkSpec:
         _choice("recurrence", self.recurrence, ("convex", "paper", "none"))
         _choice("fuzzification", self.fuzzification, ("exact", "paper"))
         _choice("normalization", self.normalization, ("nie-tan", "paper"))
-        _set(self, "centers", _floats("centers", self.centers))
-        _set(self, "sigma", _interval("sigma", self.sigma))
-        _set(self, "input_sigma", _interval("input_sigma", self.input_sigma))
+        if self.centers is not None:
+            _set(self, "centers", _floats("centers", self.centers))
+        for name in ("sigma", "input_sigma"):
+            if getattr(self, name) is not None:
+                _set(self, name, _interval(name, getattr(self, name)))
         _set(
             self, "recurrent_weight", _unit("recurrent_weight", self.recurrent_weight, closed=False)
         )
@@ -239,8 +255,26 @@ class NetworkSpec:
         }
 
 
-def _psi_network() -> NetworkSpec:
-    return NetworkSpec(centers=(-1.0, 1.0), sigma=(0.5, 1.0), input_sigma=(0.01, 0.1))
+    def filled(self, defaults: NetworkSpec) -> NetworkSpec:
+        """This spec with its unset (``None``) MFs taken from ``defaults``."""
+        names = ("centers", "sigma", "input_sigma")
+        unset = {k: getattr(defaults, k) for k in names if getattr(self, k) is None}
+        return dataclasses.replace(self, **unset) if unset else self
+
+    def mfs(self) -> tuple[tuple[float, ...], tuple[float, float], tuple[float, float]]:
+        """``(centers, sigma, input_sigma)``, filled in (a spec outside a part has no role)."""
+        if self.centers is None or self.sigma is None or self.input_sigma is None:
+            raise ValueError("NetworkSpec: centers, sigma and input_sigma are not filled in")
+        return self.centers, self.sigma, self.input_sigma
+
+
+#: The default MFs of each role (a spec's unset entries are taken from these).
+F_NETWORK = NetworkSpec(centers=(-10.0, 0.0, 10.0), sigma=(5.0, 10.0), input_sigma=(0.01, 0.1))
+PSI_NETWORK = NetworkSpec(centers=(-1.0, 1.0), sigma=(0.5, 1.0), input_sigma=(0.01, 0.1))
+
+
+def _network_part(value: Any, defaults: NetworkSpec) -> NetworkSpec:
+    return _part("network", NetworkSpec, value).filled(defaults)
 
 
 @dataclass(frozen=True)
@@ -303,7 +337,7 @@ class EstimatorConfig:
 
     def __post_init__(self) -> None:
         _flag("enabled", self.enabled)
-        _set(self, "network", _part("network", NetworkSpec, self.network))
+        _set(self, "network", _network_part(self.network, F_NETWORK))
         _set(self, "gamma", _pos("gamma", self.gamma, allow_zero=True))
         if self.adaptive_order is not None:
             _set(self, "adaptive_order", _unit("adaptive_order", self.adaptive_order, closed=True))
@@ -393,7 +427,7 @@ class WorkingPredictorConfig:
     skill_window: int = 100
     p0: float = 100.0
     forgetting: float = 1.0
-    network: NetworkSpec = field(default_factory=_psi_network)
+    network: NetworkSpec = field(default_factory=NetworkSpec)
 
     def __post_init__(self) -> None:
         for name in ("lags_e", "lags_u", "Nc", "skill_window"):
@@ -408,7 +442,7 @@ class WorkingPredictorConfig:
         _set(self, "input_gain", _pos("input_gain", self.input_gain))
         _set(self, "p0", _pos("p0", self.p0))
         _set(self, "forgetting", _unit("forgetting", self.forgetting, closed=True))
-        net = _part("network", NetworkSpec, self.network)
+        net = _network_part(self.network, PSI_NETWORK)
         if net.recurrent_weight != 0.0:
             raise ConfigFieldError(
                 "network.recurrent_weight",
@@ -459,7 +493,7 @@ class PrintedPredictorConfig:
     input_uc: bool = True
     input_up: bool = True
     e_scale: float = 1.0
-    network: NetworkSpec = field(default_factory=_psi_network)
+    network: NetworkSpec = field(default_factory=NetworkSpec)
     p0: float = 100.0
     forgetting: float = 1.0
 
@@ -491,7 +525,7 @@ class PrintedPredictorConfig:
             raise ConfigFieldError("e_lags", str(exc)) from None
         _set(self, "e_lags", inputs.e_lags)
         _set(self, "e_scale", _pos("e_scale", self.e_scale))
-        _set(self, "network", _part("network", NetworkSpec, self.network))
+        _set(self, "network", _network_part(self.network, PSI_NETWORK))
         _set(self, "p0", _pos("p0", self.p0))
         _set(self, "forgetting", _unit("forgetting", self.forgetting, closed=True))
 
@@ -632,7 +666,7 @@ def _refuse_moved(cls: type[P]) -> type[P]:
     def __init__(self: Any, *args: Any, **kwargs: Any) -> None:
         moved = [k for k in kwargs if k in MOVED and k not in _TOP]
         if moved:
-            raise ConfigFieldError(moved[0], moved_to(moved[0]))
+            raise ConfigFieldError.old_name(moved[0])
         init(self, *args, **kwargs)
 
     setattr(cls, "__init__", __init__)  # noqa: B010 - a wrapped dataclass __init__
@@ -697,7 +731,7 @@ class ControllerConfig:
         for name in _PARTS:
             value = getattr(self, name)
             if name in MOVED and isinstance(value, str):  # 0.x's compensator/predictor = "..."
-                raise ConfigFieldError(name, f"{moved_to(name)} (got {value!r})")
+                raise ConfigFieldError.old_name(name, f"(got {value!r})")
             _set(self, name, _part(name, _PARTS[name], value))
         _set(self, "dt", _pos("dt", self.dt))
         K = self.feedback.K
@@ -737,7 +771,7 @@ class ControllerConfig:
         """
         for key in mapping:
             if key in MOVED and not (key in _PARTS and isinstance(mapping[key], Mapping)):
-                raise ConfigFieldError(key, moved_to(key))
+                raise ConfigFieldError.old_name(key)
         return _from_mapping(cls, mapping)
 
     @property
@@ -781,7 +815,7 @@ class ControllerConfig:
         out: dict[str, Any] = {}
         for key, value in changes.items():
             if key in MOVED and not (key in _PARTS and not isinstance(value, str)):
-                raise ConfigFieldError(key, moved_to(key))
+                raise ConfigFieldError.old_name(key)
             if key not in _TOP:
                 raise ConfigFieldError(
                     key, f"is not a field of ControllerConfig; expected one of: {', '.join(_TOP)}"

@@ -83,7 +83,7 @@ def _network(spec: NetworkSpec, centers: Any, sigma: Any, scale: Any = 1.0) -> A
 
     w = spec.recurrent_weight
     opts = spec.options()
-    xlo, xup = spec.input_sigma
+    xlo, xup = spec.mfs()[2]
     if spec.kind == "type2":
         xs = None if spec.singleton else (xlo * scale, xup * scale)
         return RNT2FNN(centers, sigma, input_sigma=xs, recurrent_weight=w, **opts)
@@ -96,8 +96,9 @@ def build_f_network(config: ControllerConfig) -> Any:
     """The network ``f_hat`` of ``config`` (``estimator.network`` on the slave state)."""
     spec = config.estimator.network
     assert config.state_dim is not None
-    centers = np.tile(np.asarray(spec.centers), (config.state_dim, 1))
-    return _network(spec, centers, spec.sigma)
+    c, sigma, _ = spec.mfs()
+    centers = np.tile(np.asarray(c), (config.state_dim, 1))
+    return _network(spec, centers, sigma)
 
 
 def build_psi_network(config: ControllerConfig) -> Any:
@@ -115,9 +116,9 @@ def build_psi_network(config: ControllerConfig) -> Any:
     if pc.input_up:
         scales.append(config.predictor.max_up)
     s = np.asarray(scales)
-    k = len(spec.centers)
-    centers = np.stack([c * s for c in spec.centers], axis=1)
-    lo, up = spec.sigma
+    mf, (lo, up), _ = spec.mfs()
+    k = len(mf)
+    centers = np.stack([c * s for c in mf], axis=1)
     slo = np.stack([lo * s] * k, axis=1)
     sup = np.stack([up * s] * k, axis=1)
     return _network(spec, centers, (slo, sup), s)
@@ -130,7 +131,8 @@ def build_working_psi(config: ControllerConfig) -> Any:
     recurrence (the model is stateless, so its rollouts need no rewinding).
     """
     spec = config.predictor.working.network
-    return _network(spec, [list(spec.centers)], spec.sigma)
+    c, sigma, _ = spec.mfs()
+    return _network(spec, [list(c)], sigma)
 
 
 def build_working_predictor(

@@ -297,7 +297,8 @@ def build_controller(
         if kind == "channel":
             return SynchronizingController(cfg)
     except ConfigFieldError as exc:  # names the field: the file's key
-        raise ConfigError(exc.what, source=source, key=f"controller.{exc.path}") from None
+        err = exc.under("controller")
+        raise ConfigError(err.what, source=source, key=err.path) from None
     except (ValueError, TypeError) as exc:
         raise ConfigError(str(exc), source=source, key="controller") from None
     raise ConfigError(

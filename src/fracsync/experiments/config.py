@@ -23,7 +23,14 @@ import numpy as np
 from .._errors import ConfigError
 from .registry import check_value, merge_config
 
-__all__ = ["EXAMPLES", "PRINTED", "example_config", "load_toml", "resolve_config"]
+__all__ = [
+    "EXAMPLES",
+    "PRINTED",
+    "every_network",
+    "example_config",
+    "load_toml",
+    "resolve_config",
+]
 
 #: The paper's method as printed, as overrides of a shipped example: Section 4's psi and NMPC
 #: (eq. 51) and the sign compensator of eq. (44). The shipped examples run fracsync's
@@ -33,6 +40,20 @@ __all__ = ["EXAMPLES", "PRINTED", "example_config", "load_toml", "resolve_config
 PRINTED: Mapping[str, Any] = {
     "controller": {"predictor": {"kind": "printed"}, "compensator": {"kind": "sign"}}
 }
+
+
+def every_network(**fields: Any) -> dict[str, Any]:
+    """``[controller]`` overrides setting ``fields`` in each fuzzy network's table.
+
+    The estimator's, the printed ``psi``'s and the working ``psi``'s
+    (``controller.estimator.network``, ``controller.predictor.printed.network``,
+    ``controller.predictor.working.network``), e.g. ``every_network(kind="type1")``.
+    """
+    return {
+        "estimator": {"network": dict(fields)},
+        "predictor": {"printed": {"network": dict(fields)}, "working": {"network": dict(fields)}},
+    }
+
 
 #: Tables whose keys are not fixed by the base config (checked by the object they build).
 _FREE_TABLES = (

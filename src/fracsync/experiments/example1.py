@@ -24,7 +24,7 @@ from ._files import write_csv as _write_csv
 from ._parts import metrics_of as _metrics
 from ._parts import prepare as _prepare
 from .closedloop import example_config
-from .config import PRINTED
+from .config import PRINTED, every_network
 from .registry import merge_config
 
 __all__ = [
@@ -70,7 +70,7 @@ EXAMPLE1_VARIANTS: tuple[Variant, ...] = (
     Variant(
         "rnt1fnn",
         "the same with type-1 networks (RNT1FNN), widths at the interval midpoints",
-        merge_config(PRINTED, {"controller": {"network": "type1"}}),
+        merge_config(PRINTED, {"controller": every_network(kind="type1")}),
     ),
     Variant(
         "working",
@@ -86,16 +86,26 @@ EXAMPLE1_VARIANTS: tuple[Variant, ...] = (
     Variant(
         "singleton",
         "singleton fuzzifier instead of non-singleton",
-        {"controller": {"fuzzifier": "singleton"}},
+        {"controller": every_network(fuzzifier="singleton")},
     ),
     Variant(
         "no_recurrence",
         "memberships without recurrence (lambda = 0)",
-        {"controller": {"f_recurrent_weight": 0.0}},
+        {"controller": {"estimator": {"network": {"recurrent_weight": 0.0}}}},
     ),
-    Variant("no_up", "without any predictive term (u_p = 0)", {"controller": {"use_up": False}}),
-    Variant("no_uc", "without the compensator u_c", {"controller": {"use_uc": False}}),
-    Variant("fhat_zero", "without the estimator (f_hat = 0)", {"controller": {"use_fhat": False}}),
+    Variant(
+        "no_up",
+        "without any predictive term (u_p = 0)",
+        {"controller": {"predictor": {"enabled": False}}},
+    ),
+    Variant(
+        "no_uc", "without the compensator u_c", {"controller": {"compensator": {"enabled": False}}}
+    ),
+    Variant(
+        "fhat_zero",
+        "without the estimator (f_hat = 0)",
+        {"controller": {"estimator": {"enabled": False}}},
+    ),
     Variant(
         "ideal_f",
         "the plant's exact f in place of f_hat (ideal estimator, a reference)",
@@ -104,7 +114,7 @@ EXAMPLE1_VARIANTS: tuple[Variant, ...] = (
     Variant(
         "sign_uc",
         "the sign compensator of eq. (44) instead of the smooth one",
-        {"controller": {"compensator": "sign"}},
+        {"controller": {"compensator": {"kind": "sign"}}},
     ),
 )
 

@@ -19,7 +19,7 @@ The rules (each one is a function here, with its test)
       (eqs. 8, 37); a ``K`` that does not is refused (:func:`check_gains`).
     * MF partition of ``f_hat`` (:func:`partition_rule`): per input, the 1st to 99th
       percentile of the measured signal; the controller uses one partition for every input
-      (``ControllerConfig.f_centers``), so their envelope ``[lo, hi]`` is used; ``m`` centres
+      (``controller.estimator.network.centers``), so their envelope ``[lo, hi]`` is used; ``m`` centres
       (the config's count) evenly over it, spacing ``d = (hi - lo) / (m - 1)``; antecedent
       widths ``[d / 2, d]`` (the ratio of both shipped examples and the tutorial: centres
       10 apart, widths ``[5, 10]``); non-singleton input widths ``[max(d / 200, s), max(d / 40,
@@ -31,7 +31,7 @@ The rules (each one is a function here, with its test)
     * Compensator (eq. 44): gain ``G = Max_up + Max_eps`` from the stated bounds; a smooth
       compensator gets the boundary layer ``w = 2 (P b)_n G dt^q / Gamma(1 + q)`` (a
       one-sample loop gain of 1/2 on ``s = e^T P b``, docs/compare.md).
-    * Error scale of the printed ``psi`` (``psi_e_scale``): the largest steady ``max |e_i|`` of
+    * Error scale of the printed ``psi`` (``predictor.printed.e_scale``): the largest steady ``max |e_i|`` of
       the chosen adaptation probe (the working predictor scales itself from ``G`` and ``K``).
     * Adaptation rate (:func:`gamma_rule`): the probe with the smallest score
       ``sum_i log10(steady RMS e_i)`` (the tuning score of ``fracsync compare``), halved: the
@@ -54,6 +54,7 @@ from typing import Any
 import numpy as np
 
 from .._errors import ConfigError, SimulationDiverged, SimulationError
+from ..control.config import MOVED, moved_to
 
 __all__ = [
     "Derived",
@@ -220,10 +221,12 @@ def _probe(
     resolved: Mapping[str, Any], controller: Mapping[str, Any], t_probe: float, source: str
 ) -> Any:
     from .closedloop import run_closed_loop
+    from .registry import merge_config
 
     cfg = copy.deepcopy(dict(resolved))
     cfg["run"] = {**cfg["run"], "t_final": t_probe, "memory": "fast"}
-    cfg["controller"] = {**cfg["controller"], **controller, "memory": "fast"}
+    fast = {"estimator": {"memory": "fast"}}
+    cfg["controller"] = merge_config(merge_config(cfg["controller"], controller), fast)
     return run_closed_loop(cfg, source=source)
 
 
@@ -255,7 +258,7 @@ def derive_setup(
     max_probes
         Most adaptation-rate probes.
     keep
-        Dotted keys (``"controller.gamma"``, ...) whose value in ``config`` is kept instead of
+        Dotted keys (``"controller.estimator.gamma"``, ...) whose value in ``config`` is kept instead of
         derived.
     progress
         Called with a line of text after each probe (``None``: silent).
@@ -271,6 +274,7 @@ def derive_setup(
         Matignon's condition, or a stabilised probe that diverges (the gain is too small).
     """
     from .closedloop import load_toml, resolve_config
+    from .registry import iter_leaves, lookup_default, merge_config, set_path
 
     if isinstance(config, (str, Path)):
         src = str(config) if source is None else source
@@ -282,11 +286,13 @@ def derive_setup(
     ctrl = resolved["controller"]
     say = progress or (lambda line: None)
     keep = tuple(keep)
-    valid_keep = {f"controller.{k}" for k in ctrl}
+    valid_keep = {f"controller.{k}" for k, _ in iter_leaves(ctrl)}
     for k in keep:
         if k not in valid_keep:
+            old = k.removeprefix("controller.")
+            hint = f"; {moved_to(old, 'controller.')}" if old in MOVED else ""
             raise ConfigError(
-                "expected a key of [controller] to keep (e.g. controller.gamma)",
+                f"expected a key of [controller] to keep (e.g. controller.estimator.gamma){hint}",
                 source="--keep",
                 key=k,
             )
@@ -306,12 +312,13 @@ def derive_setup(
         )
     run = resolved["run"]
     dt = float(run["dt"])
-    q = float(ctrl["order"])
-    K = [float(k) for k in ctrl["K"]]
+    fb = ctrl["feedback"]
+    q = float(fb["order"])
+    K = [float(k) for k in fb["K"]]
     try:
-        margin, Pb_n = check_gains(K, q, ctrl.get("H", 1.0))
+        margin, Pb_n = check_gains(K, q, fb.get("H", 1.0))
     except ValueError as exc:
-        raise ConfigError(str(exc), source=src, key="controller.K") from None
+        raise ConfigError(str(exc), source=src, key="controller.feedback.K") from None
     t_probe = float(probe_time) if probe_time is not None else min(float(run["t_final"]), 2.0)
     if not (math.isfinite(t_probe) and t_probe >= 20 * dt):
         raise ConfigError(
@@ -322,21 +329,22 @@ def derive_setup(
     derived: list[Derived] = []
 
     given = dict(user.get("controller", {}))
+    given_gain = dict(given.get("compensator", {}) or {}).get("gain")
 
     def put(key: str, value: Any, rule: str) -> None:
         name = key.split(".", 1)[1]
         if key in keep:
-            value = ctrl[name]
+            value = lookup_default(ctrl, name)
             rule = "kept from the input file (--keep)"
             if value is None:  # unset: the library's rule applies, nothing to write
                 return
-        elif name == "uc_gain" and name in given:
-            value, rule = given[name], "set in the input file (it replaces eq. 44's gain)"
+        elif name == "compensator.gain" and given_gain is not None:
+            value, rule = given_gain, "set in the input file (it replaces eq. 44's gain)"
         derived.append(Derived(key, value, rule))
 
     derived.append(
         Derived(
-            "controller.K",
+            "controller.feedback.K",
             K,
             f"from the input file; Matignon's condition holds with a margin of {margin:.3g} rad "
             f"(|arg eig(A)| > q pi/2, q = {q:g}) and A is Hurwitz, (P b)_n = {Pb_n:.4g} (eq. 37)",
@@ -345,13 +353,15 @@ def derive_setup(
 
     # 1. the stabilised probe: u = -K^T e + D^q y_n
     try:
-        lin = _probe(resolved, {"use_fhat": False, "use_uc": False, "use_up": False}, t_probe, src)
+        off = {"enabled": False}
+        linear = {"estimator": off, "compensator": off, "predictor": off}
+        lin = _probe(resolved, linear, t_probe, src)
     except (SimulationDiverged, SimulationError) as exc:
         raise ConfigError(
             f"the stabilised probe (u = -K^T e + D^q y_n, {t_probe:g} s) failed: {exc}; "
             "a larger K may be needed",
             source=src,
-            key="controller.K",
+            key="controller.feedback.K",
         ) from None
     say(f"setup: stabilised probe ({t_probe:g} s) done")
     t = np.asarray(lin.t)
@@ -361,24 +371,24 @@ def derive_setup(
     highs = [float(np.percentile(x[:, j], 99.0)) for j in range(x.shape[1])]
     lo, hi = min(lows), max(highs)
     noise = _noise_level(run)
-    n_mf = len(ctrl["f_centers"])
+    n_mf = len(ctrl["estimator"]["network"]["centers"])
     centres, sigma, in_sigma = partition_rule(lo, hi, n_mf, noise)
     pairs = enumerate(zip(lows, highs, strict=True))
     ranges = ", ".join(f"x{j + 1} [{a:.3g}, {b:.3g}]" for j, (a, b) in pairs)
     put(
-        "controller.f_centers",
+        "controller.estimator.network.centers",
         [round(c, 6) for c in centres],
         f"{n_mf} centres evenly over [{lo:.4g}, {hi:.4g}], the envelope of the inputs' 1st-99th "
         f"percentiles in the stabilised probe ({ranges}); one partition serves every input",
     )
     spacing = (centres[-1] - centres[0]) / (n_mf - 1)
     put(
-        "controller.f_sigma",
+        "controller.estimator.network.sigma",
         [round(v, 6) for v in sigma],
         f"[d/2, d], d = {spacing:.4g} the spacing of the centres",
     )
     put(
-        "controller.f_input_sigma",
+        "controller.estimator.network.input_sigma",
         [round(v, 6) for v in in_sigma],
         f"[max(d/200, s), max(d/40, 3 s)], s = {noise:g} the measurement noise (run.noise)",
     )
@@ -386,31 +396,36 @@ def derive_setup(
     t_plant = plant_time_scale(t, y)
     T, Np, t_err = horizon_rule(K, t_plant, dt)
     put(
-        "controller.wp_time_constant",
+        "controller.predictor.working.time_constant",
         round(T, 9),
         f"min(T_err, T_plant): T_err = 1/min|Re eig(A)| = {t_err:.4g} s, T_plant = "
         f"min_j std(y_j)/std(dy_j/dt) = {t_plant:.4g} s (master, stabilised probe)",
     )
-    put("controller.wp_horizon", Np, f"max(1, round(T / dt)), dt = {dt:g} s")
-    G = float(ctrl["max_up"]) + float(ctrl["max_eps"])
+    put("controller.predictor.working.Np", Np, f"max(1, round(T / dt)), dt = {dt:g} s")
+    max_up = float(ctrl["predictor"]["max_up"])
+    max_eps = float(ctrl["compensator"]["max_eps"])
+    G = max_up + max_eps
     put(
-        "controller.uc_gain",
+        "controller.compensator.gain",
         G,
-        f"eq. (44): Max_up + Max_eps = {float(ctrl['max_up']):g} + {float(ctrl['max_eps']):g}",
+        f"eq. (44): Max_up + Max_eps = predictor.max_up + compensator.max_eps = {max_up:g} + "
+        f"{max_eps:g}",
     )
     c = dt**q / math.gamma(1.0 + q)
-    if ctrl.get("compensator", "sign") != "sign":
+    if ctrl["compensator"].get("kind", "sign") != "sign":
         from ..control import boundary_layer
 
         w = boundary_layer(Pb_n, G, q, dt)
         put(
-            "controller.uc_width",
+            "controller.compensator.width",
             float(f"{w:.6g}"),
             "w = 2 (P b)_n G dt^q / Gamma(1 + q): a one-sample loop gain of 1/2 on e^T P b",
         )
 
     # 2. the adaptation-rate probes
-    derived_ctrl = {d.key.split(".", 1)[1]: d.value for d in derived}
+    derived_ctrl: dict[str, Any] = {}
+    for d in derived:
+        set_path(derived_ctrl, d.key.split(".", 1)[1], d.value)
     n_err = len(K) if kind == "synchronizing" else (1 if kind == "channel" else x.shape[1])
     # start where the one-sample loop gain gamma (P b)_n c^2 of the law (40) is 1e-3 (the
     # shipped examples' rates lie at 0.05 to 4 of it)
@@ -422,7 +437,8 @@ def derive_setup(
     for j in range(max_probes):
         g = float(f"{g0 * 10.0 ** (j / 2.0):.3g}")
         try:
-            res = _probe(resolved, {**derived_ctrl, "gamma": g}, t_probe, src)
+            rate = {"estimator": {"gamma": g}}
+            res = _probe(resolved, merge_config(derived_ctrl, rate), t_probe, src)
             score, rms = _score(res, settle, n_err)
         except SimulationDiverged:
             score, rms = math.inf, []
@@ -443,28 +459,28 @@ def derive_setup(
         raise ConfigError(
             f"every adaptation-rate probe diverged (gamma from {probes[0][0]:.3g})",
             source=src,
-            key="controller.gamma",
+            key="controller.estimator.gamma",
         ) from None
     grid = ", ".join(
         f"{g:.3g}: {s:.2f}" if math.isfinite(s) else f"{g:.3g}: diverged" for g, s in probes
     )
     put(
-        "controller.gamma",
+        "controller.estimator.gamma",
         float(f"{gamma:.3g}"),
         f"half of the best rate {best:.3g} of the probes (gamma: sum_i log10 steady RMS e_i "
         f"over [{settle:g}, {t_probe:g}] s) {grid}",
     )
     e_scale = max(3.0 * max(best_rms[best]), 1e-6)
     put(
-        "controller.psi_e_scale",
+        "controller.predictor.printed.e_scale",
         float(f"{e_scale:.3g}"),
         f"3 x the largest steady RMS e_i of the best probe (gamma = {best:.3g}); used by the "
-        "printed psi only (the working psi scales itself from uc_gain and K)",
+        "printed psi only (the working psi scales itself from the compensator's gain and K)",
     )
     out_user = copy.deepcopy(dict(user))
     table = out_user.setdefault("controller", {})
     for d in derived:
-        table[d.key.split(".", 1)[1]] = d.value
+        set_path(table, d.key.split(".", 1)[1], d.value)
     signals = {
         "input_ranges": list(zip(lows, highs, strict=True)),
         "envelope": (lo, hi),

@@ -28,13 +28,13 @@ The space file::
     "plant.params.x0" = { uniform = [[-11.0, -7.0], [-7.0, -3.0], [12.0, 16.0]] }
 
     [params]                          # what is searched: a dotted key of the config each
-    "controller.gamma" = { loguniform = [1e8, 2e9] }
-    "controller.f_sigma" = { loguniform = [0.5, 2.0], scale = true }   # a factor on a list
-    "controller.wp_effort" = { choice = [1.0, 2.0, 4.0] }
-    "controller.wp_horizon" = { integers = [1, 10] }
+    "controller.estimator.gamma" = { loguniform = [1e8, 2e9] }
+    "controller.estimator.network.sigma" = { loguniform = [0.5, 2.0], scale = true }  # factor
+    "controller.predictor.working.effort" = { choice = [1.0, 2.0, 4.0] }
+    "controller.predictor.working.Np" = { integers = [1, 10] }
 
-A scaled parameter (``scale = true``) multiplies every entry of the config's list (``K``,
-``f_sigma``, ``f_centers``) by the draw. A trial whose gains violate Matignon's condition (or
+A scaled parameter (``scale = true``) multiplies every entry of the config's list
+(``feedback.K``, ``estimator.network.sigma``, ``estimator.network.centers``) by the draw. A trial whose gains violate Matignon's condition (or
 leave ``A`` without a positive definite ``P``) is pruned without running. A trial with a failed
 or diverged run scores :data:`PENALTY`. The config's own values are enqueued as the first
 trial when they lie in the space, so the study's best is never worse than the untuned file on
@@ -321,6 +321,11 @@ def _check_params(space: TuneSpace, resolved: Mapping[str, Any]) -> None:
         try:
             value = _get(resolved, p.key)
         except KeyError:
+            from ..control.config import MOVED, moved_to
+
+            old = p.key.removeprefix("controller.")
+            if p.key.startswith("controller.") and old in MOVED:
+                raise _fail(space.source, where, moved_to(old, "controller.")) from None
             raise _fail(space.source, where, "not a key of the config") from None
         if p.scale and not (isinstance(value, list) and value):
             raise _fail(
@@ -373,7 +378,8 @@ def _feasible(config: Mapping[str, Any]) -> str:
     if ctrl.get("kind", "synchronizing") not in ("synchronizing", "channels", "channel"):
         return ""
     try:
-        check_gains(ctrl["K"], ctrl["order"], ctrl.get("H", 1.0))
+        fb = ctrl["feedback"]
+        check_gains(fb["K"], fb["order"], fb.get("H", 1.0))
     except ValueError as exc:
         return str(exc)
     return ""

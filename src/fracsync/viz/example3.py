@@ -67,23 +67,29 @@ def plot_eha_loop(config: Mapping[str, Any]) -> Any:
     ax.set_xlim(0, 11)
     ax.set_ylim(-0.8, 4.8)
     ax.axis("off")
+    pred = c["predictor"]
+    kind = pred["kind"]
+    Np = pred[kind]["Np"]
+    horizon = f"Np = {Np}" if Np is not None else "Np = T / dt"
     up = (
-        f"u_p: NMPC on the error model psi\n(Np = {c['Np']}, |u_p| <= {c['max_up']:g})"
-        if c.get("use_up")
+        f"u_p: {kind} NMPC on the error model psi\n({horizon}, |u_p| <= {pred['max_up']:g})"
+        if pred.get("enabled")
         else "u_p = 0 (switched off)"
     )
     rows = [
         (4.0, "D^q r (L1 scheme, q = 0.98)", "#eef"),
-        (3.1, f"-K e,  K = {c['K'][0]:g}", "#efe"),
+        (3.1, f"-K e,  K = {c['feedback']['K'][0]:g}", "#efe"),
         (
             2.2,
-            f"u_c = -{c['uc_gain']:g} tanh(s / {c['uc_width']:g})\ns = e P b = e H / (2K)",
+            f"u_c = -{c['compensator']['gain']:g} tanh(s / {c['compensator']['width']:g})\n"
+            "s = e P b = e H / (2K)",
             "#efe",
         ),
         (1.3, up, "#fee"),
         (
             0.4,
-            f"-f_hat,  f_hat = RNT2FNN([x, v])\nD^q theta = gamma s zeta, gamma = {c['gamma']:g}",
+            f"-f_hat,  f_hat = RNT2FNN([x, v])\nD^q theta = gamma s zeta, "
+            f"gamma = {c['estimator']['gamma']:g}",
             "#fee",
         ),
     ]

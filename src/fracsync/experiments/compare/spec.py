@@ -329,7 +329,9 @@ def describe_knowledge(config: Mapping[str, Any]) -> str:
     base = "measured states and D^q y"
     if kind in ("synchronizing", "channels", "channel"):
         what = (
-            "f learned online (fuzzy network)" if ctrl.get("use_fhat", True) else "f not estimated"
+            "f learned online (fuzzy network)"
+            if ctrl.get("estimator", {}).get("enabled", True)
+            else "f not estimated"
         )
         text = f"{base}; {what}"
     elif kind == "ideal_estimator":

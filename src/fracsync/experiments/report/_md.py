@@ -16,11 +16,17 @@ def md_lines(rows: Sequence[Mapping[str, Any]], cols: Sequence[str]) -> list[str
 
 
 def choices(config: Mapping[str, Any], keys: Sequence[str]) -> str:
-    c = config.get("controller", {})
-    # an unset value is derived by the rule its config comment and docs/cli.md state
-    lines = [
-        f"- `{k}` = " + ("unset (by its rule)" if c[k] is None else f"`{c[k]!r}`")
-        for k in keys
-        if k in c
-    ]
+    """One line per dotted key of ``[controller]`` (``"estimator.gamma"``) that the config has."""
+    lines = []
+    for k in keys:
+        node: Any = config.get("controller", {})
+        for part in k.split("."):
+            node = node.get(part, _ABSENT) if isinstance(node, Mapping) else _ABSENT
+        if node is _ABSENT:
+            continue
+        # an unset value is derived by the rule its config comment and docs/cli.md state
+        lines.append(f"- `{k}` = " + ("unset (by its rule)" if node is None else f"`{node!r}`"))
     return "\n".join(lines)
+
+
+_ABSENT = object()

@@ -12,19 +12,24 @@ __all__ = ["baselines_section", "example1_section", "example2_section", "table1_
 
 #: The working predictive term's choices (docs/method.md, "The working predictive term").
 _WORKING_KEYS = (
-    "compensator",
-    "uc_width",
-    "predictor",
-    "wp_lags_e",
-    "wp_lags_u",
-    "wp_horizon",
-    "wp_time_constant",
-    "wp_input_gain",
-    "wp_control_horizon",
-    "wp_effort",
-    "wp_skill_window",
-    "wp_p0",
-    "wp_forgetting",
+    "compensator.kind",
+    "compensator.width",
+    "predictor.kind",
+    *(
+        f"predictor.working.{k}"
+        for k in (
+            "lags_e",
+            "lags_u",
+            "Np",
+            "time_constant",
+            "input_gain",
+            "Nc",
+            "effort",
+            "skill_window",
+            "p0",
+            "forgetting",
+        )
+    ),
 )
 
 
@@ -141,17 +146,17 @@ def example1_section(s: Mapping[str, Any]) -> list[str]:
         choices(
             s["config"],
             [
-                "H",
-                "gamma",
-                "f_recurrent_weight",
-                "Q",
-                "R",
-                "Nc",
-                "du_min",
-                "psi_e_scale",
-                "psi_sigma",
-                "psi_input_sigma",
-                "memory",
+                "feedback.H",
+                "estimator.gamma",
+                "estimator.network.recurrent_weight",
+                "predictor.printed.Q",
+                "predictor.printed.R",
+                "predictor.printed.Nc",
+                "predictor.printed.du_min",
+                "predictor.printed.e_scale",
+                "predictor.printed.network.sigma",
+                "predictor.printed.network.input_sigma",
+                "estimator.memory",
                 *_WORKING_KEYS,
             ],
         )
@@ -219,13 +224,13 @@ def example2_section(s: Mapping[str, Any]) -> list[str]:
         choices(
             s["config"],
             [
-                "K",
-                "H",
-                "gamma",
-                "f_recurrent_weight",
-                "f_centers",
-                "f_sigma",
-                "memory",
+                "feedback.K",
+                "feedback.H",
+                "estimator.gamma",
+                "estimator.network.recurrent_weight",
+                "estimator.network.centers",
+                "estimator.network.sigma",
+                "estimator.memory",
                 *_WORKING_KEYS,
             ],
         )
