@@ -183,18 +183,35 @@ def test_cli_page_lists_every_flag() -> None:
 
 
 def test_cli_page_lists_every_controller_field() -> None:
-    from fracsync.control import ControllerConfig
+    """Every leaf of ControllerConfig's tree, in the table of its part, with its default."""
+    from fracsync.control.config import F_NETWORK, PSI_NETWORK, declared_defaults
+    from fracsync.experiments.registry import iter_leaves
 
     text = (ROOT / "docs" / "cli.md").read_text().split("### `[controller]`", 1)[1]
-    rows = {
-        m.group(1): m.group(2).strip()
-        for m in re.finditer(r"^\| `(\w+)` \| [^|]+ \| `?([^|`]*)`? \|", text, re.M)
-    }
-    for f in dataclasses.fields(ControllerConfig):
-        assert f.name in rows, f"controller field {f.name} is not in docs/cli.md"
-        assert rows[f.name] == _toml_repr(f.default), (
-            f"docs/cli.md gives {f.name} = {rows[f.name]}, the dataclass {_toml_repr(f.default)}"
-        )
+    sections = re.split(r"^#### ", text, flags=re.M)
+
+    def rows(title: str) -> dict[str, str]:
+        body = next(s for s in sections if s.startswith(title))
+        cells = re.finditer(r"^\| `(\w+)` \| [^|]+ \| ([^|]*) \|", body, re.M)
+        return {m.group(1): m.group(2).strip().strip("`") for m in cells}
+
+    networks = rows("The network tables")
+    for path, default in iter_leaves(declared_defaults()):
+        *parents, name = path.split(".")
+        if parents and parents[-1] == "network":
+            assert name in networks, f"network field {name} is not in docs/cli.md"
+            if name in ("centers", "sigma", "input_sigma"):
+                for spec in (F_NETWORK, PSI_NETWORK):
+                    assert _toml_repr(getattr(spec, name)) in networks[name], name
+                continue
+        else:
+            table = "`[controller" + "".join(f".{p}" for p in parents) + "]`"
+            got = rows(table)
+            assert name in got, f"controller field {path} is not in docs/cli.md {table}"
+            default = None if name in ("channel", "state_dim") else default
+        assert (networks if parents and parents[-1] == "network" else got)[name] == _toml_repr(
+            default
+        ), f"docs/cli.md gives {path} = {got.get(name)}, the dataclass {_toml_repr(default)}"
 
 
 def _toml_repr(v: Any) -> str:
@@ -293,9 +310,13 @@ def test_cli_page_error_messages_are_what_run_prints(
 ) -> None:
     from fracsync.cli import main
 
-    shown = _shown_messages("docs/cli.md", "my.toml: key 'controller.gama'")
+    shown = _shown_messages("docs/cli.md", "my.toml: key 'controller.estimator.gama'")
     got = []
-    for body in ("[controller]\ngama = 1.0\n", "[controller]\nNp = 10.0\n"):
+    for body in (
+        "[controller.estimator]\ngama = 1.0\n",
+        "[controller.predictor.printed]\nNp = 10.0\n",
+        "[controller]\ngamma = 1.0\n",
+    ):
         (tmp_path / "my.toml").write_text(body)
         assert main(["run", "my.toml", "--out", "out"]) == 2
         got.append(capsys.readouterr().err.removeprefix("fracsync: error: ").strip())

@@ -79,8 +79,9 @@ def test_the_error_messages_shown_are_what_tune_prints(
     monkeypatch.chdir(page_dir)
     space = (page_dir / "space.toml").read_text()
     bad = {
-        "gama": space.replace('"controller.gamma"', '"controller.gama"'),
-        "K": space.replace('"controller.gamma"', '"controller.K"'),
+        "gama": space.replace('"controller.estimator.gamma"', '"controller.estimator.gama"'),
+        "K": space.replace('"controller.estimator.gamma"', '"controller.feedback.K"'),
+        "old": space.replace('"controller.estimator.gamma"', '"controller.gamma"'),
         "seed": space.replace("root_seed = 2", "root_seed = 101"),
     }
     printed = []

@@ -34,9 +34,9 @@ window = [0.02, 0.05]
 [common.run]
 t_final = 0.05
 [variants.t2]
-controller = { use_up = false }
+controller = { predictor.enabled = false }
 [variants.t1]
-controller = { use_up = false, network = "type1" }
+controller = { predictor.enabled = false, estimator.network.kind = "type1" }
 [population]
 n = 2
 "plant.params.x0" = { uniform = [[-0.5, 0.5], [-1.0, 1.0]] }
@@ -98,7 +98,7 @@ controller = { kind = "ideal_estimator" }
     assert spec.closed_loop and spec.window == (0.02, 0.05)
     cfg = spec.run_config("t1", 1, {})
     assert cfg["window"] == [0.02, 0.05]
-    assert cfg["config"]["controller"]["network"] == "type1"
+    assert cfg["config"]["controller"]["estimator"]["network"]["kind"] == "type1"
     assert cfg["config"]["plant"]["params"]["x0"] == spec.draw(1)["plant.params.x0"]
     assert cfg["config"]["master"]["params"]["x0"] == [0.0, 0.0]  # not drawn: the base's
     assert "learned online" in spec.knows["t2"]
@@ -173,8 +173,8 @@ def test_bad_toy_specs_are_refused(
     ("text", "key", "expected"),
     [
         (
-            EX1.replace('network = "type1"', 'netwrk = "type1"'),
-            "variants.t1.controller.netwrk",
+            EX1.replace('network.kind = "type1"', 'netwrk.kind = "type1"'),
+            "variants.t1.controller.estimator.netwrk",
             ["unknown key; expected one of"],
         ),
         (EX1.replace("t_final = 0.05", "t_final = 1"), "window", []),  # int -> float is fine
@@ -195,8 +195,8 @@ def test_bad_toy_specs_are_refused(
             ["unknown parameter"],
         ),
         (
-            EX1 + "[variants.bad]\ncontroller = { K = [-900.0, 30.0] }\n",
-            "variants.bad.controller",
+            EX1 + "[variants.bad]\ncontroller = { feedback.K = [-900.0, 30.0] }\n",
+            "variants.bad.controller.feedback.K",
             ["Matignon|Hurwitz|positive|eig"],
         ),
         (

@@ -2,14 +2,19 @@
 
 from __future__ import annotations
 
+import tomllib
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
 
 from fracsync import ConfigError
 from fracsync.cli import main
+from fracsync.control import ControllerConfig
+from fracsync.control.config import MOVED
 from fracsync.experiments.closedloop import (
+    _controller_fields,
     build_controller,
     build_system,
     example_config,
@@ -17,6 +22,9 @@ from fracsync.experiments.closedloop import (
     resolve_config,
     run_closed_loop,
 )
+from fracsync.experiments.registry import merge_config, set_path
+
+DATA = Path(__file__).parent / "data"
 
 
 def _write(tmp_path: Path, text: str) -> Path:
@@ -28,20 +36,24 @@ def _write(tmp_path: Path, text: str) -> Path:
 def test_example1_config_holds_the_papers_numbers() -> None:
     cfg = example_config("example1")
     c = cfg["controller"]
-    assert c["K"] == [900.0, 30.0] and c["max_up"] == 10.0 and c["max_eps"] == 1.0
-    assert c["f_centers"] == [-10.0, 0.0, 10.0]  # the printed [10, 0, 10] lost a sign
-    assert c["f_sigma"] == [5.0, 10.0] and c["f_input_sigma"] == [0.01, 0.1]
-    assert c["Np"] == 10 and c["p0"] == 100.0 and c["psi_e_lags"] == [1, 2]
+    net, printed = c["estimator"]["network"], c["predictor"]["printed"]
+    assert c["feedback"]["K"] == [900.0, 30.0] and c["predictor"]["max_up"] == 10.0
+    assert c["compensator"]["max_eps"] == 1.0
+    assert net["centers"] == [-10.0, 0.0, 10.0]  # the printed [10, 0, 10] lost a sign
+    assert net["sigma"] == [5.0, 10.0] and net["input_sigma"] == [0.01, 0.1]
+    assert printed["Np"] == 10 and printed["p0"] == 100.0 and printed["e_lags"] == [1, 2]
     assert cfg["run"]["dt"] == 1e-3 and cfg["run"]["t_final"] == 10.0
     assert cfg["plant"]["params"]["x0"] == [1.0, -1.0]
 
 
 def test_overrides_merge_and_convert(tmp_path: Path) -> None:
-    p = _write(tmp_path, 'experiment = "example1"\n[run]\nt_final = 1\n[controller]\ngamma = 5\n')
+    text = 'experiment = "example1"\n[run]\nt_final = 1\n[controller.estimator]\ngamma = 5\n'
+    p = _write(tmp_path, text)
     cfg = resolve_config(load_toml(p), source=str(p))
     assert cfg["run"]["t_final"] == 1.0 and isinstance(cfg["run"]["t_final"], float)
-    assert cfg["controller"]["gamma"] == 5.0
-    assert cfg["controller"]["K"] == [900.0, 30.0]
+    assert cfg["controller"]["estimator"]["gamma"] == 5.0
+    assert cfg["controller"]["estimator"]["memory"] == "fast"  # the rest of the table is kept
+    assert cfg["controller"]["feedback"]["K"] == [900.0, 30.0]
 
 
 @pytest.mark.parametrize(
@@ -49,8 +61,34 @@ def test_overrides_merge_and_convert(tmp_path: Path) -> None:
     [
         ("[run]\nt_finale = 1.0\n", "run.t_finale", "unknown key"),
         ("[run]\nt_final = 'ten'\n", "run.t_final", "expected a number"),
-        ("[controller]\nuse_up = 1\n", "controller.use_up", "boolean"),
+        ("[controller.predictor]\nenabled = 1\n", "controller.predictor.enabled", "boolean"),
         ("[controller]\nwhat = 1\n", "controller.what", "unknown key"),
+        (
+            "[controller.estimator.network]\nsigmas = [1.0, 2.0]\n",
+            "controller.estimator.network.sigmas",
+            "unknown key; expected one of: centers, fuzzification, fuzzifier, input_sigma",
+        ),
+        (
+            "[controller.predictor.printed]\nNp = 2.5\n",
+            "controller.predictor.printed.Np",
+            "expected an integer",
+        ),
+        ("[controller]\nfeedback = 3\n", "controller.feedback", "expected a table"),
+        ("[controller]\ngamma = 1.0\n", "controller.gamma", "moved to controller.estimator.gamma"),
+        ("[controller]\nuse_up = false\n", "controller.use_up", "to controller.predictor.enabled"),
+        (
+            "[controller]\nnetwork = 'type1'\n",
+            "controller.network",
+            "moved to controller.estimator.network.kind and "
+            "controller.predictor.printed.network.kind and "
+            "controller.predictor.working.network.kind",
+        ),
+        (
+            "[controller]\ncompensator = 'sign'\n",
+            "controller.compensator",
+            "moved to controller.compensator.kind",
+        ),
+        ("[controller]\nwp_effort = 1.0\n", "controller.wp_effort", "predictor.working.effort"),
         ("experiment = 'example9'\n", "experiment", "unknown example"),
         ("run = 3\n", "run", "expected a table"),
     ],
@@ -77,13 +115,19 @@ def test_bad_system_parameter_and_bad_gain_are_config_errors() -> None:
     cfg = example_config("example1")
     master = build_system(cfg["master"], key="master")
     plant = build_system(cfg["plant"])
-    bad = dict(cfg["controller"], K=[-1.0, 1.0])
-    with pytest.raises(ConfigError, match=r"Matignon|arg"):
-        build_controller(bad, master, plant)
-    with pytest.raises(ConfigError, match="Np"):
-        build_controller(dict(cfg["controller"], Np=0), master, plant)
-    with pytest.raises(ConfigError, match="max_up"):
-        build_controller(dict(cfg["controller"], max_up=0.0), master, plant)
+    for changes, key, what in (
+        ({"feedback": {"K": [-1.0, 1.0]}}, "controller.feedback.K", "violates Matignon's"),
+        ({"predictor": {"printed": {"Np": 0}}}, "controller.predictor.printed.Np", "must be"),
+        ({"predictor": {"max_up": 0.0}}, "controller.predictor.max_up", "must be > 0"),
+        ({"feedback": {"H": [[1.0, 0.0], [0.0, -1.0]]}}, "controller.feedback.H", "positive"),
+        ({"gamma": 1.0}, "controller.gamma", "moved to controller.estimator.gamma"),
+        # unset by default (None: any type passes the file check), checked when it is built
+        ({"predictor": {"working": {"Np": 2.5}}}, "controller.predictor.working.Np", "integer"),
+    ):
+        bad = merge_config(cfg["controller"], changes)
+        with pytest.raises(ConfigError) as info:
+            build_controller(bad, master, plant, source="exp.toml")
+        assert str(info.value).startswith(f"exp.toml: key '{key}': ") and what in str(info.value)
 
 
 def test_dimension_mismatch_between_master_slave_and_controller() -> None:
@@ -113,7 +157,7 @@ def test_user_system_by_module_attribute(tmp_path: Path, monkeypatch: pytest.Mon
     monkeypatch.syspath_prepend(str(tmp_path))
     text = (
         "[run]\nt_final = 0.2\n[plant]\nsystem = 'myplant:Plant'\n[plant.params]\ngain = 2.0\n"
-        "[controller]\nuse_up = false\n"
+        "[controller.predictor]\nenabled = false\n"
     )
     p = _write(tmp_path, text)
     cfg = resolve_config(load_toml(p), source=str(p))
@@ -128,10 +172,16 @@ def test_cli_run_writes_outputs_and_reports_bad_files(tmp_path: Path, capsys) ->
     for name in ("result.npz", "result.json", "metrics.json", "config.toml"):
         assert (out / name).exists()
     bad = tmp_path / "bad.toml"
-    bad.write_text("[controller]\nK = 'fast'\n")
+    bad.write_text("[controller.feedback]\nK = 'fast'\n")
     assert main(["run", str(bad), "--out", str(tmp_path / "o2")]) == 2
     err = capsys.readouterr().err
-    assert "bad.toml" in err and "controller.K" in err
+    assert "bad.toml" in err and "controller.feedback.K" in err
+    # a check made when the run starts (Matignon's condition) names the file and the key too
+    bad.write_text("[controller.feedback]\nK = [900.0, -30.0]\n")
+    assert main(["run", str(bad), "--out", str(tmp_path / "o3")]) == 2
+    err = capsys.readouterr().err
+    assert "bad.toml: key 'controller.feedback.K': violates Matignon's condition" in err
+    assert not (tmp_path / "o3").exists()
 
 
 def test_controller_follows_run_dt_and_refuses_a_different_one(tmp_path: Path) -> None:
@@ -144,21 +194,21 @@ def test_controller_follows_run_dt_and_refuses_a_different_one(tmp_path: Path) -
 
 
 def test_scalar_weight_where_the_base_has_a_matrix(tmp_path: Path) -> None:
-    p = _write(tmp_path, "[controller]\nH = 5.0\n")
-    assert resolve_config(load_toml(p), source=str(p))["controller"]["H"] == 5.0
+    p = _write(tmp_path, "[controller.feedback]\nH = 5.0\n")
+    assert resolve_config(load_toml(p), source=str(p))["controller"]["feedback"]["H"] == 5.0
 
 
 def test_printed_forms_of_the_network_from_a_file(tmp_path: Path) -> None:
     text = (
-        "[run]\nt_final = 0.05\n[controller]\nfuzzification = 'paper'\nrecurrence = 'paper'\n"
-        "normalization = 'paper'\n"
+        "[run]\nt_final = 0.05\n[controller.estimator.network]\nfuzzification = 'paper'\n"
+        "recurrence = 'paper'\nnormalization = 'paper'\n"
     )
     p = _write(tmp_path, text)
     cfg = resolve_config(load_toml(p), source=str(p))
     res = run_closed_loop(cfg)
     assert np.all(np.isfinite(res.x))
-    p = _write(tmp_path, "[controller]\nrecurrence = 'sometimes'\n")
-    with pytest.raises(ConfigError, match="recurrence"):
+    p = _write(tmp_path, "[controller.estimator.network]\nrecurrence = 'sometimes'\n")
+    with pytest.raises(ConfigError, match=r"controller\.estimator\.network\.recurrence"):
         run_closed_loop(resolve_config(load_toml(p), source=str(p)))
 
 
@@ -172,7 +222,44 @@ def test_user_module_next_to_the_config_is_importable(tmp_path: Path) -> None:
     )
     p = sub / "exp.toml"
     p.write_text(
-        "[run]\nt_final = 0.02\n[plant]\nsystem = 'nextdoor:make'\n[controller]\nuse_up = false\n"
+        "[run]\nt_final = 0.02\n[plant]\nsystem = 'nextdoor:make'\n"
+        "[controller.predictor]\nenabled = false\n"
     )
     cfg = resolve_config(load_toml(p), source=str(p))
     assert run_closed_loop(cfg, source=str(p)).x.shape == (21, 2)
+
+
+def _nested(flat: dict[str, Any]) -> dict[str, Any]:
+    """A 0.x flat [controller] table in today's layout, by MOVED (independent of the loader)."""
+    out: dict[str, Any] = {}
+    for key, value in flat.items():
+        for path in MOVED[key].split(" and ") if key in MOVED else [key]:
+            set_path(out, path, value)
+    return out
+
+
+@pytest.mark.parametrize("name", ["example1", "example2", "example3"])
+def test_shipped_controllers_are_the_0x_ones_field_for_field(name: str) -> None:
+    """example_config -> resolve -> ControllerConfig gives 0.x's controller of each example."""
+    old = tomllib.loads((DATA / "controller_0x.toml").read_text())[name]
+    assert not set(old) - set(MOVED) - {"kind", "dt", "channel", "state_dim"}
+    resolved = resolve_config({"experiment": name})["controller"]
+    assert resolved["kind"] == old.pop("kind")
+    new_cfg = ControllerConfig.from_dict(_controller_fields(dict(resolved, kind=None)))
+    old_cfg = ControllerConfig.from_dict(_controller_fields(_nested(old)))
+    assert new_cfg == old_cfg
+    # and the old table itself is refused, naming a new place
+    with pytest.raises(ConfigError, match="moved to controller."):
+        resolve_config({"experiment": name, "controller": old})
+
+
+def test_old_flat_names_are_refused_in_python_naming_the_new_place() -> None:
+    with pytest.raises(ValueError, match=r"^gamma: moved to estimator\.gamma$"):
+        ControllerConfig(gamma=1.0)  # type: ignore[call-arg]
+    with pytest.raises(ValueError, match=r"^use_up: moved to predictor\.enabled$"):
+        ControllerConfig().replace(use_up=False)
+    with pytest.raises(ValueError, match=r"^wp_horizon: moved to predictor\.working\.Np$"):
+        ControllerConfig.from_dict({"wp_horizon": 5})
+    with pytest.raises(ValueError, match=r"^compensator: moved to compensator\.kind"):
+        ControllerConfig(compensator="sign")  # type: ignore[arg-type]
+    assert set(MOVED) >= {"K", "gamma", "f_centers", "uc_width", "psi_e_scale", "wp_effort"}

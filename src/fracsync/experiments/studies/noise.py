@@ -26,7 +26,7 @@ from ...viz import save_figure
 from ...viz.studies import plot_noise
 from .._files import write_csv as _write_csv
 from ..closedloop import build_closed_loop, example_config, run_closed_loop
-from ..config import PRINTED
+from ..config import PRINTED, every_network
 from ..progress import Progress
 from ..registry import RunOutput, merge_config, register_experiment
 from ._sweeps import mean_ci, run_sweeps
@@ -50,8 +50,8 @@ NOISE_LEVELS: tuple[float, ...] = (0.0, 0.01, 0.03, 0.1, 0.3)
 #: (:data:`~fracsync.experiments.config.PRINTED`; the first is the paper's).
 NOISE_VARIANTS: dict[str, dict[str, Any]] = {
     "t2_nonsingleton": {},
-    "t2_singleton": {"fuzzifier": "singleton"},
-    "t1_nonsingleton": {"network": "type1"},
+    "t2_singleton": every_network(fuzzifier="singleton"),
+    "t1_nonsingleton": every_network(kind="type1"),
 }
 
 
