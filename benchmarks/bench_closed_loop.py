@@ -82,7 +82,7 @@ def _example1(predictor: str, steps: int) -> dict[str, Any]:
     from fracsync.experiments.closedloop import example_config, run_closed_loop
 
     cfg = example_config("example1")
-    cfg["controller"]["predictor"] = predictor
+    cfg["controller"]["predictor"]["kind"] = predictor
     cfg["run"]["t_final"] = steps * float(cfg["run"].get("dt", 1e-3))
     # the loop's and the controller's timers read CPU time during the benchmark
     clock = type("clock", (), {"perf_counter": staticmethod(time.process_time)})

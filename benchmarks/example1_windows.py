@@ -16,12 +16,13 @@ import argparse
 import numpy as np
 
 from fracsync.experiments.closedloop import example_config, run_closed_loop
+from fracsync.experiments.config import every_network
 from fracsync.experiments.registry import merge_config
 
 LOOPS = {
     "rnt2fnn": {},
-    "rnt2fnn_no_up": {"use_up": False},
-    "rnt1fnn": {"network": "type1"},
+    "rnt2fnn_no_up": {"predictor": {"enabled": False}},
+    "rnt1fnn": every_network(kind="type1"),
     "ideal_f": {"kind": "ideal_estimator"},
 }
 WINDOWS = ((0.0, 0.05), (0.05, 0.5), (0.5, 2.0), (2.0, np.inf))

@@ -22,6 +22,7 @@ import numpy as np
 
 from fracsync.experiments.closedloop import example_config, run_closed_loop
 from fracsync.experiments.example3 import STAIRCASE, example3_metrics
+from fracsync.experiments.registry import merge_config
 
 
 def _config(
@@ -36,7 +37,7 @@ def _config(
         c["reference"] = copy.deepcopy(STAIRCASE)
     c["controller"]["kind"] = kind
     c["run"]["t_final"] = t_final
-    c["controller"].update(ctrl or {})
+    c["controller"] = merge_config(c["controller"], ctrl or {})
     c["plant"]["params"].update(plant or {})
     return c
 
@@ -65,9 +66,12 @@ def main() -> None:
         jobs += [
             (f"{ref}/ours", _config(ref)),
             (f"{ref}/pid", _config(ref, "pid")),
-            (f"{ref}/ours_no_up", _config(ref, ctrl={"use_up": False})),
-            (f"{ref}/ours_step_tol_0", _config(ref, ctrl={"step_tol": 0.0})),
-            (f"{ref}/ours_no_projection", _config(ref, ctrl={"theta_radius": None})),
+            (f"{ref}/ours_no_up", _config(ref, ctrl={"predictor": {"enabled": False}})),
+            (
+                f"{ref}/ours_step_tol_0",
+                _config(ref, ctrl={"predictor": {"printed": {"step_tol": 0.0}}}),
+            ),
+            (f"{ref}/ours_no_projection", _config(ref, ctrl={"estimator": {"theta_radius": None}})),
             (f"{ref}/ours_no_coulomb", _config(ref, plant=no_coulomb)),
             (f"{ref}/pid_no_coulomb", _config(ref, "pid", plant=no_coulomb)),
         ]

@@ -10,12 +10,15 @@ The commands behind the numbers of docs/method.md ("The working predictive term"
 
     python benchmarks/predictive_population.py --only ex1,tutorial --effort 1,4 --max-up 20,30
     python benchmarks/predictive_population.py --only ex3 --variants no_up,printed,working \
-        --extra '{"working_gain_lags5": {"wp_input_gain": 0.0112, "wp_lags_e": 5, "wp_lags_u": 5}}'
+        --extra '{"working_gain_lags5": {"predictor": {"working":
+        {"input_gain": 0.0112, "lags_e": 5, "lags_u": 5}}}}'
     python benchmarks/predictive_population.py --set tuning --only ex1 \
-        --variants no_up,working,oracle --effort 1,4,8 --extra '{"Np33": {"wp_horizon": 33},
-        "Np134": {"wp_horizon": 134}, "lags_e1": {"wp_lags_e": 1}, "lags_u2": {"wp_lags_u": 2},
-        "Nc3": {"wp_control_horizon": 3}, "window50": {"wp_skill_window": 50},
-        "window400": {"wp_skill_window": 400}}'
+        --variants no_up,working,oracle --effort 1,4,8 --extra '{"Np33": {"predictor":
+        {"working": {"Np": 33}}}, "Np134": {"predictor": {"working": {"Np": 134}}}, "lags_e1":
+        {"predictor": {"working": {"lags_e": 1}}}, "lags_u2": {"predictor": {"working":
+        {"lags_u": 2}}}, "Nc3": {"predictor": {"working": {"Nc": 3}}}, "window50": {"predictor":
+        {"working": {"skill_window": 50}}}, "window400": {"predictor": {"working":
+        {"skill_window": 400}}}}'
     python benchmarks/predictive_population.py --set tuning --only ex3,tutorial \
         --variants no_up,printed,working
     python benchmarks/predictive_population.py --residual
@@ -27,8 +30,8 @@ Populations (seeded, documented; docs/method.md, "The working predictive term"):
 
 * Example 1: the slave's initial state ``(x1(0), x2(0))`` drawn uniformly from ``[-2, 2]^2``
   (the master starts at ``(0, 0)`` as printed), 10 s, ``dt = 1e-3``. The *tuning* set (12 ICs,
-  seed 1201) chose the structure and ``wp_effort``; the *held-out* set (seed 1202: the paper's
-  ``(1, -1)`` and 15 drawn ICs) gives the reported numbers.
+  seed 1201) chose the structure and ``predictor.working.effort``; the *held-out* set (seed
+  1202: the paper's ``(1, -1)`` and 15 drawn ICs) gives the reported numbers.
 * Example 3: the shipped multi-sine and staircase, with white sensor noise of 1 um (2e-5 in the
   controller's 5-cm units) on position and speed, noise seeds 1-6 (tuning: 101-104). Without
   noise the run is one trajectory whose RMS moves by 2 % for a 1 mV change of the voltage
@@ -67,7 +70,6 @@ from fracsync.control.config import (
     FeedbackConfig,
     NetworkSpec,
     PredictorConfig,
-    PrintedPredictorConfig,
 )
 from fracsync.experiments.closedloop import (
     build_controller,
@@ -76,6 +78,7 @@ from fracsync.experiments.closedloop import (
     example_config,
 )
 from fracsync.experiments.example3 import STAIRCASE
+from fracsync.experiments.registry import merge_config
 from fracsync.sim import simulate
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -88,9 +91,9 @@ TUT_X0 = (-9.0, -5.0, 14.0)
 
 #: Controller overrides of the variants (Example 1 and 3; the tutorial uses the same names).
 VARIANTS: dict[str, dict[str, Any]] = {
-    "no_up": {"use_up": False},
-    "printed": {"predictor": "printed"},
-    "working": {"predictor": "working"},
+    "no_up": {"predictor": {"enabled": False}},
+    "printed": {"predictor": {"kind": "printed"}},
+    "working": {"predictor": {"kind": "working"}},
     "oracle": {"kind": "oracle_up"},
 }
 
@@ -169,14 +172,14 @@ def _summary(
 
 def _psi_output(ctrl_cfg: dict[str, Any], n: int) -> int:
     # the working psi predicts e_n (where u acts), the printed one e_1
-    return n - 1 if ctrl_cfg.get("predictor", "working") == "working" else 0
+    return n - 1 if ctrl_cfg["predictor"]["kind"] == "working" else 0
 
 
 def run_example1(job: tuple[tuple[float, float], str, dict[str, Any]]) -> dict[str, Any]:
     ic, name, ctrl = job
     cfg = copy.deepcopy(example_config("example1"))
     cfg["plant"]["params"]["x0"] = list(ic)
-    cfg["controller"].update(ctrl)
+    cfg["controller"] = merge_config(cfg["controller"], ctrl)
     master = build_system(cfg["master"], key="master")
     plant = build_system(cfg["plant"], key="plant")
     rec = Recorder(build_controller(cfg["controller"], master, plant))
@@ -185,7 +188,11 @@ def run_example1(job: tuple[tuple[float, float], str, dict[str, Any]]) -> dict[s
     out = {"ic": ic, "variant": name, "rms": float(np.sqrt(np.mean(res.e[late, 0] ** 2)))}
     out.update(
         _summary(
-            res, rec, 2.0, float(cfg["controller"]["max_up"]), [_psi_output(cfg["controller"], 2)]
+            res,
+            rec,
+            2.0,
+            float(cfg["controller"]["predictor"]["max_up"]),
+            [_psi_output(cfg["controller"], 2)],
         )
     )
     return out
@@ -196,7 +203,7 @@ def run_example3(job: tuple[tuple[str, int], str, dict[str, Any]]) -> dict[str, 
     cfg = copy.deepcopy(example_config("example3"))
     if ref == "staircase":
         cfg["reference"] = copy.deepcopy(STAIRCASE)
-    cfg["controller"].update(ctrl)
+    cfg["controller"] = merge_config(cfg["controller"], ctrl)
     plant = build_system(cfg["plant"], key="plant")
     rec = Recorder(build_controller(cfg["controller"], None, plant))
     res = simulate(
@@ -215,7 +222,7 @@ def run_example3(job: tuple[tuple[str, int], str, dict[str, Any]]) -> dict[str, 
         "variant": name,
         "rms": float(np.sqrt(np.mean(res.e[:, 0] ** 2))) * 1e3 / scale,
     }
-    out.update(_summary(res, rec, 1.0, float(cfg["controller"]["max_up"]), [0]))
+    out.update(_summary(res, rec, 1.0, float(cfg["controller"]["predictor"]["max_up"]), [0]))
     return out
 
 
@@ -235,10 +242,10 @@ def tutorial_config(**changes: Any) -> Any:
             ),
             gamma=1e9,
         ),
-        predictor=PredictorConfig(max_up=10.0, printed=PrintedPredictorConfig(Np=10)),
         compensator=CompensatorConfig(max_eps=1.0),
+        predictor=PredictorConfig(max_up=10.0),
     )
-    return cfg.replace(**changes)
+    return cfg.replace(**changes)  # nested changes: estimator={"gamma": ...}
 
 
 def run_tutorial(job: tuple[tuple[float, float, float], str, dict[str, Any]]) -> dict[str, Any]:
@@ -389,7 +396,7 @@ def figure(path: str) -> None:
 def residual() -> None:
     """The residual r = f + d - f_hat of Example 1 at the paper's IC without u_p."""
     cfg = example_config("example1")
-    cfg["controller"]["use_up"] = False
+    cfg["controller"]["predictor"]["enabled"] = False
     master = build_system(cfg["master"], key="master")
     plant = build_system(cfg["plant"], key="plant")
     ctrl = build_controller(cfg["controller"], master, plant)
@@ -434,7 +441,9 @@ def main() -> None:
     only = args.only.split(",")
     variants = {n: VARIANTS[n] for n in names}
     for w in filter(None, args.effort.split(",")):
-        variants[f"working_effort{w}"] = {"predictor": "working", "wp_effort": float(w)}
+        variants[f"working_effort{w}"] = {
+            "predictor": {"kind": "working", "working": {"effort": float(w)}}
+        }
     if args.extra:
         variants.update(json.loads(args.extra))
     results: dict[str, Any] = {"set": args.set}
@@ -443,14 +452,22 @@ def main() -> None:
         if "ex1" in only:
             ics = example1_ics(args.set)
             jobs = [(ic, n, v) for ic in ics for n, v in variants.items()]
+
+            def limit(mu: str) -> dict[str, Any]:
+                return {"predictor": {"max_up": float(mu)}}
+
             for mu in filter(None, args.max_up.split(",")):
                 for n in ("no_up", "working", "oracle"):
                     jobs += [
-                        (ic, f"{n}_maxup{mu}", {**VARIANTS[n], "max_up": float(mu)}) for ic in ics
+                        (ic, f"{n}_maxup{mu}", merge_config(VARIANTS[n], limit(mu))) for ic in ics
                     ]
             rows = list(ex.map(run_example1, jobs))
             results["ex1_rows"] = rows
             st = paired(rows)
+
+            def limit(mu: str) -> dict[str, Any]:
+                return {"predictor": {"max_up": float(mu)}}
+
             for mu in filter(None, args.max_up.split(",")):
                 sub = [r for r in rows if r["variant"].endswith(f"_maxup{mu}")]
                 st.update({k: v for k, v in paired(sub, f"no_up_maxup{mu}").items()})

@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import tempfile
 from pathlib import Path
+from typing import Any
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -70,6 +71,7 @@ def _tutorial_toml() -> str:
 
 def main() -> None:
     from fracsync.experiments.compare import run_compare
+    from fracsync.experiments.registry import set_path
     from fracsync.experiments.setup import derive_setup
 
     ap = argparse.ArgumentParser()
@@ -90,11 +92,13 @@ def main() -> None:
         else:
             src = Path(str(pair["file"]))
         setup = derive_setup(src)
-        derived = {d.key.split(".", 1)[1]: d.value for d in setup.derived}
+        derived: dict[str, Any] = {}  # the derived [controller] values, as nested tables
+        for d in setup.derived:
+            set_path(derived, d.key.split(".", 1)[1], d.value)
         print(f"== {name}: setup derived {derived}", flush=True)
         common = {
             "run": {"t_final": pair["t_final"], "memory": "fast"},
-            "controller": {"memory": "fast"},
+            "controller": {"estimator": {"memory": "fast"}},
         }
         if "master_x0" in pair:  # the file leaves the master's x0 to its class: state it
             common["master"] = {"params": {"x0": pair["master_x0"]}}

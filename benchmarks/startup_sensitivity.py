@@ -18,6 +18,7 @@ import os
 import numpy as np
 
 from fracsync.experiments.closedloop import example_config, run_closed_loop
+from fracsync.experiments.config import every_network
 from fracsync.experiments.registry import merge_config
 
 
@@ -27,9 +28,9 @@ def main() -> None:
     parser.add_argument("--t-final", type=float, default=10.0)
     parser.add_argument("--step-tol", type=float, default=None, help="default: the config's")
     args = parser.parse_args()
-    ctrl: dict[str, object] = {"network": args.network}
+    ctrl = every_network(kind=args.network)
     if args.step_tol is not None:
-        ctrl["step_tol"] = args.step_tol
+        ctrl["predictor"]["printed"]["step_tol"] = args.step_tol
     over = {"run": {"t_final": args.t_final}, "controller": ctrl}
     runs = {}
     for jit in ("0", "1"):

@@ -20,7 +20,7 @@ from predictive_population import tutorial_config  # the tutorial's configuratio
 master, slave = LuMaster(), ChenSlave()
 comp = sys.argv[1] if len(sys.argv) > 1 else "tanh"
 for g in (1e7, 3e8, 5e8, 1e9, 2e9, 3e9, 1e10):
-    cfg = tutorial_config(gamma=g, compensator=comp)
+    cfg = tutorial_config(estimator={"gamma": g}, compensator={"kind": comp})
     try:
         bank = make_channel_bank(master, slave, cfg)
         res = simulate(slave, bank, master=master, t_final=1.5, dt=1e-3)

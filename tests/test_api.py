@@ -54,11 +54,12 @@ def test_load_example_is_the_shipped_config_and_a_fresh_copy() -> None:
 def test_run_example_is_the_config_run_with_the_changes() -> None:
     from fracsync.experiments.closedloop import resolve_config, run_closed_loop
 
-    res = fracsync.run_example("example1", {"controller": {"use_up": False}}, t_final=0.05)
-    user = {"experiment": "example1", "run": {"t_final": 0.05}, "controller": {"use_up": False}}
+    no_up = {"predictor": {"enabled": False}}
+    res = fracsync.run_example("example1", {"controller": no_up}, t_final=0.05)
+    user = {"experiment": "example1", "run": {"t_final": 0.05}, "controller": no_up}
     ref = run_closed_loop(resolve_config(user))
     assert np.array_equal(res.x, ref.x) and np.array_equal(res.u, ref.u)
-    assert res.info["config"]["controller"]["use_up"] is False
+    assert res.info["config"]["controller"]["predictor"]["enabled"] is False
     assert res.info["config"]["run"]["t_final"] == 0.05
     # the controller's step follows run.dt, as in a file
     fine = fracsync.run_example("example1", t_final=0.01, dt=5e-4)
@@ -70,8 +71,8 @@ def test_run_example_refuses_what_a_file_would_refuse() -> None:
         fracsync.run_example("example1", {"controler": {"gamma": 1.0}})
     with pytest.raises(ConfigError, match=r"key 'run.t_finale': unknown key"):
         fracsync.run_example("example1", t_finale=1.0)
-    with pytest.raises(ConfigError, match=r"key 'controller.use_up': expected"):
-        fracsync.run_example("example1", {"controller": {"use_up": "no"}})
+    with pytest.raises(ConfigError, match=r"key 'controller.predictor.enabled': expected"):
+        fracsync.run_example("example1", {"controller": {"predictor": {"enabled": "no"}}})
     with pytest.raises(ConfigError, match="first argument"):
         fracsync.run_example("example1", {"experiment": "example2"})
     with pytest.raises(ConfigError, match="unknown example 'nope'"):

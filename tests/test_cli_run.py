@@ -102,7 +102,9 @@ def test_divergence_saves_the_partial_result_and_exits_3(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     out = tmp_path / "out"
-    cfg = _write(tmp_path, 'experiment = "example2"\n' + QUICK + "[controller]\ngamma = 1e14\n")
+    cfg = _write(
+        tmp_path, 'experiment = "example2"\n' + QUICK + "[controller.estimator]\ngamma = 1e14\n"
+    )
     assert _run(cfg, out) == 3
     assert "partial result saved in" in capsys.readouterr().err
     names = {p.name for p in out.iterdir()}

@@ -22,7 +22,6 @@ every field of ``ControllerConfig`` with its default.
 from __future__ import annotations
 
 import contextlib
-import dataclasses
 import io
 import json
 import re

@@ -134,7 +134,7 @@ def test_run_u_max_limits_every_controller() -> None:
 
 
 def test_ideal_channel_bank_cancels_the_liu_slave_exactly() -> None:
-    cfg = _ex("example2", controller={"kind": "ideal_estimator", "use_up": False})
+    cfg = _ex("example2", controller={"kind": "ideal_estimator", "predictor": {"enabled": False}})
     loop = build_closed_loop(cfg)
     assert type(loop.controller).__name__ == "IdealChannelBank"
     res = run_closed_loop(cfg)

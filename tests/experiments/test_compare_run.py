@@ -173,9 +173,9 @@ t_final = 0.05
 memory = "exact"
 u_max = 600.0
 [variants.ours]
-controller = { use_up = false }
+controller = { predictor.enabled = false }
 [variants.ideal]
-controller = { kind = "ideal_estimator", use_up = false }
+controller = { kind = "ideal_estimator", predictor.enabled = false }
 [variants.smc]
 controller = { kind = "sliding_mode" }
 [population]

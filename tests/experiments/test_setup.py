@@ -99,27 +99,27 @@ def test_example1_setup_derives_every_value_with_a_rule(example1_setup: object) 
     res = example1_setup
     keys = [d.key for d in res.derived]  # type: ignore[attr-defined]
     for key in (
-        "controller.K",
-        "controller.f_centers",
-        "controller.f_sigma",
-        "controller.f_input_sigma",
-        "controller.wp_horizon",
-        "controller.wp_time_constant",
-        "controller.uc_gain",
-        "controller.gamma",
-        "controller.psi_e_scale",
+        "controller.feedback.K",
+        "controller.estimator.network.centers",
+        "controller.estimator.network.sigma",
+        "controller.estimator.network.input_sigma",
+        "controller.predictor.working.Np",
+        "controller.predictor.working.time_constant",
+        "controller.compensator.gain",
+        "controller.estimator.gamma",
+        "controller.predictor.printed.e_scale",
     ):
         assert key in keys
     assert all(d.rule for d in res.derived)  # type: ignore[attr-defined]
-    assert res.value("controller.wp_horizon") == 67  # type: ignore[attr-defined]
-    assert res.value("controller.uc_gain") == 11.0  # type: ignore[attr-defined]
+    assert res.value("controller.predictor.working.Np") == 67  # type: ignore[attr-defined]
+    assert res.value("controller.compensator.gain") == 11.0  # type: ignore[attr-defined]
     lo, hi = res.signals["envelope"]  # type: ignore[attr-defined]
-    centres = res.value("controller.f_centers")  # type: ignore[attr-defined]
+    centres = res.value("controller.estimator.network.centers")  # type: ignore[attr-defined]
     assert centres[0] == pytest.approx(lo, abs=1e-5) and centres[-1] == pytest.approx(hi, abs=1e-5)
     # the probes climbed until one stopped improving or diverged, and gamma is half the best
     probes = res.signals["probes"]  # type: ignore[attr-defined]
     best_score, best = min((s, g) for g, s in probes if math.isfinite(s))
-    gamma = res.value("controller.gamma")  # type: ignore[attr-defined]
+    gamma = res.value("controller.estimator.gamma")  # type: ignore[attr-defined]
     assert gamma == pytest.approx(best / 2, rel=1e-2)
     assert probes[-1][1] > best_score  # stopped on a worse (or diverged) probe
 
@@ -132,30 +132,37 @@ def test_the_written_file_is_valid_toml_with_a_comment_per_derived_value(
     assert data["experiment"] == "example1"
     lines = text.splitlines()
     for d in example1_setup.derived:  # type: ignore[attr-defined]
-        name = d.key.split(".", 1)[1]
-        i = next(k for k, line in enumerate(lines) if line.startswith(f"{name} = "))
-        assert lines[i - 1].startswith("#"), name  # its rule is written above it
-        assert data["controller"][name] == d.value
+        *table, name = d.key.split(".")
+        # the key in its own table ([controller.estimator.network] ...), its rule above it
+        start = lines.index(f"[{'.'.join(table)}]")
+        i = next(k for k in range(start, len(lines)) if lines[k].startswith(f"{name} = "))
+        assert lines[i - 1].startswith("#"), d.key
+        node = data
+        for part in table:
+            node = node[part]
+        assert node[name] == d.value
 
 
 def test_keep_keeps_the_files_value() -> None:
     res = derive_setup(
-        {"experiment": "example1", "controller": {"gamma": 1234.0}},
+        {"experiment": "example1", "controller": {"estimator": {"gamma": 1234.0}}},
         probe_time=0.1,
         max_probes=1,
-        keep=["controller.gamma"],
+        keep=["controller.estimator.gamma"],
     )
-    assert res.value("controller.gamma") == 1234.0
-    assert "kept" in next(d.rule for d in res.derived if d.key == "controller.gamma")
+    assert res.value("controller.estimator.gamma") == 1234.0
+    kept = next(d.rule for d in res.derived if d.key == "controller.estimator.gamma")
+    assert "kept" in kept
 
 
 def test_a_smooth_compensator_gets_the_boundary_layer_rule() -> None:
     res = derive_setup(
-        {"experiment": "example1", "controller": {"compensator": "tanh"}},
+        {"experiment": "example1", "controller": {"compensator": {"kind": "tanh"}}},
         probe_time=0.1,
         max_probes=1,
     )
-    assert res.value("controller.uc_width") == pytest.approx(8.962e-4, rel=1e-3)  # compare.md
+    width = res.value("controller.compensator.width")
+    assert width == pytest.approx(8.962e-4, rel=1e-3)  # compare.md
 
 
 # ---------------------------------------------------------------------------- the command
@@ -168,9 +175,13 @@ def _setup(cfg: Path, out: Path, *extra: str) -> int:
 @pytest.mark.parametrize(
     ("text", "expected"),
     [
-        ("[controller]\nK = [900.0, -30.0]\n", "key 'controller.K': K violates Matignon"),
+        (
+            "[controller.feedback]\nK = [900.0, -30.0]\n",
+            "key 'controller.feedback.K': K violates Matignon",
+        ),
         ('[controller]\nkind = "pid"\n', "key 'controller.kind': setup configures the law (6)"),
-        ("[controller]\ngama = 1.0\n", "key 'controller.gama': unknown key"),
+        ("[controller.estimator]\ngama = 1.0\n", "key 'controller.estimator.gama': unknown key"),
+        ("[controller]\ngamma = 1.0\n", "key 'controller.gamma': moved to controller.estimator"),
         ('[reference]\nkind = "sinusoid"\n', "key 'reference.kind'"),
         ("[run\n", "not valid TOML"),
     ],
@@ -201,6 +212,8 @@ def test_command_refuses_to_overwrite_and_bad_flags(
     assert "expected a file name ending in .toml" in capsys.readouterr().err
     assert _setup(cfg, tmp_path / "x.toml", "--keep", "controller.gama") == 2
     assert "key 'controller.gama'" in capsys.readouterr().err
+    assert _setup(cfg, tmp_path / "x.toml", "--keep", "controller.gamma") == 2
+    assert "moved to controller.estimator.gamma" in capsys.readouterr().err
     assert _setup(tmp_path / "missing.toml", tmp_path / "y.toml") == 2
     assert "missing.toml: file not found" in capsys.readouterr().err
     with pytest.raises(SystemExit):
@@ -213,7 +226,7 @@ def _run_written(tmp_path: Path, cfg: Path, t_final: float, settle: float) -> di
     data = tomllib.loads(new.read_text())
     data.setdefault("run", {}).update({"t_final": t_final, "settle_time": settle})
     data["run"]["memory"] = "fast"
-    data["controller"]["memory"] = "fast"
+    data["controller"].setdefault("estimator", {})["memory"] = "fast"
     import tomli_w
 
     short = cfg.parent / f"{cfg.stem}_short.toml"
@@ -264,11 +277,12 @@ def test_setup_files_synchronise_every_pair(tmp_path: Path, pair: str) -> None:
 
 def test_a_kept_unset_key_stays_unset_and_a_given_compensator_gain_is_kept() -> None:
     res = derive_setup(
-        {"experiment": "example1", "controller": {"uc_gain": 30.0}},
+        {"experiment": "example1", "controller": {"compensator": {"gain": 30.0}}},
         probe_time=0.1,
         max_probes=1,
-        keep=["controller.wp_horizon"],
+        keep=["controller.predictor.working.Np"],
     )
-    assert "controller.wp_horizon" not in [d.key for d in res.derived]
-    assert "wp_horizon" not in tomllib.loads(setup_text(res))["controller"]
-    assert res.value("controller.uc_gain") == 30.0
+    assert "controller.predictor.working.Np" not in [d.key for d in res.derived]
+    working = tomllib.loads(setup_text(res))["controller"]["predictor"]["working"]
+    assert "Np" not in working
+    assert res.value("controller.compensator.gain") == 30.0

@@ -41,7 +41,9 @@ n = 3
 """
 
 
-def _files(tmp_path: Path, params: str = '"controller.gamma" = { loguniform = [1e5, 3e6] }'):
+def _files(
+    tmp_path: Path, params: str = '"controller.estimator.gamma" = { loguniform = [1e5, 3e6] }'
+):
     cfg = tmp_path / "ex1.toml"
     cfg.write_text('experiment = "example1"\n')
     space = tmp_path / "space.toml"
@@ -58,28 +60,28 @@ def _files(tmp_path: Path, params: str = '"controller.gamma" = { loguniform = [1
         ({"trails": 3}, "trails", "unknown key"),
         ({"params": {}}, "params", "at least one parameter"),
         (
-            {"params": {"controller.gamma": {"normal": [0, 1]}}},
-            "params.controller.gamma",
+            {"params": {"controller.estimator.gamma": {"normal": [0, 1]}}},
+            "params.controller.estimator.gamma",
             "exactly one of uniform",
         ),
         (
-            {"params": {"controller.gamma": {"loguniform": [0.0, 1.0]}}},
-            "params.controller.gamma.loguniform",
+            {"params": {"controller.estimator.gamma": {"loguniform": [0.0, 1.0]}}},
+            "params.controller.estimator.gamma.loguniform",
             "0 < lo <= hi",
         ),
         (
-            {"params": {"controller.gamma": {"uniform": [2.0, 1.0]}}},
-            "params.controller.gamma.uniform",
+            {"params": {"controller.estimator.gamma": {"uniform": [2.0, 1.0]}}},
+            "params.controller.estimator.gamma.uniform",
             "lo <= hi",
         ),
         (
-            {"params": {"controller.Np": {"integers": [1.5, 3]}}},
-            "params.controller.Np.integers",
+            {"params": {"controller.predictor.printed.Np": {"integers": [1.5, 3]}}},
+            "params.controller.predictor.printed.Np.integers",
             "lo <= hi",
         ),
         (
-            {"params": {"controller.Np": {"integers": [1, 3], "scale": True}}},
-            "params.controller.Np.scale",
+            {"params": {"controller.predictor.printed.Np": {"integers": [1, 3], "scale": True}}},
+            "params.controller.predictor.printed.Np.scale",
             "a factor",
         ),
         ({"heldout": {"root_seed": 101}}, "heldout.root_seed", "must differ"),
@@ -89,15 +91,17 @@ def _files(tmp_path: Path, params: str = '"controller.gamma" = { loguniform = [1
     ],
 )
 def test_a_bad_space_names_the_key(change: dict, key: str, expected: str) -> None:
-    raw = {"params": {"controller.gamma": {"loguniform": [1e5, 1e6]}}, **change}
+    raw = {"params": {"controller.estimator.gamma": {"loguniform": [1e5, 1e6]}}, **change}
     with pytest.raises(ValueError) as info:
         load_space(raw)
     assert f"key '{key}'" in str(info.value) and expected in str(info.value)
 
 
 def test_nested_and_dotted_parameter_tables_read_alike() -> None:
-    dotted = load_space({"params": {"controller.gamma": {"loguniform": [1.0, 2.0]}}})
-    nested = load_space({"params": {"controller": {"gamma": {"loguniform": [1.0, 2.0]}}}})
+    dotted = load_space({"params": {"controller.estimator.gamma": {"loguniform": [1.0, 2.0]}}})
+    nested = load_space(
+        {"params": {"controller": {"estimator": {"gamma": {"loguniform": [1.0, 2.0]}}}}}
+    )
     assert dotted.params == nested.params
 
 
@@ -105,12 +109,19 @@ def test_nested_and_dotted_parameter_tables_read_alike() -> None:
     ("params", "expected"),
     [
         (
-            '"controller.gama" = { loguniform = [1.0, 2.0] }',
-            "key 'params.controller.gama': not a key",
+            '"controller.estimator.gama" = { loguniform = [1.0, 2.0] }',
+            "key 'params.controller.estimator.gama': not a key",
         ),
-        ('"controller.K" = { loguniform = [1.0, 2.0] }', "scale = true"),
-        ('"controller.gamma" = { loguniform = [1.0, 2.0], scale = true }', "scales a list"),
-        ('"controller.use_up" = { uniform = [0.0, 1.0] }', "choice = [true, false]"),
+        ('"controller.feedback.K" = { loguniform = [1.0, 2.0] }', "scale = true"),
+        (
+            '"controller.estimator.gamma" = { loguniform = [1.0, 2.0], scale = true }',
+            "scales a list",
+        ),
+        ('"controller.predictor.enabled" = { uniform = [0.0, 1.0] }', "choice = [true, false]"),
+        (
+            '"controller.wp_effort" = { uniform = [1.0, 4.0] }',
+            "key 'params.controller.wp_effort': moved to controller.predictor.working.effort",
+        ),
     ],
 )
 def test_the_command_refuses_a_space_that_does_not_fit_the_config(
@@ -147,7 +158,7 @@ def test_a_small_study_writes_a_tuned_file_with_its_record(tmp_path: Path) -> No
     assert res.untuned_score >= res.best_score
     text = (tmp_path / "out/tuned.toml").read_text()
     data = tomllib.loads(text)
-    assert data["controller"]["gamma"] == res.best["controller.gamma"]
+    assert data["controller"]["estimator"]["gamma"] == res.best["controller.estimator.gamma"]
     for words in (
         "Search space",
         "loguniform [100000.0, 3000000.0]",
@@ -181,7 +192,9 @@ def test_a_small_study_writes_a_tuned_file_with_its_record(tmp_path: Path) -> No
 
 
 def test_gains_outside_the_matignon_region_are_pruned_without_running(tmp_path: Path) -> None:
-    cfg, space = _files(tmp_path, '"controller.K" = { uniform = [-2.0, -0.5], scale = true }')
+    cfg, space = _files(
+        tmp_path, '"controller.feedback.K" = { uniform = [-2.0, -0.5], scale = true }'
+    )
     with pytest.raises(ValueError, match="every one was pruned"):
         run_tune(cfg, space, tmp_path / "out", workers=1, trials=2)
     assert not (tmp_path / "out/trials").exists()  # no run was made
@@ -249,7 +262,7 @@ def test_a_killed_study_resumes_without_recomputing_a_finished_trial(
 def test_a_trial_whose_runs_diverge_scores_the_penalty_and_the_file_says_so(
     tmp_path: Path,
 ) -> None:
-    cfg, space = _files(tmp_path, '"controller.gamma" = { loguniform = [1e12, 1e13] }')
+    cfg, space = _files(tmp_path, '"controller.estimator.gamma" = { loguniform = [1e12, 1e13] }')
     res = run_tune(cfg, space, tmp_path / "out", workers=1, trials=1)
     assert res.best_score == PENALTY
     assert "nothing was found that runs" in res.verdict[0]

@@ -47,7 +47,7 @@ def _rel(a: Any, b: Any) -> float:
 def recorded() -> dict[str, Any]:
     """Inputs and outputs of every part, from 300 samples of the numpy Example 1 loop."""
     cfg = example_config("example1")
-    cfg["controller"]["predictor"] = "printed"  # the printed NMPC's kernels
+    cfg["controller"]["predictor"]["kind"] = "printed"  # the printed NMPC's kernels
     master = build_system(cfg["master"], key="master")
     plant = build_system(cfg["plant"], key="plant")
     old = os.environ.get("FRACSYNC_JIT")

@@ -249,7 +249,7 @@ def test_shipped_controllers_are_the_0x_ones_field_for_field(name: str) -> None:
     old_cfg = ControllerConfig.from_dict(_controller_fields(_nested(old)))
     assert new_cfg == old_cfg
     # and the old table itself is refused, naming a new place
-    with pytest.raises(ConfigError, match="moved to controller."):
+    with pytest.raises(ConfigError, match=r"moved to controller\."):
         resolve_config({"experiment": name, "controller": old})
 
 

@@ -76,9 +76,9 @@ def test_config_loads_and_runs_a_short_horizon() -> None:
     cfg = resolve_config({"experiment": "example3", "run": {"t_final": 0.2}})
     assert cfg["plant"]["system"] == "eha" and cfg["controller"]["kind"] == "channel"
     # eq. 55's compensator exactly: s = e H / (2K), u_c = -100 tanh(s / width) = -100 tanh(e/10)
-    c = cfg["controller"]
-    assert c["K"] == [1000.0] and c["uc_gain"] == 100.0
-    assert c["H"] / (2 * c["K"][0]) / c["uc_width"] == pytest.approx(1 / 10)
+    fb, uc = cfg["controller"]["feedback"], cfg["controller"]["compensator"]
+    assert fb["K"] == [1000.0] and uc["gain"] == 100.0
+    assert fb["H"] / (2 * fb["K"][0]) / uc["width"] == pytest.approx(1 / 10)
     res = run_closed_loop(cfg)
     assert res.x.shape == (201, 2) and np.all(np.isfinite(res.u))
     m = example3_metrics(res, cfg)

@@ -44,7 +44,10 @@ def add_setup_parser(subparsers: Any) -> argparse.ArgumentParser:
         action="append",
         default=[],
         metavar="KEY",
-        help="keep this [controller] key's value from CONFIG (e.g. controller.estimator.gamma); repeatable",
+        help=(
+            "keep this [controller] key's value from CONFIG (e.g. controller.estimator.gamma); "
+            "repeatable"
+        ),
     )
     p.add_argument("--force", action="store_true", help="replace an existing NEW.toml")
     p.add_argument("--quiet", action="store_true", help="no progress lines")

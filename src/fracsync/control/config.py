@@ -254,7 +254,6 @@ class NetworkSpec:
             "normalization": self.normalization,
         }
 
-
     def filled(self, defaults: NetworkSpec) -> NetworkSpec:
         """This spec with its unset (``None``) MFs taken from ``defaults``."""
         names = ("centers", "sigma", "input_sigma")
@@ -632,7 +631,7 @@ P = TypeVar("P")
 
 
 def _part(name: str, cls: type[P], value: Any) -> P:
-    """``value`` as a ``cls`` (a mapping is built by :func:`_from_mapping`), errors under ``name``."""
+    """``value`` as a ``cls`` (a mapping built by :func:`_from_mapping`); errors under ``name``."""
     if isinstance(value, cls):
         return value
     if isinstance(value, Mapping):

@@ -19,8 +19,8 @@ The rules (each one is a function here, with its test)
       (eqs. 8, 37); a ``K`` that does not is refused (:func:`check_gains`).
     * MF partition of ``f_hat`` (:func:`partition_rule`): per input, the 1st to 99th
       percentile of the measured signal; the controller uses one partition for every input
-      (``controller.estimator.network.centers``), so their envelope ``[lo, hi]`` is used; ``m`` centres
-      (the config's count) evenly over it, spacing ``d = (hi - lo) / (m - 1)``; antecedent
+      (``controller.estimator.network.centers``), so their envelope ``[lo, hi]`` is used; ``m``
+      centres (the config's count) evenly over it, spacing ``d = (hi - lo) / (m - 1)``; antecedent
       widths ``[d / 2, d]`` (the ratio of both shipped examples and the tutorial: centres
       10 apart, widths ``[5, 10]``); non-singleton input widths ``[max(d / 200, s), max(d / 40,
       3 s)]`` with ``s`` the measurement noise's standard deviation.
@@ -31,8 +31,9 @@ The rules (each one is a function here, with its test)
     * Compensator (eq. 44): gain ``G = Max_up + Max_eps`` from the stated bounds; a smooth
       compensator gets the boundary layer ``w = 2 (P b)_n G dt^q / Gamma(1 + q)`` (a
       one-sample loop gain of 1/2 on ``s = e^T P b``, docs/compare.md).
-    * Error scale of the printed ``psi`` (``predictor.printed.e_scale``): the largest steady ``max |e_i|`` of
-      the chosen adaptation probe (the working predictor scales itself from ``G`` and ``K``).
+    * Error scale of the printed ``psi`` (``predictor.printed.e_scale``): the largest steady
+      ``max |e_i|`` of the chosen adaptation probe (the working predictor scales itself from
+      ``G`` and ``K``).
     * Adaptation rate (:func:`gamma_rule`): the probe with the smallest score
       ``sum_i log10(steady RMS e_i)`` (the tuning score of ``fracsync compare``), halved: the
       best rate of a short probe sits near the sampled loop's stability limit (see the
@@ -258,8 +259,8 @@ def derive_setup(
     max_probes
         Most adaptation-rate probes.
     keep
-        Dotted keys (``"controller.estimator.gamma"``, ...) whose value in ``config`` is kept instead of
-        derived.
+        Dotted keys (``"controller.estimator.gamma"``, ...) whose value in ``config`` is kept
+        instead of derived.
     progress
         Called with a line of text after each probe (``None``: silent).
 

@@ -34,8 +34,9 @@ The space file::
     "controller.predictor.working.Np" = { integers = [1, 10] }
 
 A scaled parameter (``scale = true``) multiplies every entry of the config's list
-(``feedback.K``, ``estimator.network.sigma``, ``estimator.network.centers``) by the draw. A trial whose gains violate Matignon's condition (or
-leave ``A`` without a positive definite ``P``) is pruned without running. A trial with a failed
+(``feedback.K``, ``estimator.network.sigma``, ``estimator.network.centers``) by the draw. A
+trial whose gains violate Matignon's condition (or leave ``A`` without a positive definite
+``P``) is pruned without running. A trial with a failed
 or diverged run scores :data:`PENALTY`. The config's own values are enqueued as the first
 trial when they lie in the space, so the study's best is never worse than the untuned file on
 the tuning population.
