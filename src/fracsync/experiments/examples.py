@@ -67,7 +67,8 @@ def run_example(
         One of :func:`list_examples`.
     overrides
         Nested tables merged into the example's config, e.g.
-        ``{"controller": {"use_up": False}}`` or ``{"plant": {"params": {"tau": 0.01}}}``.
+        ``{"controller": {"predictor": {"enabled": False}}}`` or
+        ``{"plant": {"params": {"tau": 0.01}}}``.
         Checked against the example before anything runs.
     seed
         Seed of the measurement noise (and of a random delay); default ``run.seed``.
