@@ -2,10 +2,13 @@
 user's config against its base.
 
 A config names a base (``experiment = "example1"``, the default) and overrides any of its
-values; :func:`resolve_config` checks every key against that base before anything is built:
-an unknown key, a wrong type or a controller sampling at another step than the loop is a
-:class:`~fracsync.ConfigError` naming the file, the key and what was expected. The objects a
-config describes are built by :mod:`fracsync.experiments.closedloop`.
+values; :func:`resolve_config` checks the file's structure before anything is built, with the
+pydantic models of :mod:`fracsync.experiments._schema` (the ``[controller]`` ones generated
+from the :class:`~fracsync.control.ControllerConfig` tree): an unknown key, a wrong type, one of
+0.x's flat ``[controller]`` keys (refused naming its new place) or a controller sampling at
+another step than the loop is a :class:`~fracsync.ConfigError` naming the file, the key and
+what was expected. The objects a config describes are built, and their numbers checked, by
+:mod:`fracsync.experiments.closedloop`.
 """
 
 from __future__ import annotations
@@ -21,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from .._errors import ConfigError
-from .registry import check_value, merge_config
+from .registry import merge_config
 
 __all__ = [
     "EXAMPLES",
@@ -53,16 +56,6 @@ def every_network(**fields: Any) -> dict[str, Any]:
         "estimator": {"network": dict(fields)},
         "predictor": {"printed": {"network": dict(fields)}, "working": {"network": dict(fields)}},
     }
-
-
-#: Tables whose keys are not fixed by the base config (checked by the object they build).
-_FREE_TABLES = (
-    "master.params",
-    "plant.params",
-    "reference.params",
-    "baseline.params",
-    "baseline.model_params",
-)
 
 
 #: The shipped examples (``fracsync/experiments/data/<name>.toml``).
@@ -134,59 +127,24 @@ def example_config(name: str) -> dict[str, Any]:
     return merge_config(base, data)
 
 
-def _check_against(
-    base: Mapping[str, Any], user: Mapping[str, Any], source: str, prefix: str = ""
-) -> dict[str, Any]:
+def _refuse_moved(user: Mapping[str, Any], source: str) -> None:
+    """0.x's flat ``[controller]`` keys, refused naming their new place."""
     from ..control.config import MOVED, moved_to
 
-    out: dict[str, Any] = {}
-    for key, value in user.items():
-        path = f"{prefix}{key}"
-        if path in _FREE_TABLES:
-            if not isinstance(value, Mapping):
-                raise ConfigError("expected a table of parameters", source=source, key=path)
-            out[key] = dict(value)
+    table = user.get("controller")
+    if not isinstance(table, Mapping):
+        return
+    for key, value in table.items():
+        if key not in MOVED:
             continue
-        if prefix == "controller." and key in MOVED and not isinstance(base.get(key), Mapping):
-            raise ConfigError(moved_to(key, prefix), source=source, key=path)
-        if prefix == "controller." and key in MOVED and not isinstance(value, Mapping):
-            # 0.x's controller.compensator = "sign", controller.predictor = "printed"
+        path = f"controller.{key}"
+        if key in ("compensator", "predictor"):  # a table now; 0.x's values were strings
+            if isinstance(value, Mapping):
+                continue
             raise ConfigError(
-                f"{moved_to(key, prefix)} ([{path}] is a table now)", source=source, key=path
+                f"{moved_to(key, 'controller.')} ([{path}] is a table now)", source=source, key=path
             )
-        if key not in base:
-            known = ", ".join(sorted(base)) or "(none)"
-            raise ConfigError(f"unknown key; expected one of: {known}", source=source, key=path)
-        default = base[key]
-        if isinstance(default, Mapping):
-            if not isinstance(value, Mapping):
-                raise ConfigError("expected a table", source=source, key=path)
-            out[key] = _check_against(default, value, source, path + ".")
-            continue
-        converted, problem = check_value(default, value)
-        if (
-            path in _SCALAR_OR_MATRIX
-            and isinstance(value, (int, float, list))
-            and not isinstance(value, bool)
-        ):
-            problem = None
-        if problem is not None and not _compatible_list(default, value):
-            raise ConfigError(f"expected {problem}, got {value!r}", source=source, key=path)
-        out[key] = converted
-    return out
-
-
-#: Weights that are a positive number (times the identity) or a matrix, whatever the base has.
-_SCALAR_OR_MATRIX = (
-    "controller.feedback.H",
-    "controller.predictor.printed.Q",
-    "controller.predictor.printed.R",
-)
-
-
-def _compatible_list(default: Any, value: Any) -> bool:
-    # A scalar default may take a matrix (H = [[...]]) or a list; the object validates it.
-    return isinstance(value, list) and not isinstance(default, (bool, str))
+        raise ConfigError(moved_to(key, "controller."), source=source, key=path)
 
 
 def resolve_config(user: Mapping[str, Any], *, source: str = "<config>") -> dict[str, Any]:
@@ -202,7 +160,10 @@ def resolve_config(user: Mapping[str, Any], *, source: str = "<config>") -> dict
         base = example_config(base_name)
     except ConfigError as exc:
         raise ConfigError(str(exc), source=source, key="experiment") from None
-    checked = _check_against(base, user, source)
+    _refuse_moved(user, source)
+    from ._schema import check_file  # pydantic: imported when a file is checked
+
+    checked = check_file(user, source)
     # A user-defined system (or another reference kind) brings its own parameters: drop the
     # base's.
     for table, name_key in (("master", "system"), ("plant", "system"), ("reference", "kind")):
