@@ -196,7 +196,7 @@ def test_compensator_width_rule() -> None:
     s = c.P[:, 1] @ (x - y)
     w = ex1.compensator_width
     assert c.step(0.0, x, y, 0.0).u_c == pytest.approx(-11.0 * math.tanh(s / w))
-    with pytest.raises(ValueError, match="width must be > 0"):
+    with pytest.raises(ValueError, match="width must be a positive finite number"):
         ControllerConfig(compensator=CompensatorConfig(width=0.0))
 
 

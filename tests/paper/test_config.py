@@ -118,7 +118,7 @@ def test_bad_system_parameter_and_bad_gain_are_config_errors() -> None:
     for changes, key, what in (
         ({"feedback": {"K": [-1.0, 1.0]}}, "controller.feedback.K", "violates Matignon's"),
         ({"predictor": {"printed": {"Np": 0}}}, "controller.predictor.printed.Np", "must be"),
-        ({"predictor": {"max_up": 0.0}}, "controller.predictor.max_up", "must be > 0"),
+        ({"predictor": {"max_up": 0.0}}, "controller.predictor.max_up", "must be a positive"),
         ({"feedback": {"H": [[1.0, 0.0], [0.0, -1.0]]}}, "controller.feedback.H", "positive"),
         ({"gamma": 1.0}, "controller.gamma", "moved to controller.estimator.gamma"),
         # unset by default (None: any type passes the file check), checked when it is built
@@ -263,3 +263,24 @@ def test_old_flat_names_are_refused_in_python_naming_the_new_place() -> None:
     with pytest.raises(ValueError, match=r"^compensator: moved to compensator\.kind"):
         ControllerConfig(compensator="sign")  # type: ignore[arg-type]
     assert set(MOVED) >= {"K", "gamma", "f_centers", "uc_width", "psi_e_scale", "wp_effort"}
+
+
+def test_every_controller_field_is_a_key_of_the_file_with_its_type(tmp_path: Path) -> None:
+    """The file's [controller] schema is the dataclass tree: each default passes at its key,
+    and a value of another type is refused naming that key."""
+    from fracsync.control.config import declared_defaults
+    from fracsync.experiments._schema import check_file
+    from fracsync.experiments.registry import iter_leaves
+
+    leaves = list(iter_leaves(declared_defaults()))
+    assert len(leaves) > 50
+    for path, default in leaves:
+        if default is None:
+            continue
+        over: dict[str, Any] = {}
+        set_path(over, path, default)
+        assert check_file({"controller": over}, "f.toml") == {"controller": over}, path
+        wrong = "text" if not isinstance(default, str) else 1.5
+        set_path(over, path, wrong)
+        with pytest.raises(ConfigError, match=rf"^f\.toml: key 'controller\.{path}': expected "):
+            check_file({"controller": over}, "f.toml")

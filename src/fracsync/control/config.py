@@ -32,13 +32,21 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any, Literal, TypeVar
 
 import numpy as np
 
+from .._validation import (
+    check_choice,
+    check_finite,
+    check_nonnegative,
+    check_positive_finite,
+    check_positive_int,
+    check_scalar_order,
+    finite_tuple,
+)
 from .compensators import boundary_layer
 from .design import companion_matrix, input_vector, lyapunov_P
 from .predictive import PsiInputs, _weight
@@ -87,50 +95,36 @@ class ConfigFieldError(ValueError):
         return ConfigFieldError(f"{prefix}.{self.path}", self.what)
 
 
+T = TypeVar("T")
+
+
 # -- checks (each returns the value normalised) ---------------------------------------------
 
 
-def _floats(name: str, value: Any, length: int | None = None) -> tuple[float, ...]:
-    if np.ndim(value) == 0:
-        value = (value,)
+def _at(name: str, check: Callable[..., T], *args: Any, **kwargs: Any) -> T:
+    """``check(name, *args, **kwargs)`` (a check of :mod:`fracsync._validation`), its error
+    raised as a :class:`ConfigFieldError` of ``name``."""
     try:
-        out = tuple(float(v) for v in value)
-    except (TypeError, ValueError):
-        raise ConfigFieldError(name, f"must be a sequence of numbers, got {value!r}") from None
-    if not out or not all(math.isfinite(v) for v in out):
-        raise ConfigFieldError(name, f"must be non-empty and finite, got {value!r}")
-    if length is not None and len(out) != length:
-        raise ConfigFieldError(name, f"must have {length} entries, got {value!r}")
-    return out
+        return check(name, *args, **kwargs)
+    except ValueError as exc:
+        raise ConfigFieldError(name, str(exc).removeprefix(f"{name} ")) from None
+
+
+def _floats(name: str, value: Any, length: int | None = None) -> tuple[float, ...]:
+    return _at(name, finite_tuple, value, length)
 
 
 def _pos(name: str, value: Any, *, allow_zero: bool = False) -> float:
-    try:
-        if isinstance(value, bool):
-            raise TypeError
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ConfigFieldError(name, f"must be a number, got {value!r}") from None
-    ok = v >= 0.0 if allow_zero else v > 0.0
-    if not (math.isfinite(v) and ok):
-        bound = ">= 0" if allow_zero else "> 0"
-        raise ConfigFieldError(name, f"must be {bound} and finite, got {value!r}")
-    return v
+    return _at(name, check_nonnegative if allow_zero else check_positive_finite, value)
 
 
 def _unit(name: str, value: Any, *, closed: bool) -> float:
-    """A number in ``(0, 1]`` (``closed``) or ``[0, 1)``."""
-    try:
-        if isinstance(value, bool):
-            raise TypeError
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ConfigFieldError(name, f"must be a number, got {value!r}") from None
-    ok = 0.0 < v <= 1.0 if closed else 0.0 <= v < 1.0
-    if not (math.isfinite(v) and ok):
-        raise ConfigFieldError(
-            name, f"must lie in {'(0, 1]' if closed else '[0, 1)'}, got {value!r}"
-        )
+    """A number in ``(0, 1]`` (``closed``: an order, a forgetting factor) or ``[0, 1)``."""
+    if closed:
+        return _at(name, lambda n, v: check_scalar_order(v, n), value)
+    v = _at(name, check_finite, value)
+    if not 0.0 <= v < 1.0:
+        raise ConfigFieldError(name, f"must be a number in [0, 1), got {value!r}")
     return v
 
 
@@ -152,9 +146,7 @@ def _weight_value(name: str, value: Any) -> float | tuple[tuple[float, ...], ...
 
 
 def _int(name: str, value: Any, lo: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < lo:
-        raise ConfigFieldError(name, f"must be an integer >= {lo}, got {value!r}")
-    return int(value)
+    return _at(name, check_positive_int, value, minimum=lo)
 
 
 def _interval(name: str, value: Any) -> tuple[float, float]:
@@ -167,10 +159,7 @@ def _interval(name: str, value: Any) -> tuple[float, float]:
 
 
 def _choice(name: str, value: Any, allowed: tuple[str, ...]) -> None:
-    if value not in allowed:
-        raise ConfigFieldError(
-            name, f"must be one of {', '.join(map(repr, allowed))}, got {value!r}"
-        )
+    _at(name, check_choice, value, allowed)
 
 
 def _flag(name: str, value: Any) -> None:
