@@ -419,7 +419,7 @@ def main() -> None:
     ap.add_argument("--set", choices=("heldout", "tuning"), default="heldout")
     ap.add_argument("--only", default="ex1,ex3,tutorial")
     ap.add_argument("--variants", default="no_up,printed,working,oracle")
-    ap.add_argument("--effort", default="", help="extra working rows with these wp_effort")
+    ap.add_argument("--effort", default="", help="extra working rows with this effort")
     ap.add_argument(
         "--max-up", default="", help="extra rows (no_up, working, oracle) at these Max_up"
     )

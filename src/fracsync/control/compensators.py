@@ -33,8 +33,8 @@ def boundary_layer(
     .. math:: w = |(P b)_n| \, c \, G / \text{loop\_gain}.
 
     With the default ``1/2`` the smooth law does not alternate from sample to sample (it starts
-    at 1): the rule of ``ControllerConfig.uc_width`` unset. With ``1`` it is the layer over
-    which one sample of the sign law averages out (the working predictor's model of it).
+    at 1): the rule of ``ControllerConfig.compensator.width`` unset. With ``1`` it is the layer
+    over which one sample of the sign law averages out (the working predictor's model of it).
     """
     c = float(dt**order / math.gamma(order + 1.0))
     return abs(float(pb_n)) * c * float(gain) / float(loop_gain)

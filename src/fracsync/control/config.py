@@ -23,9 +23,13 @@ one :class:`NetworkSpec`. The fields of 0.x's flat config were renamed into this
 :data:`MOVED` maps each old name to its new place, and an old name is refused with that place
 named (in Python and in a TOML file alike).
 
-Every check names the field by its path in the tree (``estimator.gamma must be >= 0 ...``) and
-raises :class:`ConfigFieldError` (a ``ValueError`` that carries the path), so that the TOML
-layer names the file's key.
+Every check (those of :mod:`fracsync._validation`) names the field by its path in the tree
+(``estimator.gamma must be a finite number >= 0, got -1``) and raises
+:class:`ConfigFieldError` (a ``ValueError`` that carries the path), so that the TOML layer
+names the file's key.
+
+(Over 500 lines, about half of them docstrings, kept whole: the parts, their checks, the map of
+old names and the tree's construction from mappings are one schema.)
 """
 
 from __future__ import annotations

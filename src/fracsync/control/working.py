@@ -67,7 +67,7 @@ The NMPC (eqs. 21-33 with the model above)
     is measured against its bound ``Max_up``, its moves against ``Max_up / Np`` (the full
     range once per horizon), and ``e_1`` against the change ``Max_up g_0`` a full-range
     ``u_p`` makes within the horizon (``Max_up`` cancels). ``w``
-    (``wp_effort``) scales both; see :func:`bryson_weights`. The horizon is one time constant
+    (``effort``) scales both; see :func:`bryson_weights`. The horizon is one time constant
     of the nominal error dynamics, ``Np = T / dt`` with ``T = 1 / min |Re eig(A)|`` (or a
     time constant the user gives, e.g. of a plant slower than (7) says): :func:`horizon`.
 

@@ -110,8 +110,8 @@ def _field_type(tp: Any, name: str) -> Any:
         item = typing.get_args(tp)[0]
         if typing.get_origin(item) is tuple:  # a matrix (nested rows) or its diagonal
             return list[list[Number]] | list[Number]
-        return list[_field_type(item, name)]
-    if dataclasses.is_dataclass(tp):
+        return list[_field_type(item, name)]  # type: ignore[misc]
+    if isinstance(tp, type) and dataclasses.is_dataclass(tp):
         return _model_of(tp)
     raise TypeError(f"no TOML type for the field {name!r} ({tp!r})")  # pragma: no cover
 
@@ -140,7 +140,7 @@ def _file_model() -> type[BaseModel]:
         master=(SystemTable | None, None),
         plant=(SystemTable | None, None),
         reference=(ReferenceTable | None, None),
-        controller=(controller | None, None),
+        controller=(controller | None, None),  # type: ignore[arg-type]
         baseline=(BaselineTable | None, None),
     )
 
@@ -165,7 +165,7 @@ def _model_at(loc: tuple[str, ...]) -> type[BaseModel] | None:
         if not sub:
             return None
         model = sub[0]
-    return model  # type: ignore[no-any-return]
+    return model
 
 
 def _is_model(tp: Any) -> bool:
@@ -241,12 +241,11 @@ def _message(errors: list[Any], user: Mapping[str, Any]) -> tuple[str, str]:
         table = _key(first["loc"][:-1])
         model = _model_at(table)
         names = ", ".join(sorted(model.model_fields)) if model is not None else "(none)"
-        key = ".".join((*table, str(first["loc"][-1])))
-        return key, f"unknown key; expected one of: {names}"
-    key = _key(first["loc"])
-    field = _field_at(key)
+        return ".".join((*table, str(first["loc"][-1]))), f"unknown key; expected one of: {names}"
+    path = _key(first["loc"])
+    field = _field_at(path)
     what = _expected(field.annotation) if field is not None else first["msg"]
-    return ".".join(key), f"expected {what}, got {_given(user, key)!r}"
+    return ".".join(path), f"expected {what}, got {_given(user, path)!r}"
 
 
 def check_file(user: Mapping[str, Any], source: str) -> dict[str, Any]:
