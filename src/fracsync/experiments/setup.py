@@ -645,7 +645,8 @@ def _table_lines(name: str, table: Mapping[str, Any], notes: Mapping[str, str]) 
             lines.extend(_wrap(f"{k}: {notes[full]}"))
         key = k if k.replace("_", "").isalnum() else f'"{k}"'
         lines.append(f"{key} = {_dump_value(v)}")
-    out = [*lines, ""]
+    # a table of tables only ([controller] of a nested file) needs no header of its own
+    out = [*lines, ""] if len(lines) > 1 or not subtables else []
     for k, v in subtables:
         out.extend(_table_lines(f"{name}.{k}", v, notes))
     return out
