@@ -130,6 +130,9 @@ BAD = [
     (PROBE + '[grid]\n"sub.nope" = [1.0]\n', "grid.sub.nope", "unknown parameter"),
     (PROBE + "[grid]\nweights = [1.0, 2.0]\n", "grid.weights", "a list"),
     (PROBE + "[grid]\nflag = [0, 1]\n", "grid.flag", "a boolean"),
+    # a flat [controller] key of fracsync 0.x names its new place
+    ('experiment = "example1"\nroot_seed = 1\n[grid]\n"controller.gamma" = [1.0]\n',
+     "grid.controller.gamma", "moved to controller.estimator.gamma"),
 ]  # fmt: skip
 
 

@@ -232,6 +232,12 @@ def lookup_default(defaults: Mapping[str, Any], path: str) -> Any:
     done: list[str] = []
     for part in path.split("."):
         if not isinstance(node, Mapping) or part not in node:
+            old = path.removeprefix("controller.")
+            if done == ["controller"] and isinstance(node, Mapping) and "estimator" in node:
+                from ..control.config import MOVED, moved_to
+
+                if old in MOVED:  # a flat key of fracsync 0.x's [controller]
+                    raise KeyError(f"unknown parameter {path!r}: {moved_to(old, 'controller.')}")
             where = ".".join(done) or "the top level"
             if isinstance(node, Mapping):
                 keys = ", ".join(sorted(node)) or "(none)"
