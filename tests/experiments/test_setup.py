@@ -22,6 +22,7 @@ from fracsync.experiments.setup import (
     partition_rule,
     plant_time_scale,
     setup_text,
+    write_setup,
 )
 
 DATA = Path(__file__).parent / "data"
@@ -130,9 +131,12 @@ def test_example1_setup_derives_every_value_with_a_rule(example1_setup: object) 
     assert all(d.rule for d in res.derived)  # type: ignore[attr-defined]
     assert res.value("controller.predictor.working.Np") == 67  # type: ignore[attr-defined]
     assert res.value("controller.compensator.gain") == 11.0  # type: ignore[attr-defined]
+    # one partition (the default) over the envelope of every input's measured range
     lo, hi = res.signals["envelope"]  # type: ignore[attr-defined]
     centres = res.value("controller.estimator.network.centers")  # type: ignore[attr-defined]
     assert centres[0] == pytest.approx(lo, abs=1e-5) and centres[-1] == pytest.approx(hi, abs=1e-5)
+    ranges = res.signals["input_ranges"]  # type: ignore[attr-defined]
+    assert lo == min(a for a, _ in ranges) and hi == max(b for _, b in ranges)
     # the probes climbed until one stopped improving or diverged, and gamma is half the best
     probes = res.signals["probes"]  # type: ignore[attr-defined]
     best_score, best = min((s, g) for g, s in probes if math.isfinite(s))
@@ -205,6 +209,35 @@ def test_the_stabilised_probe_covers_drawn_initial_states() -> None:
     # a shorter stabilised probe than the adaptation probes is refused
     with pytest.raises(ConfigError, match="--cover-time"):
         derive_setup(base, cover_time=0.1, **kw)
+
+
+def test_a_partition_per_input_covers_each_inputs_range_and_runs(tmp_path: Path) -> None:
+    res = derive_setup(
+        {"experiment": "example1"}, probe_time=0.2, max_probes=1, partition="per-input"
+    )
+    ranges = res.signals["input_ranges"]  # type: ignore[attr-defined]
+    rows = res.value("controller.estimator.network.centers")  # type: ignore[attr-defined]
+    sigma = res.value("controller.estimator.network.sigma")  # type: ignore[attr-defined]
+    inputs = res.value("controller.estimator.network.input_sigma")  # type: ignore[attr-defined]
+    assert len(rows) == len(ranges) == len(sigma) == len(inputs) == 2
+    for (lo, hi), row, (s_lo, s_up) in zip(ranges, rows, sigma, strict=True):
+        assert row[0] == pytest.approx(lo, abs=1e-5) and row[-1] == pytest.approx(hi, abs=1e-5)
+        d = (hi - lo) / (len(row) - 1)
+        assert (s_lo, s_up) == pytest.approx((d / 2, d), rel=1e-5)
+    assert ranges[0] != pytest.approx(ranges[1])  # Example 1's states differ in range
+    # the written file is read back and runs with one partition per input
+    out = tmp_path / "per_input.toml"
+    write_setup(res, out)
+    data = tomllib.loads(out.read_text())
+    assert data["controller"]["estimator"]["network"]["centers"] == rows
+    data["run"] = {**data.get("run", {}), "t_final": 0.05}
+    short = tmp_path / "short.toml"
+    import tomli_w
+
+    short.write_text(tomli_w.dumps(data))
+    assert main(["run", str(short), "--out", str(tmp_path / "o"), "--no-figures"]) == 0
+    with pytest.raises(ConfigError, match="--partition"):
+        derive_setup({"experiment": "example1"}, probe_time=0.2, partition="each")
 
 
 @pytest.mark.parametrize(

@@ -268,3 +268,11 @@ def test_a_trial_whose_runs_diverge_scores_the_penalty_and_the_file_says_so(
     assert "nothing was found that runs" in res.verdict[0]
     text = (tmp_path / "out/tuned.toml").read_text()
     assert "nothing was found" in text and "of which 1 with a failed or diverged run" in text
+
+
+def test_a_scaled_parameter_scales_rows_of_mfs_entry_by_entry() -> None:
+    from fracsync.experiments.tune import TuneParameter
+
+    p = TuneParameter("controller.estimator.network.sigma", "loguniform", (0.5, 2.0), True)
+    assert p.apply(2.0, [[1.0, 2.0], [3.0, 4.0]]) == [[2.0, 4.0], [6.0, 8.0]]
+    assert p.apply(0.5, [1.0, 3.0]) == [0.5, 1.5]

@@ -52,6 +52,12 @@ def add_setup_parser(subparsers: Any) -> argparse.ArgumentParser:
         ),
     )
     p.add_argument(
+        "--partition",
+        choices=("shared", "per-input"),
+        default="shared",
+        help="MFs of f_hat: one partition over every input's range (default) or one per input",
+    )
+    p.add_argument(
         "--max-probes", type=positive_int, default=14, metavar="N", help="adaptation probes"
     )
     p.add_argument(
@@ -113,6 +119,7 @@ def setup_command(args: argparse.Namespace) -> int:
         probe_time=args.probe_time,
         cover_time=args.cover_time,
         initial_states=None if args.population is None else _tuning_draws(args.population),
+        partition=args.partition,
         max_probes=args.max_probes,
         keep=args.keep,
         progress=say,

@@ -41,6 +41,7 @@ from dataclasses import dataclass, field
 from typing import Any, Literal, TypeVar
 
 import numpy as np
+from numpy.typing import NDArray
 
 from .._validation import (
     check_choice,
@@ -162,6 +163,30 @@ def _interval(name: str, value: Any) -> tuple[float, float]:
     return lo, up
 
 
+def _is_rows(value: Any) -> bool:
+    """Whether ``value`` is a sequence of sequences (one row per input)."""
+    return (
+        isinstance(value, (list, tuple, np.ndarray))
+        and len(value) > 0
+        and all(isinstance(r, (list, tuple, np.ndarray)) for r in value)
+    )
+
+
+def _shared_or_rows(name: str, value: Any, check: Any) -> Any:
+    """``check(name, value)`` for one entry shared by every input, or per row of rows.
+
+    Rows of centres must all have the same number of MFs (the rule grid is their product).
+    """
+    if not _is_rows(value):
+        return check(name, value)
+    out = tuple(check(f"{name}[{i}]", row) for i, row in enumerate(value))
+    if len({len(r) for r in out}) != 1:
+        raise ConfigFieldError(
+            name, f"rows must have the same length (MFs per input), got {[len(r) for r in out]}"
+        )
+    return out
+
+
 def _choice(name: str, value: Any, allowed: tuple[str, ...]) -> None:
     _at(name, check_choice, value, allowed)
 
@@ -193,13 +218,17 @@ class NetworkSpec:
     centers
         The membership-function centres, the same for every input. For the estimator they are
         in the units of the slave state (default Example 1's ``[-10, 0, 10]``, the minus sign
-        lost in print restored); for the predictor's ``psi`` in units of each input's scale
-        (default ``[-1, 1]``: 2 MFs at ``+-`` the scale). ``None``: the default of the
-        network's role, filled in by the part that owns it.
+        lost in print restored), or one row per input (``[[-20, 0, 20], [5, 25, 45]]``, the
+        same number of MFs in each) for states of different ranges; for the predictor's
+        ``psi`` in units of each input's scale (default ``[-1, 1]``: 2 MFs at ``+-`` the
+        scale). ``None``: the default of the network's role, filled in by the part that owns
+        it.
     sigma, input_sigma
         Width intervals ``(lower, upper)`` of the MFs and of the non-singleton inputs, in the
         same units as ``centers`` (defaults: ``[5, 10]`` and ``[0.01, 0.1]`` for the
-        estimator, ``[0.5, 1]`` and ``[0.01, 0.1]`` for ``psi``; ``None``: that default).
+        estimator, ``[0.5, 1]`` and ``[0.01, 0.1]`` for ``psi``; ``None``: that default). The
+        estimator's may be given one interval per input too (rows), with or without rows of
+        centres.
     recurrent_weight
         ``lambda`` of the recurrent memberships, in ``[0, 1)``; 0 is no recurrence.
     recurrence, fuzzification, normalization
@@ -209,9 +238,9 @@ class NetworkSpec:
 
     kind: Literal["type2", "type1"] = "type2"
     fuzzifier: Literal["nonsingleton", "singleton"] = "nonsingleton"
-    centers: tuple[float, ...] | None = None
-    sigma: tuple[float, float] | None = None
-    input_sigma: tuple[float, float] | None = None
+    centers: tuple[float, ...] | tuple[tuple[float, ...], ...] | None = None
+    sigma: tuple[float, float] | tuple[tuple[float, float], ...] | None = None
+    input_sigma: tuple[float, float] | tuple[tuple[float, float], ...] | None = None
     recurrent_weight: float = 0.0
     recurrence: Literal["convex", "paper", "none"] = "convex"
     fuzzification: Literal["exact", "paper"] = "exact"
@@ -224,10 +253,10 @@ class NetworkSpec:
         _choice("fuzzification", self.fuzzification, ("exact", "paper"))
         _choice("normalization", self.normalization, ("nie-tan", "paper"))
         if self.centers is not None:
-            _set(self, "centers", _floats("centers", self.centers))
+            _set(self, "centers", _shared_or_rows("centers", self.centers, _floats))
         for name in ("sigma", "input_sigma"):
             if getattr(self, name) is not None:
-                _set(self, name, _interval(name, getattr(self, name)))
+                _set(self, name, _shared_or_rows(name, getattr(self, name), _interval))
         _set(
             self, "recurrent_weight", _unit("recurrent_weight", self.recurrent_weight, closed=False)
         )
@@ -253,11 +282,56 @@ class NetworkSpec:
         unset = {k: getattr(defaults, k) for k in names if getattr(self, k) is None}
         return dataclasses.replace(self, **unset) if unset else self
 
+    @property
+    def per_input(self) -> bool:
+        """Whether any of ``centers``, ``sigma``, ``input_sigma`` is given one row per input."""
+        return any(_is_rows(v) for v in (self.centers, self.sigma, self.input_sigma))
+
     def mfs(self) -> tuple[tuple[float, ...], tuple[float, float], tuple[float, float]]:
-        """``(centers, sigma, input_sigma)``, filled in (a spec outside a part has no role)."""
+        """``(centers, sigma, input_sigma)`` shared by every input, filled in.
+
+        Raises ``ValueError`` for a spec outside a part (unset MFs) and
+        :class:`ConfigFieldError` for one given per input (see :meth:`mf_arrays`).
+        """
         if self.centers is None or self.sigma is None or self.input_sigma is None:
             raise ValueError("NetworkSpec: centers, sigma and input_sigma are not filled in")
-        return self.centers, self.sigma, self.input_sigma
+        for name in ("centers", "sigma", "input_sigma"):
+            if _is_rows(getattr(self, name)):
+                raise ConfigFieldError(
+                    f"network.{name}",
+                    "is given one row per input, which only the estimator's network takes "
+                    "(this network's MFs are scaled per input): give one list",
+                )
+        return self.centers, self.sigma, self.input_sigma  # type: ignore[return-value]
+
+    def mf_arrays(self, n_inputs: int) -> tuple[NDArray, NDArray, NDArray, NDArray, NDArray]:
+        """``(centers, sigma_lower, sigma_upper, input_lower, input_upper)`` for ``n_inputs``.
+
+        Shapes ``(n, N)`` for the first three, ``(n,)`` for the input widths; a shared entry
+        is repeated for every input, one given per input must have ``n_inputs`` rows.
+        """
+        if self.centers is None or self.sigma is None or self.input_sigma is None:
+            raise ValueError("NetworkSpec: centers, sigma and input_sigma are not filled in")
+
+        def rows(name: str, value: Any) -> NDArray:
+            arr = np.asarray(value, dtype=np.float64)
+            if arr.ndim == 1:
+                return np.tile(arr, (n_inputs, 1))
+            if arr.shape[0] != n_inputs:
+                raise ConfigFieldError(
+                    f"network.{name}",
+                    f"has {arr.shape[0]} rows; expected one per input ({n_inputs}) or one list "
+                    "for every input",
+                )
+            return arr
+
+        c = rows("centers", self.centers)
+        sig = rows("sigma", self.sigma)
+        inp = rows("input_sigma", self.input_sigma)
+        n_mf = c.shape[1]
+        lo = np.repeat(sig[:, :1], n_mf, axis=1)
+        up = np.repeat(sig[:, 1:], n_mf, axis=1)
+        return c, lo, up, inp[:, 0].copy(), inp[:, 1].copy()
 
 
 #: The default MFs of each role (a spec's unset entries are taken from these).
@@ -265,8 +339,17 @@ F_NETWORK = NetworkSpec(centers=(-10.0, 0.0, 10.0), sigma=(5.0, 10.0), input_sig
 PSI_NETWORK = NetworkSpec(centers=(-1.0, 1.0), sigma=(0.5, 1.0), input_sigma=(0.01, 0.1))
 
 
-def _network_part(value: Any, defaults: NetworkSpec) -> NetworkSpec:
-    return _part("network", NetworkSpec, value).filled(defaults)
+def _network_part(value: Any, defaults: NetworkSpec, *, rows: bool = False) -> NetworkSpec:
+    """``value`` as a filled-in spec; MFs per input (rows) only where ``rows`` allows them."""
+    spec = _part("network", NetworkSpec, value).filled(defaults)
+    if spec.per_input and not rows:
+        name = next(n for n in ("centers", "sigma", "input_sigma") if _is_rows(getattr(spec, n)))
+        raise ConfigFieldError(
+            f"network.{name}",
+            "is given one row per input, which only the estimator's network takes (this "
+            "network's MFs are scaled per input): give one list",
+        )
+    return spec
 
 
 @dataclass(frozen=True)
@@ -329,7 +412,7 @@ class EstimatorConfig:
 
     def __post_init__(self) -> None:
         _flag("enabled", self.enabled)
-        _set(self, "network", _network_part(self.network, F_NETWORK))
+        _set(self, "network", _network_part(self.network, F_NETWORK, rows=True))
         _set(self, "gamma", _pos("gamma", self.gamma, allow_zero=True))
         if self.adaptive_order is not None:
             _set(self, "adaptive_order", _unit("adaptive_order", self.adaptive_order, closed=True))

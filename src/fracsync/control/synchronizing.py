@@ -73,17 +73,19 @@ class ControlOutput(NamedTuple):
     """The master's ``D^q y_n`` that was fed forward."""
 
 
-def _network(spec: NetworkSpec, centers: Any, sigma: Any, scale: Any = 1.0) -> Any:
+def _network(
+    spec: NetworkSpec, centers: Any, sigma: Any, scale: Any = 1.0, input_sigma: Any = None
+) -> Any:
     """An RNT2FNN (or, for ``spec.kind = "type1"``, an RNT1FNN on the interval midpoints).
 
-    ``sigma`` is the MF width interval; the input widths are ``spec.input_sigma`` times
-    ``scale`` (a number or one per input).
+    ``sigma`` is the MF width interval; the input widths are ``input_sigma`` (default
+    ``spec.input_sigma``) times ``scale`` (a number or one per input).
     """
     from ..fuzzy import RNT1FNN, RNT2FNN
 
     w = spec.recurrent_weight
     opts = spec.options()
-    xlo, xup = spec.mfs()[2]
+    xlo, xup = spec.mfs()[2] if input_sigma is None else input_sigma
     if spec.kind == "type2":
         xs = None if spec.singleton else (xlo * scale, xup * scale)
         return RNT2FNN(centers, sigma, input_sigma=xs, recurrent_weight=w, **opts)
@@ -96,6 +98,12 @@ def build_f_network(config: ControllerConfig) -> Any:
     """The network ``f_hat`` of ``config`` (``estimator.network`` on the slave state)."""
     spec = config.estimator.network
     assert config.state_dim is not None
+    if spec.per_input:  # one partition per input (rows): arrays of shape (n, N) and (n,)
+        try:
+            c_rows, lo, up, xlo, xup = spec.mf_arrays(config.state_dim)
+        except ConfigFieldError as exc:
+            raise exc.under("estimator") from None
+        return _network(spec, c_rows, (lo, up), input_sigma=(xlo, xup))
     c, sigma, _ = spec.mfs()
     centers = np.tile(np.asarray(c), (config.state_dim, 1))
     return _network(spec, centers, sigma)

@@ -20,13 +20,13 @@ The rules (each one is a function here, with its test)
       (eqs. 8, 37); a ``K`` that does not is refused (:func:`check_gains`).
     * MF partition of ``f_hat`` (:func:`partition_rule`): per input, the 1st to 99th
       percentile of the measured signal (:func:`input_ranges`, after the first tenth of a
-      probe time; with drawn initial states, the union of every start's range); the
-      controller uses one partition for every input (``controller.estimator.network.centers``),
-      so their envelope ``[lo, hi]`` is used; ``m`` centres
+      probe time; with drawn initial states, the union of every start's range); ``m`` centres
       (the config's count) evenly over it, spacing ``d = (hi - lo) / (m - 1)``; antecedent
-      widths ``[d / 2, d]`` (the ratio of both shipped examples and the tutorial: centres
-      10 apart, widths ``[5, 10]``); non-singleton input widths ``[max(d / 200, s), max(d / 40,
-      3 s)]`` with ``s`` the measurement noise's standard deviation.
+      widths ``[d / 2, d]`` (the ratio of both shipped examples and the tutorial: centres 10
+      apart, widths ``[5, 10]``); non-singleton input widths ``[max(d / 200, s), max(d / 40,
+      3 s)]`` with ``s`` the measurement noise's standard deviation. One partition over the
+      envelope of every input's range serves them all (``partition = "shared"``, the
+      default), or each input gets its own row (``"per-input"``).
     * Horizon of the working predictor (:func:`horizon_rule`): ``T = min(T_err, T_plant)``,
       ``T_err = 1 / min |Re eig(A)|`` (the nominal error dynamics, eq. 7) and ``T_plant =
       min_j std(y_j) / std(dy_j / dt)`` (the master's fastest component's time scale);
@@ -310,6 +310,11 @@ def _drawn_starts(
     return out
 
 
+def _rows(value: Any) -> bool:
+    """Whether ``value`` is given one row per input (a list of lists)."""
+    return isinstance(value, (list, tuple)) and bool(value) and isinstance(value[0], (list, tuple))
+
+
 def _noise_level(run: Mapping[str, Any]) -> float:
     noise = np.atleast_1d(np.asarray(run.get("noise", 0.0), dtype=float))
     return float(np.max(noise)) if noise.size else 0.0
@@ -322,6 +327,7 @@ def derive_setup(
     probe_time: float | None = None,
     cover_time: float | None = None,
     initial_states: Mapping[str, Any] | None = None,
+    partition: str = "shared",
     max_probes: int = 14,
     keep: Sequence[str] = (),
     progress: Callable[[str], None] | None = None,
@@ -348,6 +354,12 @@ def derive_setup(
         held-out ones). The partitions then cover the states the loop meets from all of
         them (a Lorenz master, for one, settles on either wing by its initial state). The
         adaptation-rate probes still run from the file's own state.
+    partition
+        ``"shared"`` (default): one partition over the envelope of every input's range;
+        ``"per-input"``: each input of ``f_hat`` gets its own MFs over its own measured range
+        (rows of ``estimator.network.centers``, ``sigma``, ``input_sigma``). Neither is
+        better on every plant (docs/own_plant.md: per input halves Example 1's steady errors
+        and quadruples the Lorenz/Rossler pair's).
     max_probes
         Most adaptation-rate probes.
     keep
@@ -378,6 +390,10 @@ def derive_setup(
     resolved = resolve_config(user, source=src)
     ctrl = resolved["controller"]
     say = progress or (lambda line: None)
+    if partition not in ("per-input", "shared"):
+        raise ConfigError(
+            f"expected 'per-input' or 'shared', got {partition!r}", source="--partition"
+        )
     keep = tuple(keep)
     valid_keep = {f"controller.{k}" for k, _ in iter_leaves(ctrl)}
     for k in keep:
@@ -490,28 +506,55 @@ def derive_setup(
         f"{drawn.get('source', 'a population')}, root seed {drawn.get('root_seed')})"
     )
     noise = _noise_level(run)
-    n_mf = len(ctrl["estimator"]["network"]["centers"])
-    centres, sigma, in_sigma = partition_rule(lo, hi, n_mf, noise)
+    given_centres = ctrl["estimator"]["network"]["centers"]
+    n_mf = len(given_centres[0]) if _rows(given_centres) else len(given_centres)
     pairs = enumerate(zip(lows, highs, strict=True))
     ranges = ", ".join(f"x{j + 1} [{a:.3g}, {b:.3g}]" for j, (a, b) in pairs)
-    put(
-        "controller.estimator.network.centers",
-        [round(c, 6) for c in centres],
-        f"{n_mf} centres evenly over [{lo:.4g}, {hi:.4g}], the envelope of the inputs' 1st-99th "
-        f"percentiles in the stabilised probe over [{0.1 * t_probe:g}, {t_cover:g}] s from "
-        f"{start_text} ({ranges}{alone}); one partition serves every input",
+    where = (
+        f"in the stabilised probe over [{0.1 * t_probe:g}, {t_cover:g}] s from {start_text} "
+        f"({ranges}{alone})"
     )
-    spacing = (centres[-1] - centres[0]) / (n_mf - 1)
-    put(
-        "controller.estimator.network.sigma",
-        [round(v, 6) for v in sigma],
-        f"[d/2, d], d = {spacing:.4g} the spacing of the centres",
-    )
-    put(
-        "controller.estimator.network.input_sigma",
-        [round(v, 6) for v in in_sigma],
-        f"[max(d/200, s), max(d/40, 3 s)], s = {noise:g} the measurement noise (run.noise)",
-    )
+    if partition == "per-input":
+        parts = [partition_rule(a, b, n_mf, noise) for a, b in zip(lows, highs, strict=True)]
+        spacings = [(p[0][-1] - p[0][0]) / (n_mf - 1) for p in parts]
+        put(
+            "controller.estimator.network.centers",
+            [[round(c, 6) for c in p[0]] for p in parts],
+            f"per input (a row each), {n_mf} centres evenly over its 1st-99th percentiles {where}",
+        )
+        put(
+            "controller.estimator.network.sigma",
+            [[round(v, 6) for v in p[1]] for p in parts],
+            "per input [d/2, d], d = "
+            + ", ".join(f"{v:.4g}" for v in spacings)
+            + " the spacing of "
+            "its centres",
+        )
+        put(
+            "controller.estimator.network.input_sigma",
+            [[round(v, 6) for v in p[2]] for p in parts],
+            f"per input [max(d/200, s), max(d/40, 3 s)], s = {noise:g} the measurement noise "
+            "(run.noise)",
+        )
+    else:
+        centres, sigma, in_sigma = partition_rule(lo, hi, n_mf, noise)
+        put(
+            "controller.estimator.network.centers",
+            [round(c, 6) for c in centres],
+            f"{n_mf} centres evenly over [{lo:.4g}, {hi:.4g}], the envelope of the inputs' "
+            f"1st-99th percentiles {where}; one partition serves every input",
+        )
+        spacing = (centres[-1] - centres[0]) / (n_mf - 1)
+        put(
+            "controller.estimator.network.sigma",
+            [round(v, 6) for v in sigma],
+            f"[d/2, d], d = {spacing:.4g} the spacing of the centres",
+        )
+        put(
+            "controller.estimator.network.input_sigma",
+            [round(v, 6) for v in in_sigma],
+            f"[max(d/200, s), max(d/40, 3 s)], s = {noise:g} the measurement noise (run.noise)",
+        )
     t_plant = plant_time_scale(t, runs[0][2])
     T, Np, t_err = horizon_rule(K, t_plant, dt)
     put(
@@ -609,6 +652,7 @@ def derive_setup(
         "probe_time": t_probe,
         "cover_time": t_cover,
         "starts": n_starts,
+        "partition": partition,
     }
     return SetupResult(out_user, tuple(derived), signals, src)
 

@@ -34,7 +34,8 @@ The space file::
     "controller.predictor.working.Np" = { integers = [1, 10] }
 
 A scaled parameter (``scale = true``) multiplies every entry of the config's list
-(``feedback.K``, ``estimator.network.sigma``, ``estimator.network.centers``) by the draw. A
+(``feedback.K``, ``estimator.network.sigma``, ``estimator.network.centers``; every row of MFs
+given per input) by the draw. A
 trial whose gains violate Matignon's condition (or leave ``A`` without a positive definite
 ``P``) is pruned without running. A trial with a failed
 or diverged run scores :data:`PENALTY`. The config's own values are enqueued as the first
@@ -114,10 +115,20 @@ class TuneParameter:
         return float(self.args[0]) <= v <= float(self.args[1])
 
     def apply(self, draw: Any, base_value: Any) -> Any:
-        """The config value for ``draw`` (a factor on every entry of a list when scaled)."""
+        """The config value for ``draw`` (a factor on every entry of a list when scaled).
+
+        A list of rows (MFs given per input) is scaled entry by entry, row by row.
+        """
         if self.scale:
-            return [float(v) * float(draw) for v in base_value]
+            return _scaled(base_value, float(draw))
         return draw
+
+
+def _scaled(value: Any, factor: float) -> Any:
+    """Every number of the (possibly nested) list ``value`` times ``factor``."""
+    if isinstance(value, (list, tuple)):
+        return [_scaled(v, factor) for v in value]
+    return float(value) * factor
 
 
 @dataclass(frozen=True)
