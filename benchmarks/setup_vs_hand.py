@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import tempfile
 from pathlib import Path
+from typing import Any
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -75,6 +76,7 @@ def _tutorial_toml() -> str:
 
 def main() -> None:
     from fracsync.experiments.compare import run_compare
+    from fracsync.experiments.registry import set_path
     from fracsync.experiments.setup import derive_setup
 
     ap = argparse.ArgumentParser()
@@ -131,11 +133,13 @@ def main() -> None:
                     "source": "the tuning population",
                 }
             setup = derive_setup(src, initial_states=drawn)
-            derived = {d.key.split(".", 1)[1]: d.value for d in setup.derived}
+            derived: dict[str, Any] = {}  # the derived [controller] values, as nested tables
+            for d in setup.derived:
+                set_path(derived, d.key.split(".", 1)[1], d.value)
             print(f"== {name}: setup derived {derived}", flush=True)
             common = {
                 "run": {"t_final": pair["t_final"], "memory": "fast"},
-                "controller": {"memory": "fast"},
+                "controller": {"estimator": {"memory": "fast"}},
             }
             spec = {
                 "name": f"{name}: setup vs hand-tuned",
