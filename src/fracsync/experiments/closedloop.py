@@ -21,6 +21,10 @@ clipped to ``[-u_max, u_max]`` (:class:`fracsync.control.saturation.Saturated`),
 methods can be compared at an equal control budget. ``[baseline] model`` states what a
 model-based baseline knows of the plant: ``"plant"`` (the slave's exact equations, with any
 ``[baseline.model_params]`` changed: a model error) or ``"none"``.
+
+(A little over 500 lines, kept whole: each builder turns one table of the file into its
+object and names the file's key in its errors, and :func:`build_closed_loop` wires them; the
+file's structure itself is checked in :mod:`fracsync.experiments._schema`.)
 """
 
 from __future__ import annotations

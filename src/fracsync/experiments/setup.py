@@ -42,7 +42,7 @@ The rules (each one is a function here, with its test)
       best rate of a short probe sits near the sampled loop's stability limit (see the
       tutorial's table), and half of it keeps a margin for other initial states.
 
-(A little over 500 lines, kept whole: each rule is a small function beside the probe that
+(Over 500 lines, kept whole: each rule is a small function beside the probe that
 feeds it, and the written file's comments are generated next to the values they explain.)
 """
 
