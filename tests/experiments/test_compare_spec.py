@@ -126,7 +126,7 @@ def test_default_window_and_grid_strata(write_spec: Any) -> None:
 @pytest.mark.parametrize(
     ("text", "key", "expected"),
     [
-        ("bogus = 1\n" + TOY, "bogus", ["unknown key; expected one of: base, root_seed"]),
+        ("bogus = 1\n" + TOY, "bogus", ["unknown key; expected one of: base, common, comparisons"]),
         (TOY.replace('base = "toy_relaxation"', ""), "base", ["expected an example"]),
         (TOY.replace("root_seed = 3", "root_seed = -1"), "root_seed", ["integer >= 0"]),
         (TOY.replace('base = "toy_relaxation"', 'base = "nope"'), "base", ["unknown experiment"]),

@@ -1,4 +1,4 @@
-"""The structure of an experiment file, as pydantic models: its tables, key names and types.
+"""The structure of the TOML files, as pydantic models: their tables, key names and types.
 
 :func:`check_file` validates a user's file (the overrides of a shipped example) before it is
 merged into its base: an unknown key, a value of the wrong type or a table where a value
@@ -12,6 +12,13 @@ The ``[controller]`` models are generated from the dataclass tree of
 second list to keep. Every model forbids unknown keys (``extra="forbid"``); values are strict
 (``1`` is not ``true``, ``10.0`` is not an integer) and an integer is accepted, as a float,
 where a number is expected.
+
+The spec files are checked the same way before their readers look at values and config paths:
+a sweep spec (:func:`check_sweep_file`, read by :mod:`fracsync.experiments.sweep.spec`), a
+compare spec (:func:`check_compare_file`, :mod:`fracsync.experiments.compare.reader`) and a
+tune space (:func:`check_space_file`, :mod:`fracsync.experiments.tune`). Their tables of config
+paths (a grid, a population, the searched parameters) are free-form here: the readers check each
+path against the base experiment's defaults.
 
 This module imports pydantic, which costs a few hundred milliseconds: it is imported when a file
 is checked, not with the command line.
@@ -30,6 +37,7 @@ from pydantic import (
     AfterValidator,
     BaseModel,
     ConfigDict,
+    Field,
     StrictBool,
     StrictFloat,
     StrictInt,
@@ -40,7 +48,15 @@ from pydantic import (
 
 from .._errors import ConfigError
 
-__all__ = ["check_file"]
+__all__ = [
+    "CompareFile",
+    "SpaceFile",
+    "SweepFile",
+    "check_compare_file",
+    "check_file",
+    "check_space_file",
+    "check_sweep_file",
+]
 
 #: A number: an integer or a float (not a bool), as a float.
 Number = Annotated[StrictInt | StrictFloat, AfterValidator(float)]
@@ -148,15 +164,15 @@ def _file_model() -> type[BaseModel]:
 # -- errors ------------------------------------------------------------------------------------
 
 
-def _field_at(loc: tuple[str, ...]) -> Any:
+def _field_at(loc: tuple[str, ...], root: type[BaseModel]) -> Any:
     """The pydantic field of the key ``loc`` (``None`` past the known tables)."""
-    model = _model_at(loc[:-1]) if loc else None
+    model = _model_at(loc[:-1], root) if loc else None
     return None if model is None else model.model_fields.get(loc[-1])
 
 
-def _model_at(loc: tuple[str, ...]) -> type[BaseModel] | None:
+def _model_at(loc: tuple[str, ...], root: type[BaseModel]) -> type[BaseModel] | None:
     """The model of the table at ``loc`` (``None`` if it is not a table of known keys)."""
-    model: Any = _file_model()
+    model: Any = root
     for part in loc:
         field = model.model_fields.get(part)
         if field is None:
@@ -215,15 +231,15 @@ def _expected(tp: Any) -> str:
     return " or ".join(dict.fromkeys(parts))
 
 
-def _key(loc: tuple[Any, ...]) -> tuple[str, ...]:
+def _key(loc: tuple[Any, ...], root: type[BaseModel]) -> tuple[str, ...]:
     """The file's key path of an error location (union branches and list indices dropped)."""
     out: list[str] = []
-    model: type[BaseModel] | None = _file_model()
+    model: type[BaseModel] | None = root
     for part in loc:
         if model is None or not isinstance(part, str) or part not in model.model_fields:
             break
         out.append(part)
-        model = _model_at(tuple(out))
+        model = _model_at(tuple(out), root)
     return tuple(out)
 
 
@@ -234,18 +250,34 @@ def _given(user: Mapping[str, Any], key: tuple[str, ...]) -> Any:
     return node
 
 
-def _message(errors: list[Any], user: Mapping[str, Any]) -> tuple[str, str]:
+def _message(
+    errors: list[Any], user: Mapping[str, Any], root: type[BaseModel]
+) -> tuple[str, str]:
     """``(key, what was expected)`` for the first key pydantic refused."""
     first = errors[0]
     if first["type"] == "extra_forbidden":
-        table = _key(first["loc"][:-1])
-        model = _model_at(table)
+        table = _key(first["loc"][:-1], root)
+        model = _model_at(table, root)
         names = ", ".join(sorted(model.model_fields)) if model is not None else "(none)"
         return ".".join((*table, str(first["loc"][-1]))), f"unknown key; expected one of: {names}"
-    path = _key(first["loc"])
-    field = _field_at(path)
-    what = _expected(field.annotation) if field is not None else first["msg"]
+    path = _key(first["loc"], root)
+    field = _field_at(path, root)
+    if field is None:
+        what = first["msg"]
+    else:  # a field may say what it expects in words (its description)
+        what = field.description or _expected(field.annotation)
     return ".".join(path), f"expected {what}, got {_given(user, path)!r}"
+
+
+def _validate(root: type[BaseModel], user: Mapping[str, Any], source: str) -> dict[str, Any]:
+    """``user`` validated by ``root``; a refusal is a :class:`ConfigError` naming the key."""
+    try:
+        model = root.model_validate(dict(user))
+    except ValidationError as exc:
+        key, what = _message(exc.errors(), user, root)
+        raise ConfigError(what, source=source, key=key or None) from None
+    out: dict[str, Any] = model.model_dump(exclude_unset=True)
+    return out
 
 
 def check_file(user: Mapping[str, Any], source: str) -> dict[str, Any]:
@@ -258,10 +290,95 @@ def check_file(user: Mapping[str, Any], source: str) -> dict[str, Any]:
     ConfigError
         Naming ``source``, the key and what was expected.
     """
-    try:
-        model = _file_model().model_validate(dict(user))
-    except ValidationError as exc:
-        key, what = _message(exc.errors(), user)
-        raise ConfigError(what, source=source, key=key or None) from None
-    out: dict[str, Any] = model.model_dump(exclude_unset=True)
-    return out
+    return _validate(_file_model(), user, source)
+
+
+# -- the spec files: sweep, compare, tune ------------------------------------------------------
+# Their tables of config paths (a grid, a population, the searched parameters) are checked
+# against the base experiment's defaults by their readers; here: the keys and the types.
+
+
+class RepeatTable(_Table):
+    """A sweep's ``[repeat]``."""
+
+    seeds: StrictInt | None = Field(None, description="an integer >= 1")
+
+
+class SweepFile(_Table):
+    """A sweep spec (``fracsync sweep``)."""
+
+    experiment: StrictStr | None = Field(
+        None, description="the name of a registered experiment (a string)"
+    )
+    root_seed: StrictInt | None = Field(None, description="an integer >= 0 (e.g. root_seed = 0)")
+    save_trajectories: StrictBool | None = Field(None, description="true or false")
+    metric_bound: Number | None = Field(None, description="a positive number")
+    base: dict[str, Any] | None = None
+    grid: dict[str, Any] | None = None
+    random: dict[str, Any] | None = None
+    repeat: RepeatTable | None = None
+
+
+def check_sweep_file(raw: Mapping[str, Any], source: str) -> dict[str, Any]:
+    """A sweep spec's keys and types (:class:`SweepFile`); raises :class:`ConfigError`."""
+    return _validate(SweepFile, raw, source)
+
+
+_PATTERNS = "a list of metric names or patterns"
+
+
+class CompareFile(_Table):
+    """A compare spec (``fracsync compare``)."""
+
+    base: StrictStr | None = Field(
+        None,
+        description="an example, a closed-loop config file (*.toml, relative to the spec) or a "
+        "registered experiment (a string)",
+    )
+    root_seed: StrictInt | None = Field(None, description="an integer >= 0")
+    name: StrictStr | None = None
+    window: list[Number] | None = Field(None, description="[t0, t1] with 0 <= t0 < t1 (s)")
+    metrics: list[StrictStr] | None = Field(None, description=_PATTERNS)
+    higher_is_better: list[StrictStr] | None = Field(None, description=_PATTERNS)
+    score: list[StrictStr] | None = Field(None, description=_PATTERNS)
+    level: Number | None = Field(None, description="a number in (0, 1)")
+    save_trajectories: StrictBool | None = Field(None, description="true or false")
+    common: dict[str, Any] | None = None
+    variants: dict[str, Any] | None = None
+    population: dict[str, Any] | None = None
+    comparisons: list[dict[str, Any]] | None = Field(
+        None, description="a non-empty array of tables [[comparisons]]"
+    )
+
+
+def check_compare_file(raw: Mapping[str, Any], source: str) -> dict[str, Any]:
+    """A compare spec's keys and types (:class:`CompareFile`); raises :class:`ConfigError`."""
+    return _validate(CompareFile, raw, source)
+
+
+class DrawsTable(_Table):
+    """A tune space's ``[tuning]`` or ``[heldout]``: the population's seed and size."""
+
+    root_seed: StrictInt | None = Field(None, description="an integer >= 0")
+    n: StrictInt | None = Field(None, description="an integer >= 2")
+
+
+class SpaceFile(_Table):
+    """A tune space (``fracsync tune --space``)."""
+
+    trials: StrictInt | None = Field(None, description="an integer >= 1")
+    metrics: list[StrictStr] | None = Field(None, description="a list of metric names")
+    window: list[Number] | None = Field(None, description="[t0, t1] with 0 <= t0 < t1")
+    t_final: Number | None = Field(None, description="a positive number of seconds")
+    sampler_seed: StrictInt | None = Field(None, description="an integer >= 0")
+    tuning: DrawsTable | None = None
+    heldout: DrawsTable | None = None
+    population: dict[str, Any] | None = Field(None, description="a table of drawn values")
+    params: dict[str, Any] | None = Field(
+        None, description="a table naming at least one parameter to search"
+    )
+
+
+def check_space_file(raw: Mapping[str, Any], source: str) -> dict[str, Any]:
+    """A tune space's keys and types (:class:`SpaceFile`); raises :class:`ConfigError`."""
+    return _validate(SpaceFile, raw, source)

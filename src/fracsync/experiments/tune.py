@@ -73,8 +73,6 @@ __all__ = ["PENALTY", "TuneParameter", "TuneResult", "TuneSpace", "load_space", 
 PENALTY = 1.0e3
 
 _KINDS = ("uniform", "loguniform", "integers", "choice")
-_TOP = {"trials", "metrics", "window", "t_final", "sampler_seed", "tuning", "heldout"}
-_TABLES = {"population", "params"}
 
 
 def _import_optuna() -> Any:
@@ -181,12 +179,7 @@ def _int(raw: Mapping[str, Any], key: str, default: int, source: str, lo: int) -
 
 
 def _pop_table(raw: Mapping[str, Any], name: str, source: str) -> tuple[int, int]:
-    table = raw.get(name, {})
-    if not isinstance(table, Mapping):
-        raise _fail(source, name, "expected a table with root_seed and n")
-    bad = sorted(set(table) - {"root_seed", "n"})
-    if bad:
-        raise _fail(source, f"{name}.{bad[0]}", "unknown key; expected one of: n, root_seed")
+    table = raw.get(name, {})  # a table of root_seed and n (checked by the schema)
     default_seed, default_n = (101, 6) if name == "tuning" else (2, 12)
     seed = _int(table, "root_seed", default_seed, source, 0)
     n = _int(table, "n", default_n, source, 2)
@@ -239,34 +232,24 @@ def load_space(path: str | os.PathLike[str] | Mapping[str, Any]) -> TuneSpace:
         source = str(path)
         raw = load_toml(Path(path))
         text = Path(path).read_text(encoding="utf-8")
-    bad = sorted(set(raw) - _TOP - _TABLES)
-    if bad:
-        names = ", ".join(sorted(_TOP | _TABLES))
-        raise _fail(source, bad[0], f"unknown key; expected one of: {names}")
+    from ._schema import check_space_file  # pydantic: keys and types
+
+    check_space_file(raw, source)
     params_raw = raw.get("params")
-    if not isinstance(params_raw, Mapping) or not params_raw:
+    if not params_raw:
         raise _fail(source, "params", "expected a table naming at least one parameter to search")
     params = tuple(_parameter(k, v, source) for k, v in _flatten(params_raw).items())
     population = raw.get("population", {})
-    if not isinstance(population, Mapping):
-        raise _fail(source, "population", "expected a table of drawn values")
     metrics = raw.get("metrics", ["win_rms_e*"])
-    if not (isinstance(metrics, list) and metrics and all(isinstance(m, str) for m in metrics)):
+    if not metrics:
         raise _fail(source, "metrics", f"expected a list of metric names, got {metrics!r}")
     window = raw.get("window")
     if window is not None:
-        if not (
-            isinstance(window, list)
-            and len(window) == 2
-            and all(isinstance(w, (int, float)) and not isinstance(w, bool) for w in window)
-            and 0 <= window[0] < window[1]
-        ):
+        if not (len(window) == 2 and 0 <= window[0] < window[1]):
             raise _fail(source, "window", f"expected [t0, t1] with 0 <= t0 < t1, got {window!r}")
         window = (float(window[0]), float(window[1]))
     t_final = raw.get("t_final")
-    if t_final is not None and not (
-        isinstance(t_final, (int, float)) and not isinstance(t_final, bool) and t_final > 0
-    ):
+    if t_final is not None and not t_final > 0:
         raise _fail(source, "t_final", f"expected a positive number of seconds, got {t_final!r}")
     tuning_seed, n_tuning = _pop_table(raw, "tuning", source)
     heldout_seed, n_heldout = _pop_table(raw, "heldout", source)

@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from ..._errors import ConfigError
-from ..._validation import is_int, is_real
+from ..._validation import is_real
 from ..config import EXAMPLES as _EXAMPLES
 from ..registry import (
     check_value,
@@ -34,21 +34,6 @@ from .spec import (
 
 __all__ = ["SpecReader"]
 
-_TOP_KEYS = (
-    "base",
-    "root_seed",
-    "name",
-    "window",
-    "metrics",
-    "higher_is_better",
-    "level",
-    "save_trajectories",
-    "common",
-    "variants",
-    "population",
-    "comparisons",
-    "score",
-)
 _VARIANT_META = ("knows", "label")
 
 
@@ -69,9 +54,9 @@ class SpecReader(PopulationReader):
         return dict(value)
 
     def read(self, raw: Mapping[str, Any], text: str) -> CompareSpec:
-        for key in raw:
-            if key not in _TOP_KEYS:
-                raise self.fail(key, f"unknown key; expected one of: {', '.join(_TOP_KEYS)}")
+        from .._schema import check_compare_file  # pydantic: keys and types
+
+        check_compare_file(raw, self.source)
         base = raw.get("base")
         if not isinstance(base, str) or not base:
             raise self.fail(
@@ -80,16 +65,12 @@ class SpecReader(PopulationReader):
                 f"(*.toml, relative to the spec) or a registered experiment, got {base!r}",
             )
         root_seed = raw.get("root_seed")
-        if not is_int(root_seed) or root_seed < 0:
+        if root_seed is None or root_seed < 0:
             raise self.fail("root_seed", f"expected an integer >= 0, got {root_seed!r}")
         name = raw.get("name", "")
-        if not isinstance(name, str):
-            raise self.fail("name", f"expected a string, got {name!r}")
         save = raw.get("save_trajectories", False)
-        if not isinstance(save, bool):
-            raise self.fail("save_trajectories", f"expected true or false, got {save!r}")
         level = raw.get("level", 0.95)
-        if not is_real(level) or not 0.0 < float(level) < 1.0:
+        if not 0.0 < float(level) < 1.0:
             raise self.fail("level", f"expected a number in (0, 1), got {level!r}")
         common = self.table(raw, "common")
         variants_raw = self.table(raw, "variants")

@@ -56,17 +56,6 @@ MAX_RUNS = 1_000_000
 DISTRIBUTIONS = ("uniform", "loguniform", "integers", "choice")
 
 
-#: Environment variables that cap the threads of BLAS/OpenMP in worker processes.
-_TOP_KEYS = (
-    "experiment",
-    "root_seed",
-    "save_trajectories",
-    "metric_bound",
-    "base",
-    "grid",
-    "random",
-    "repeat",
-)
 
 
 @dataclass(frozen=True)
@@ -270,33 +259,29 @@ class _Validator:
         return ConfigError(message, source=self.source, key=key)
 
     def spec(self, raw: Mapping[str, Any]) -> dict[str, Any]:
-        for key in raw:
-            if key not in _TOP_KEYS:
-                raise self.fail(key, f"unknown key; expected one of: {', '.join(_TOP_KEYS)}")
-        exp = self.experiment(raw.get("experiment"))
+        from .._schema import check_sweep_file  # pydantic: keys and types
+
+        raw = check_sweep_file(raw, self.source)
+        if "experiment" not in raw:
+            raise self.fail("experiment", "missing; expected the name of a registered experiment")
+        exp = self.experiment(raw["experiment"])
         root_seed = raw.get("root_seed")
         if root_seed is None:
             raise self.fail("root_seed", "missing; expected an integer >= 0 (e.g. root_seed = 0)")
-        if not is_int(root_seed) or root_seed < 0:
+        if root_seed < 0:
             raise self.fail("root_seed", f"expected an integer >= 0, got {root_seed!r}")
         save = raw.get("save_trajectories", False)
-        if not isinstance(save, bool):
-            raise self.fail("save_trajectories", f"expected true or false, got {save!r}")
         bound = raw.get("metric_bound", METRIC_BOUND)
-        if not is_real(bound) or bound <= 0:
+        if not (math.isfinite(bound) and bound > 0):
             raise self.fail("metric_bound", f"expected a positive number, got {bound!r}")
-        base = self.base(exp, self.table(raw, "base"))
-        grid = self.grid(exp, self.table(raw, "grid"))
-        n_random, random = self.random(exp, self.table(raw, "random"))
+        base = self.base(exp, raw.get("base", {}))
+        grid = self.grid(exp, raw.get("grid", {}))
+        n_random, random = self.random(exp, raw.get("random", {}))
         for path, _ in random:
             if path in dict(grid):
                 raise self.fail(f"random.{path}", "already swept in [grid]; sweep it in one only")
-        repeat = self.table(raw, "repeat")
-        for key in repeat:
-            if key != "seeds":
-                raise self.fail(f"repeat.{key}", "unknown key; expected only 'seeds'")
-        seeds = repeat.get("seeds", 1)
-        if not is_int(seeds) or seeds < 1:
+        seeds = raw.get("repeat", {}).get("seeds", 1)
+        if seeds < 1:
             raise self.fail("repeat.seeds", f"expected an integer >= 1, got {seeds!r}")
         n_grid = math.prod(len(v) for _, v in grid)
         n_runs = n_grid * max(n_random, 1) * int(seeds)
@@ -321,23 +306,13 @@ class _Validator:
             "metric_bound": float(bound),
         }
 
-    def experiment(self, name: Any) -> Experiment:
-        if name is None:
-            raise self.fail("experiment", "missing; expected the name of a registered experiment")
-        if not isinstance(name, str):
-            raise self.fail("experiment", f"expected a string, got {name!r}")
+    def experiment(self, name: str) -> Experiment:
         try:
             return get_experiment(name)
         except KeyError as exc:
             raise self.fail("experiment", str(exc.args[0])) from None
         except ImportError as exc:
             raise self.fail("experiment", f"cannot import its module: {exc}") from None
-
-    def table(self, raw: Mapping[str, Any], key: str) -> Mapping[str, Any]:
-        value = raw.get(key, {})
-        if not isinstance(value, Mapping):
-            raise self.fail(key, f"expected a table ([{key}]), got {value!r}")
-        return value
 
     def param(self, exp: Experiment, path: str, key: str) -> Any:
         try:
