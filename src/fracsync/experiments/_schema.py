@@ -250,9 +250,7 @@ def _given(user: Mapping[str, Any], key: tuple[str, ...]) -> Any:
     return node
 
 
-def _message(
-    errors: list[Any], user: Mapping[str, Any], root: type[BaseModel]
-) -> tuple[str, str]:
+def _message(errors: list[Any], user: Mapping[str, Any], root: type[BaseModel]) -> tuple[str, str]:
     """``(key, what was expected)`` for the first key pydantic refused."""
     first = errors[0]
     if first["type"] == "extra_forbidden":

@@ -56,8 +56,6 @@ MAX_RUNS = 1_000_000
 DISTRIBUTIONS = ("uniform", "loguniform", "integers", "choice")
 
 
-
-
 @dataclass(frozen=True)
 class Distribution:
     """A distribution of one ``[random]`` parameter.
