@@ -3,12 +3,11 @@
 Every compiled kernel of the library is a plain Python function decorated with :func:`njit`.
 numba is a dependency of fracsync wherever it publishes wheels; on an interpreter without
 them fracsync installs without it, warns once, and runs the numpy path. With numba importable
-and the environment variable
-``FRACSYNC_NO_JIT`` unset (or ``0``/empty), :func:`njit` compiles it with
-``numba.njit(cache=True, fastmath=False)`` on first call (the machine code is cached next to
-the module, so later interpreters only load it) and :func:`jit_available` is ``True``;
-otherwise the function is left as it is, and callers keep their numpy path, which stays the
-reference.
+and the environment variable ``FRACSYNC_NO_JIT`` unset (or ``0``/empty), :func:`njit`
+compiles it with ``numba.njit(cache=True, fastmath=False, error_model="numpy")`` on first
+call (the machine code is cached next to the module, so later interpreters only load it) and
+:func:`jit_available` is ``True``; otherwise the function is left as it is, and callers keep
+their numpy path, which stays the reference.
 
 Which path an object takes is its ``use_jit`` switch: ``True``, ``False``, or ``None`` for
 :func:`jit_default` -- the kernels whenever they are available, unless ``FRACSYNC_JIT=0``.
@@ -24,7 +23,9 @@ guarantees (the NMPC's fast path equals its general path; RLS equals the textboo
 hold for ``use_jit=False`` or ``FRACSYNC_JIT=0``.
 
 ``fastmath`` is off so that the kernels keep IEEE semantics (no reassociation, no FMA
-contraction, NaN and infinities as numpy's).
+contraction, NaN and infinities as numpy's). ``error_model="numpy"``: a float division by zero
+gives ``inf`` or NaN, as on the numpy path, instead of raising ``ZeroDivisionError``; the
+kernels then carry no zero test per division (less code to compile).
 
 **First run.** numba compiles a kernel on its first call and caches the machine code (in
 ``__pycache__`` next to the module, or under ``NUMBA_CACHE_DIR``); later processes load it in
@@ -123,7 +124,9 @@ def njit(func: F, *, inline: bool = False) -> F: ...
 @overload
 def njit(func: None = None, *, inline: bool = False) -> Callable[[F], F]: ...
 def njit(func: F | None = None, *, inline: bool = False) -> F | Callable[[F], F]:
-    """``numba.njit(cache=True, fastmath=False)(func)`` if :func:`jit_available`, else ``func``.
+    """``numba.njit(cache=True, fastmath=False, error_model="numpy")(func)``, or ``func``.
+
+    Compiled if :func:`jit_available`; otherwise ``func`` itself is returned.
 
     The undecorated function is ``.py_func`` either way (numba sets it; here it is set too).
     ``inline=True`` (as ``@njit(inline=True)``) inlines a small helper into its compiled
@@ -136,7 +139,7 @@ def njit(func: F | None = None, *, inline: bool = False) -> F | Callable[[F], F]
     if nb is None:
         func.py_func = func  # type: ignore[attr-defined]
         return func
-    options: dict[str, Any] = {"cache": True, "fastmath": False}
+    options: dict[str, Any] = {"cache": True, "fastmath": False, "error_model": "numpy"}
     if inline:
         options["inline"] = "always"
     return nb.njit(**options)(func)

@@ -194,9 +194,13 @@ def psi_rls_step(
     for i in range(idx.shape[0]):
         x[i] = buf[idx[i]]
     empty = np.empty(0)
-    zeta, tot = zeta_one(
-        x, m_flat, neg_a_flat, empty, empty, empty, 0, False, False, False, gather, scale
-    )
+    M = gather.shape[1] // 2
+    zeta = np.empty(M)
+    work = np.empty(3 * m_flat.shape[0] + 2 * M)
+    tot = zeta_one(
+        x, m_flat, neg_a_flat, empty, empty, empty, 0, False, False, False, gather, scale, work,
+        zeta,
+    )  # fmt: skip
     if not (tot > 0.0 or tot == 0.0):
         return 0.0, 1
     e_hat = 0.0
@@ -416,11 +420,6 @@ WP_SCALE = 11  # ``par``: the last entry is the antecedents' normalisation scale
 WP_NPAR = 12
 
 
-@njit(inline=True)
-def _part(fb: Array, ib: IntArray, k: int) -> Array:
-    return fb[ib[WI_OFF + k] : ib[WI_OFF + k + 1]]
-
-
 def working_layout(n: int, na: int, nb: int, Np: int, Nc: int, M: int, nmu: int) -> list[int]:
     """The sizes of the parts ``WB_*`` of the float block of :func:`working_sample`."""
     p = 1 + na + (n - 1) + nb
@@ -467,24 +466,24 @@ def working_sample(ev: Array, u_c: float, u_rest: float, fb: Array, ib: IntArray
         return 2
     ipar = ib
     Nc_, M_ = ib[4], ib[5]
-    kf = _part(fb, ib, WB_KF)
-    kv = _part(fb, ib, WB_KV)
-    Pf = _part(fb, ib, WB_P)
+    kf = fb[ib[WI_OFF + WB_KF] : ib[WI_OFF + WB_KF + 1]]
+    kv = fb[ib[WI_OFF + WB_KV] : ib[WI_OFF + WB_KV + 1]]
+    Pf = fb[ib[WI_OFF + WB_P] : ib[WI_OFF + WB_P + 1]]
     Mp_ = int(math.sqrt(Pf.shape[0]) + 0.5)
     P = Pf.reshape((Mp_, Mp_))
-    par = _part(fb, ib, WB_PAR)
-    K = _part(fb, ib, WB_K)
-    Pb = _part(fb, ib, WB_PB)
-    SLL = _part(fb, ib, WB_SLL).reshape((Nc_, Nc_))
-    SL1 = _part(fb, ib, WB_SL1)
-    m_flat = _part(fb, ib, WB_MF)
-    neg_a = _part(fb, ib, WB_NEGA)
+    par = fb[ib[WI_OFF + WB_PAR] : ib[WI_OFF + WB_PAR + 1]]
+    K = fb[ib[WI_OFF + WB_K] : ib[WI_OFF + WB_K + 1]]
+    Pb = fb[ib[WI_OFF + WB_PB] : ib[WI_OFF + WB_PB + 1]]
+    SLL = fb[ib[WI_OFF + WB_SLL] : ib[WI_OFF + WB_SLL + 1]].reshape((Nc_, Nc_))
+    SL1 = fb[ib[WI_OFF + WB_SL1] : ib[WI_OFF + WB_SL1 + 1]]
+    m_flat = fb[ib[WI_OFF + WB_MF] : ib[WI_OFF + WB_MF + 1]]
+    neg_a = fb[ib[WI_OFF + WB_NEGA] : ib[WI_OFF + WB_NEGA + 1]]
     gather = ib[WI_GATHER : WI_GATHER + 2 * M_].reshape((1, 2 * M_))
     scale = par[WP_SCALE]
-    work = _part(fb, ib, WB_WORK)
-    Ef = _part(fb, ib, WB_EF)
-    g = _part(fb, ib, WB_G)
-    dU = _part(fb, ib, WB_DU)
+    work = fb[ib[WI_OFF + WB_WORK] : ib[WI_OFF + WB_WORK + 1]]
+    Ef = fb[ib[WI_OFF + WB_EF] : ib[WI_OFF + WB_EF + 1]]
+    g = fb[ib[WI_OFF + WB_G] : ib[WI_OFF + WB_G + 1]]
+    dU = fb[ib[WI_OFF + WB_DU] : ib[WI_OFF + WB_DU + 1]]
     n, na, nb, Np, Nc, M, win, ucode = (
         ipar[0],
         ipar[1],

@@ -69,7 +69,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .._jit import jit_available, njit
+from .._jit import jit_available, jitable, njit
 
 intrinsic: Any = None
 if jit_available():  # only the fused step needs numba's extension API
@@ -118,14 +118,15 @@ def layout(
     return yd, ring_at, extra_at, mem, mem + mem_rows
 
 
-# Inlined: called with constant k, a separate function would be compiled once per constant.
-@njit(inline=True)
+# jitable, not njit: an njit function called with a constant k is compiled once per constant,
+# and inlining it (about 20 call sites in step) costs more compile time than the call.
+@jitable
 def _meta(V: Array, k: int) -> int:
     d = V.shape[1]
     return int(V[META + k // d, k % d])
 
 
-@njit(inline=True)
+@jitable
 def _set_meta(V: Array, k: int, value: int) -> None:
     d = V.shape[1]
     V[META + k // d, k % d] = value

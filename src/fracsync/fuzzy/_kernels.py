@@ -26,7 +26,9 @@ Array = NDArray[np.float64]
 IntArray = NDArray[np.intp]
 
 
-@njit
+# Inlined into its two callers (small: numba's inlining copies the callee's IR, which costs
+# more compile time than a separate function for large callees).
+@njit(inline=True)
 def _firing(mu: Array, f: Array) -> None:
     """Rule firing into ``f`` (``(2, N^n)``) from memberships ``mu`` (``(2, n, N)``).
 
@@ -60,25 +62,28 @@ def zeta_one(
     commit: bool,
     gather: IntArray,
     scale: float,
-) -> tuple[Array, float]:
-    """One sample of :meth:`FuzzyNetwork._zeta_one`: ``(zeta, firing total)``.
+    work: Array,
+    zeta: Array,
+) -> float:
+    """One sample of :meth:`FuzzyNetwork._zeta_one`: ``zeta`` in place; returns the firing total.
 
     ``rec`` is 0 (none), 1 (convex) or 2 (paper). The flat arrays are laid out (lower/upper,
-    input, MF); ``gather`` only gives the number of rules (its second axis is ``2 M``). With
-    ``commit`` and a recurrence, the state ``z_flat = lambda mu`` is updated in place --
-    unless the total is NaN (then nothing moves, and the caller raises).
+    input, MF); ``gather`` only gives the number of rules (its second axis is ``2 M``);
+    ``work`` holds at least ``3 K + 2 M`` floats (``K`` flat entries, ``M`` rules), so that
+    nothing is allocated. With ``commit`` and a recurrence, the state ``z_flat = lambda mu``
+    is updated in place -- unless the total is NaN (then nothing moves, and the caller raises).
     """
     n = x.shape[0]
     K = m_flat.shape[0]
     nN = K // 2
     N = nN // n
-    mu = np.empty(K)
+    mu = work[:K]
     for q in range(K):
         d = x[(q % nN) // N] - m_flat[q]
         mu[q] = math.exp((d * d) * neg_a_flat[q])
     new = mu
     if rec != 0:
-        new = np.empty(K)
+        new = work[K : 2 * K]
         for q in range(K):
             if not started:
                 new[q] = mu[q]
@@ -88,15 +93,14 @@ def zeta_one(
                 new[q] = mu[q] + z_flat[q]
     lohi = new
     if sort:
-        lohi = np.empty(K)
+        lohi = work[2 * K : 3 * K]
         for q in range(nN):
             lo, up = new[q], new[nN + q]
             lohi[q] = lo if lo <= up else up
             lohi[nN + q] = up if up >= lo else lo
     M = gather.shape[1] // 2
-    f = np.empty((2, M))
+    f = work[3 * K : 3 * K + 2 * M].reshape((2, M))
     _firing(lohi.reshape((2, n, N)), f)
-    zeta = np.empty(M)
     tot = 0.0
     for r in range(M):
         s = f[0, r] + f[1, r]
@@ -107,11 +111,11 @@ def zeta_one(
         for r in range(M):
             zeta[r] = zeta[r] / den
     elif tot != 0.0:
-        return zeta, tot
+        return tot
     if commit and rec != 0:
         for q in range(K):
             z_flat[q] = lam_flat[q] * new[q]
-    return zeta, tot
+    return tot
 
 
 @njit

@@ -331,6 +331,7 @@ class FuzzyNetwork:
             cols = slice(k * self._M, (k + 1) * self._M)
             self._gather[:, cols] = k * n * N + np.arange(n)[:, None] * N + rules.T
         self._fire = np.empty(2 * self._M)
+        self._work = np.empty(3 * K + 2 * self._M)  # the compiled path's (_kernels.zeta_one)
         self._fire_lo, self._fire_up = self._fire[: self._M], self._fire[self._M :]
         self._ones = np.ones(self._M)
         self._started = False
@@ -552,7 +553,8 @@ class FuzzyNetwork:
     # -- engines -------------------------------------------------------------------------------
     def _zeta_one(self, x: Array, commit: bool) -> Array:
         if self._use_jit:
-            zeta, tot = _kernels.zeta_one(
+            zeta = np.empty(self._M)  # returned: the caller may keep it
+            tot = _kernels.zeta_one(
                 x,
                 self._m_flat,
                 self._neg_a_flat,
@@ -565,6 +567,8 @@ class FuzzyNetwork:
                 commit,
                 self._gather,
                 self._scale,
+                self._work,
+                zeta,
             )
             if not (tot > 0.0 or tot == 0.0):  # NaN: the kernel moved no state
                 raise ValueError(f"x must be finite, got {x!r}")
