@@ -8,7 +8,8 @@ fresh interpreter does the same with that directory kept (every kernel loads fro
 cache). Printed: wall and CPU seconds of each process from its start (imports included),
 and for the cold one the CPU seconds numba spent compiling, per module and for the ten
 most expensive kernels (from numba's ``numba:compile`` events; the lazily built C kernels of
-the systems are timed around their build). ``--src`` times another checkout's ``fracsync``.
+the systems are timed around their build), and the estimate the first-run message prints
+(``fracsync._jit.COMPILE_SECONDS``). ``--src`` times another checkout's ``fracsync``.
 """
 
 from __future__ import annotations
@@ -69,7 +70,10 @@ def _worker(name: str) -> None:
     cfg = example_config(name)
     cfg["run"]["t_final"] = 10 * float(cfg["run"].get("dt", 1e-3))
     run_closed_loop(cfg)
-    out = {"wall": time.perf_counter() - w0, "cpu": time.process_time() - c0, "kernels": per}
+    from fracsync import _jit
+
+    out = {"wall": time.perf_counter() - w0, "cpu": time.process_time() - c0, "kernels": per,
+           "announced": getattr(_jit, "COMPILE_SECONDS", None)}  # fmt: skip
     print(json.dumps(out))
 
 
@@ -108,6 +112,8 @@ def main() -> None:
               f"(compiling {total:.1f} s CPU)")  # fmt: skip
         print(f"  warm cache: {warm['wall']:.1f} s wall, {warm['cpu']:.1f} s CPU "
               f"(compiling {sum(warm['kernels'].values()):.1f} s CPU)")  # fmt: skip
+        if cold.get("announced") is not None:
+            print(f"  the first-run message says: about {cold['announced']} s")
         by_module: dict[str, float] = collections.defaultdict(float)
         for key, spent in kernels.items():
             by_module[key.split(" (")[0].rsplit(".", 1)[0]] += spent
