@@ -15,8 +15,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..fde.delay import DelayBuffer
-from .synchronizing import ControllerConfig, ControlOutput, channel_bank
+from .synchronizing import ControllerConfig, ControlOutput, TrueUnknown, channel_bank
 
 __all__ = ["IdealChannelBank"]
 
@@ -46,23 +45,17 @@ class IdealChannelBank:
     """
 
     def __init__(self, master: Any, plant: Any, config: ControllerConfig) -> None:
-        for attr in ("unknown", "delays", "x0"):
-            if not hasattr(plant, attr):
-                raise ValueError(f"plant must provide {attr!r} for the ideal estimator")
+        self._unknown = TrueUnknown(plant, config.dt)
         if getattr(plant, "structure", None) != "channels":
             raise ValueError("IdealChannelBank needs a 'channels' plant; use IdealEstimator")
         self.config = config.replace(estimator={"enabled": False})
         self.bank = channel_bank(master, plant, self.config)
-        self._plant = plant
-        self._x0 = np.asarray(plant.x0, dtype=np.float64).reshape(-1)
-        self._delays = list(plant.delays)
         self.reset()
 
     def reset(self) -> None:
         """Back to the initial state (every channel's law, the buffer of delayed states)."""
         self.bank.reset()
-        self._buf = DelayBuffer(self._delays, self.config.dt, self._x0.copy())
-        self._n = 0
+        self._unknown.reset()
 
     @property
     def timings(self) -> dict[str, float]:
@@ -71,11 +64,7 @@ class IdealChannelBank:
     def step(self, t: float, x: Any, y: Any, dqy: Any) -> list[ControlOutput]:
         """Every channel's input with ``F`` cancelled exactly; ``u_fhat`` is ``-F_i``."""
         xa = np.asarray(x, dtype=np.float64).reshape(-1)
-        xd = self._buf.lookup(self._n)
-        if self._n:
-            self._buf.push(xa)
-        self._n += 1
-        F = np.asarray(self._plant.unknown(t, xa, xd), dtype=np.float64).reshape(-1)
+        F = self._unknown(t, xa)
         outs = []
         for i, c in enumerate(self.bank.controllers):
             out = c.step(t, xa, y, dqy, f_known=float(F[i]))

@@ -511,6 +511,40 @@ def channel_bank(master: Any, slave: Any, config: ControllerConfig) -> ChannelBa
     return ChannelBank(ctrls)
 
 
+class TrueUnknown:
+    """A plant's exact unknown part ``F(t, x, x_delayed)`` at the measured samples, in order.
+
+    What the ideal estimators (:class:`IdealEstimator`, ``IdealChannelBank``) read instead of
+    a learned ``f_hat``: the delayed states are the measured samples ``round(tau / dt)`` back
+    (interpolated for off-grid delays) in a :class:`~fracsync.fde.delay.DelayBuffer` with the
+    constant history ``plant.x0``. Call it once per sample, in order.
+    """
+
+    def __init__(self, plant: Any, dt: float) -> None:
+        for attr in ("unknown", "delays", "x0"):
+            if not hasattr(plant, attr):
+                raise ValueError(f"plant must provide {attr!r} for the ideal estimator")
+        self._plant = plant
+        self._dt = dt
+        self._x0 = np.asarray(plant.x0, dtype=np.float64).reshape(-1)
+        self._delays = list(plant.delays)
+        self.reset()
+
+    def reset(self) -> None:
+        """Back to the first sample (the buffer holds the constant history)."""
+        self._buf = DelayBuffer(self._delays, self._dt, self._x0.copy())
+        self._n = 0
+
+    def __call__(self, t: float, x: Array) -> Array:
+        """``F`` at the measured sample ``x`` (advances the buffer of delayed states)."""
+        # sample n's delayed states come from samples <= n - 1 (sample 0 is x0)
+        xd = self._buf.lookup(self._n)
+        if self._n:
+            self._buf.push(x)
+        self._n += 1
+        return np.asarray(self._plant.unknown(t, x, xd), dtype=np.float64).reshape(-1)
+
+
 class IdealEstimator:
     r"""The law (6) with the slave's exact unknown ``f`` in place of ``f_hat``: a reference.
 
@@ -541,16 +575,11 @@ class IdealEstimator:
     def __init__(self, config: ControllerConfig, plant: Any) -> None:
         if config.channel is not None:
             raise ValueError("IdealEstimator supports chain-form plants only (channel unset)")
-        for attr in ("unknown", "delays", "x0"):
-            if not hasattr(plant, attr):
-                raise ValueError(f"plant must provide {attr!r} for the ideal estimator")
+        self._unknown = TrueUnknown(plant, config.dt)
         if int(getattr(plant, "n_inputs", 1)) != 1:
             raise ValueError("IdealEstimator needs a plant with one input (chain form)")
         self.config = self._inner_config(config)
         self.inner = SynchronizingController(self.config)
-        self._plant = plant
-        self._x0 = np.asarray(plant.x0, dtype=np.float64).reshape(-1)
-        self._delays = list(plant.delays)
         self.reset()
 
     @staticmethod
@@ -560,8 +589,7 @@ class IdealEstimator:
     def reset(self) -> None:
         """Back to the initial state (the law and the buffer of delayed states)."""
         self.inner.reset()
-        self._buf = DelayBuffer(self._delays, self.config.dt, self._x0.copy())
-        self._n = 0
+        self._unknown.reset()
 
     @property
     def timings(self) -> dict[str, float]:
@@ -569,12 +597,7 @@ class IdealEstimator:
 
     def _true_f(self, t: float, xa: Array) -> float:
         """The plant's ``f`` at the measured sample (advances the buffer of delayed states)."""
-        # sample n's delayed states come from samples <= n - 1 (sample 0 is x0)
-        xd = self._buf.lookup(self._n)
-        if self._n:
-            self._buf.push(xa)
-        self._n += 1
-        return float(np.asarray(self._plant.unknown(t, xa, xd), dtype=np.float64).reshape(-1)[0])
+        return float(self._unknown(t, xa)[0])
 
     def step(self, t: float, x: Any, y: Any, dqy: Any) -> ControlOutput:
         """The input ``u(t)`` with ``f`` cancelled exactly; ``u_fhat`` is ``-f``."""
