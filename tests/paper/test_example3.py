@@ -85,6 +85,26 @@ def test_config_loads_and_runs_a_short_horizon() -> None:
     assert 0.0 < m["rms_mm"] < 2.0 and m["peak_u_V"] < 200.0
 
 
+@pytest.mark.parametrize("name", ["example3/staircase/ours", "example3/multisine/pid"])
+def test_shipped_integrator_and_memory_give_the_references_metrics(name: str) -> None:
+    """The shipped speed choices against their references in the closed loop (2 s, through
+    stick-slip and reversals): RK4 with free-motion coarse steps against solve_ivp (LSODA),
+    and the adaptive law's fast memory against the exact one, all metrics to a relative
+    2e-4 (3 significant digits need 5e-4; measured over 10 s: 6e-6 and 3e-9)."""
+    from fracsync.experiments.example3 import EXAMPLE3_TABLE_COLUMNS
+
+    shipped = plan_example3(2.0)[name]
+    assert shipped["plant"]["params"]["method"] == "rk4"
+    assert shipped["controller"]["memory"] == "fast"
+    reference = plan_example3(2.0)[name]
+    reference["plant"]["params"]["method"] = "LSODA"
+    reference["controller"]["memory"] = "exact"
+    got = example3_metrics(run_closed_loop(shipped), shipped)
+    ref = example3_metrics(run_closed_loop(reference), reference)
+    for key in EXAMPLE3_TABLE_COLUMNS[2:]:
+        assert got[key] == pytest.approx(ref[key], rel=2e-4, abs=1e-12), key
+
+
 def test_another_reference_kind_does_not_inherit_the_base_params() -> None:
     staircase = {"levels": [0.0, 0.2], "times": [0.05], "ramp": 0.05}
     cfg = resolve_config(

@@ -73,6 +73,7 @@ def test_default_integration_is_converged(model: str) -> None:
     tight = _drive(EHAPlant(method="LSODA", rtol=1e-10, atol=1e-13, model=model), T, _exciting)
     default = EHAPlant(model=model)
     assert default.method == "rk4" and default.substeps == 100
+    assert default.coarse_substeps == 10  # 100 us steps while the piston moves freely
     for plant in (default, EHAPlant(method="LSODA", model=model)):
         y = _drive(plant, T, _exciting)
         for r in (ref, tight):
@@ -81,6 +82,56 @@ def test_default_integration_is_converged(model: str) -> None:
     # And RK4 with too few substeps is visibly worse (the check can fail).
     coarse = _drive(EHAPlant(substeps=25, method="rk4", model=model), T, _exciting)
     assert np.max(np.abs(coarse[:, 0] - ref[:, 0])) > 1e-7
+
+
+@pytest.mark.parametrize("model", ["reduced", "two-chamber"])
+def test_coarse_steps_in_free_motion_change_nothing_measurable(model: str) -> None:
+    """The free-motion coarse steps (the default) against fixed-step RK4 on the fine grid and
+    the tight solve_ivp reference, over 0.5 s with velocity reversals at 2 Hz and steps.
+
+    Tolerances: 1e-9 m and 1e-6 m/s against the fixed-step RK4 (measured 2.6e-10 m and
+    2e-8 m/s with any libm: both are the same IEEE operations except in the coarse steps),
+    and the default's own bound against LSODA at rtol 1e-10. The coarse steps must actually
+    be taken (the two differ) or the check proves nothing.
+    """
+
+    def voltage(t: float) -> float:
+        return 60.0 * np.sin(2 * np.pi * 2 * t) + (40.0 if int(t / 0.1) % 2 else -40.0)
+
+    T = 0.5
+    fixed = _drive(EHAPlant(model=model, coarse_substeps=100), T, voltage)
+    coarse = _drive(EHAPlant(model=model), T, voltage)
+    tight = _drive(EHAPlant(method="LSODA", rtol=1e-10, atol=1e-13, model=model), T, voltage)
+    assert not np.array_equal(fixed, coarse)
+    assert np.max(np.abs(coarse[:, 0] - fixed[:, 0])) < 1e-9
+    assert np.max(np.abs(coarse[:, 1] - fixed[:, 1])) < 1e-6
+    assert np.max(np.abs(coarse[:, 0] - tight[:, 0])) < 1e-8
+    assert np.max(np.abs(coarse[:, 1] - tight[:, 1])) < 2e-5
+    # Coarser than the free zone allows is visibly worse (the comparison can fail).
+    too_coarse = _drive(EHAPlant(model=model, coarse_substeps=2), T, voltage)
+    assert np.max(np.abs(too_coarse[:, 0] - fixed[:, 0])) > 1e-8
+
+
+def test_a_coarse_step_is_refused_when_a_stage_leaves_free_motion() -> None:
+    """The check of every RK4 stage: a piston decelerating into the friction's stiff zone
+    within the step is not free; one moving fast is; the end stops and slow motion are not."""
+    from fracsync.systems import _eha_equations as eq
+
+    p = np.array(EHAParameters().vector())
+    eps = EHAParameters().eps
+    mid = 0.06
+    # 2 mm/s with a full braking pressure: v falls below 10 eps = 1 mm/s within 100 us
+    braking = (mid, 2e-3, -5e6, 0.0, 0.0)
+    *_, ok = eq.rk4_step_reduced(*braking, 0.0, p, 1e-4, 1.0)
+    assert eq.free(mid, 2e-3, -5e6, 1.0, p) and not ok
+    *_, ok = eq.rk4_step_reduced(mid, 0.05, 0.0, 0.0, 0.0, 0.0, p, 1e-4, 1.0)
+    assert ok
+    assert not eq.free(mid, 5 * eps, 0.0, 1.0, p)  # slow: the stiff zone
+    assert not eq.free(mid, 0.05, 0.0, -1.0, p)  # the other direction
+    assert not eq.free(0.121, 0.05, 0.0, 1.0, p)  # in the end stop
+    assert not eq.free(mid, 0.05, 21e6, 1.0, p)  # relief valve open
+    with pytest.raises(ValueError, match="coarse_substeps"):
+        EHAPlant(substeps=100, coarse_substeps=30)
 
 
 @pytest.mark.parametrize("model", ["reduced", "two-chamber"])

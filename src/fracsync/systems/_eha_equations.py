@@ -100,54 +100,136 @@ def two_chamber(
     )
 
 
-@njit
-def rk4_reduced(x: Any, V: float, p: Any, h: float, substeps: int) -> None:
-    """``substeps`` classical RK4 steps of ``h`` of the reduced model, ``x`` updated in place."""
-    x0, x1, x2, x3, x4 = x[0], x[1], x[2], x[3], x[4]
+#: The free-motion zone starts at ``|v| >= FREE_MOTION * eps``: there the friction's ``tanh``
+#: has the slope ``(F_s / eps) sech^2(10) = 8e-9 F_s / eps`` (3.7e-2 N s/m by default, against
+#: 4.5e6 at rest), so the plant is no stiffer than its hydraulic and motor modes.
+FREE_MOTION = 10.0
+
+
+@jitable
+def free(pos: float, vel: float, dp: float, sgn: float, p: Any) -> bool:
+    """In the smooth, non-stiff zone: moving in direction ``sgn`` at ``|v| >= FREE_MOTION eps``,
+    off both end stops and below the relief pressure (no kink of the force or the flow)."""
+    if sgn * vel < FREE_MOTION * p[EPS] or pos < 0.0 or pos > p[X_MAX]:
+        return False
+    return abs(dp) <= p[P_RELIEF]
+
+
+@jitable
+def rk4_step_reduced(
+    x0: float, x1: float, x2: float, x3: float, x4: float, V: float, p: Any, h: float,
+    sgn: float,
+) -> tuple[float, float, float, float, float, bool]:  # fmt: skip
+    """One classical RK4 step of ``h`` of the reduced model.
+
+    With ``sgn`` non-zero it also reports whether every stage and the end point stayed in
+    the free-motion zone of :func:`free` (``sgn = 0``: not checked, reported ``True``).
+    """
     hh = 0.5 * h
+    a0, a1, a2, a3, a4 = reduced(x0, x1, x2, x3, x4, V, p)
+    y0, y1, y2, y3, y4 = x0 + hh * a0, x1 + hh * a1, x2 + hh * a2, x3 + hh * a3, x4 + hh * a4
+    ok = sgn == 0.0 or free(y0, y1, y2, sgn, p)
+    b0, b1, b2, b3, b4 = reduced(y0, y1, y2, y3, y4, V, p)
+    y0, y1, y2, y3, y4 = x0 + hh * b0, x1 + hh * b1, x2 + hh * b2, x3 + hh * b3, x4 + hh * b4
+    ok = ok and (sgn == 0.0 or free(y0, y1, y2, sgn, p))
+    c0, c1, c2, c3, c4 = reduced(y0, y1, y2, y3, y4, V, p)
+    y0, y1, y2, y3, y4 = x0 + h * c0, x1 + h * c1, x2 + h * c2, x3 + h * c3, x4 + h * c4
+    ok = ok and (sgn == 0.0 or free(y0, y1, y2, sgn, p))
+    d0, d1, d2, d3, d4 = reduced(y0, y1, y2, y3, y4, V, p)
     h6 = h / 6.0
-    for _ in range(substeps):
-        a0, a1, a2, a3, a4 = reduced(x0, x1, x2, x3, x4, V, p)
-        b0, b1, b2, b3, b4 = reduced(
-            x0 + hh * a0, x1 + hh * a1, x2 + hh * a2, x3 + hh * a3, x4 + hh * a4, V, p
-        )
-        c0, c1, c2, c3, c4 = reduced(
-            x0 + hh * b0, x1 + hh * b1, x2 + hh * b2, x3 + hh * b3, x4 + hh * b4, V, p
-        )
-        d0, d1, d2, d3, d4 = reduced(
-            x0 + h * c0, x1 + h * c1, x2 + h * c2, x3 + h * c3, x4 + h * c4, V, p
-        )
-        x0 = x0 + h6 * (a0 + 2.0 * (b0 + c0) + d0)
-        x1 = x1 + h6 * (a1 + 2.0 * (b1 + c1) + d1)
-        x2 = x2 + h6 * (a2 + 2.0 * (b2 + c2) + d2)
-        x3 = x3 + h6 * (a3 + 2.0 * (b3 + c3) + d3)
-        x4 = x4 + h6 * (a4 + 2.0 * (b4 + c4) + d4)
-    x[0], x[1], x[2], x[3], x[4] = x0, x1, x2, x3, x4
+    y0 = x0 + h6 * (a0 + 2.0 * (b0 + c0) + d0)
+    y1 = x1 + h6 * (a1 + 2.0 * (b1 + c1) + d1)
+    y2 = x2 + h6 * (a2 + 2.0 * (b2 + c2) + d2)
+    y3 = x3 + h6 * (a3 + 2.0 * (b3 + c3) + d3)
+    y4 = x4 + h6 * (a4 + 2.0 * (b4 + c4) + d4)
+    ok = ok and (sgn == 0.0 or free(y0, y1, y2, sgn, p))
+    return y0, y1, y2, y3, y4, ok
+
+
+@jitable
+def rk4_step_two_chamber(
+    x0: float, x1: float, x2: float, x3: float, x4: float, x5: float, V: float, p: Any,
+    h: float, sgn: float,
+) -> tuple[float, float, float, float, float, float, bool]:  # fmt: skip
+    """:func:`rk4_step_reduced` for the two-chamber model (6 states)."""
+    hh = 0.5 * h
+    a0, a1, a2, a3, a4, a5 = two_chamber(x0, x1, x2, x3, x4, x5, V, p)
+    y0, y1, y2, y3, y4, y5 = (
+        x0 + hh * a0, x1 + hh * a1, x2 + hh * a2, x3 + hh * a3, x4 + hh * a4, x5 + hh * a5
+    )  # fmt: skip
+    ok = sgn == 0.0 or free(y0, y1, y2 - y3, sgn, p)
+    b0, b1, b2, b3, b4, b5 = two_chamber(y0, y1, y2, y3, y4, y5, V, p)
+    y0, y1, y2, y3, y4, y5 = (
+        x0 + hh * b0, x1 + hh * b1, x2 + hh * b2, x3 + hh * b3, x4 + hh * b4, x5 + hh * b5
+    )  # fmt: skip
+    ok = ok and (sgn == 0.0 or free(y0, y1, y2 - y3, sgn, p))
+    c0, c1, c2, c3, c4, c5 = two_chamber(y0, y1, y2, y3, y4, y5, V, p)
+    y0, y1, y2, y3, y4, y5 = (
+        x0 + h * c0, x1 + h * c1, x2 + h * c2, x3 + h * c3, x4 + h * c4, x5 + h * c5
+    )  # fmt: skip
+    ok = ok and (sgn == 0.0 or free(y0, y1, y2 - y3, sgn, p))
+    d0, d1, d2, d3, d4, d5 = two_chamber(y0, y1, y2, y3, y4, y5, V, p)
+    h6 = h / 6.0
+    y0 = x0 + h6 * (a0 + 2.0 * (b0 + c0) + d0)
+    y1 = x1 + h6 * (a1 + 2.0 * (b1 + c1) + d1)
+    y2 = x2 + h6 * (a2 + 2.0 * (b2 + c2) + d2)
+    y3 = x3 + h6 * (a3 + 2.0 * (b3 + c3) + d3)
+    y4 = x4 + h6 * (a4 + 2.0 * (b4 + c4) + d4)
+    y5 = x5 + h6 * (a5 + 2.0 * (b5 + c5) + d5)
+    ok = ok and (sgn == 0.0 or free(y0, y1, y2 - y3, sgn, p))
+    return y0, y1, y2, y3, y4, y5, ok
 
 
 @njit
-def rk4_two_chamber(x: Any, V: float, p: Any, h: float, substeps: int) -> None:
+def rk4_reduced(x: Any, out: Any, V: float, p: Any, h: float, substeps: int, ratio: int) -> float:
+    """One control sample of the reduced model from ``x`` into ``out`` (may be ``x``).
+
+    Returns the sum of the new state (non-finite if any entry is: one check for the caller).
+
+    ``substeps`` RK4 steps of ``h`` (the fine grid), except that at every ``ratio``-th fine
+    point at which the piston moves freely (:func:`free`) one step of ``ratio h`` is tried
+    instead and kept if all its stages stayed free (else the ``ratio`` fine steps are taken).
+    ``ratio = 1`` is plain fixed-step RK4. The steps taken depend only on the state, so the
+    interpreter and the kernel take the same ones.
+    """
+    x0, x1, x2, x3, x4 = x[0], x[1], x[2], x[3], x[4]
+    hc = ratio * h
+    k = 0
+    while k < substeps:
+        if ratio > 1 and k % ratio == 0 and k + ratio <= substeps:
+            sgn = 1.0 if x1 > 0.0 else -1.0
+            if free(x0, x1, x2, sgn, p):
+                y0, y1, y2, y3, y4, ok = rk4_step_reduced(x0, x1, x2, x3, x4, V, p, hc, sgn)
+                if ok:
+                    x0, x1, x2, x3, x4 = y0, y1, y2, y3, y4
+                    k += ratio
+                    continue
+        x0, x1, x2, x3, x4, _ = rk4_step_reduced(x0, x1, x2, x3, x4, V, p, h, 0.0)
+        k += 1
+    out[0], out[1], out[2], out[3], out[4] = x0, x1, x2, x3, x4
+    return x0 + x1 + x2 + x3 + x4
+
+
+@njit
+def rk4_two_chamber(
+    x: Any, out: Any, V: float, p: Any, h: float, substeps: int, ratio: int
+) -> float:
     """:func:`rk4_reduced` for the two-chamber model (6 states)."""
     x0, x1, x2, x3, x4, x5 = x[0], x[1], x[2], x[3], x[4], x[5]
-    hh = 0.5 * h
-    h6 = h / 6.0
-    for _ in range(substeps):
-        a0, a1, a2, a3, a4, a5 = two_chamber(x0, x1, x2, x3, x4, x5, V, p)
-        b0, b1, b2, b3, b4, b5 = two_chamber(
-            x0 + hh * a0, x1 + hh * a1, x2 + hh * a2, x3 + hh * a3, x4 + hh * a4,
-            x5 + hh * a5, V, p,
-        )  # fmt: skip
-        c0, c1, c2, c3, c4, c5 = two_chamber(
-            x0 + hh * b0, x1 + hh * b1, x2 + hh * b2, x3 + hh * b3, x4 + hh * b4,
-            x5 + hh * b5, V, p,
-        )  # fmt: skip
-        d0, d1, d2, d3, d4, d5 = two_chamber(
-            x0 + h * c0, x1 + h * c1, x2 + h * c2, x3 + h * c3, x4 + h * c4, x5 + h * c5, V, p
-        )
-        x0 = x0 + h6 * (a0 + 2.0 * (b0 + c0) + d0)
-        x1 = x1 + h6 * (a1 + 2.0 * (b1 + c1) + d1)
-        x2 = x2 + h6 * (a2 + 2.0 * (b2 + c2) + d2)
-        x3 = x3 + h6 * (a3 + 2.0 * (b3 + c3) + d3)
-        x4 = x4 + h6 * (a4 + 2.0 * (b4 + c4) + d4)
-        x5 = x5 + h6 * (a5 + 2.0 * (b5 + c5) + d5)
-    x[0], x[1], x[2], x[3], x[4], x[5] = x0, x1, x2, x3, x4, x5
+    hc = ratio * h
+    k = 0
+    while k < substeps:
+        if ratio > 1 and k % ratio == 0 and k + ratio <= substeps:
+            sgn = 1.0 if x1 > 0.0 else -1.0
+            if free(x0, x1, x2 - x3, sgn, p):
+                y0, y1, y2, y3, y4, y5, ok = rk4_step_two_chamber(
+                    x0, x1, x2, x3, x4, x5, V, p, hc, sgn
+                )
+                if ok:
+                    x0, x1, x2, x3, x4, x5 = y0, y1, y2, y3, y4, y5
+                    k += ratio
+                    continue
+        x0, x1, x2, x3, x4, x5, _ = rk4_step_two_chamber(x0, x1, x2, x3, x4, x5, V, p, h, 0.0)
+        k += 1
+    out[0], out[1], out[2], out[3], out[4], out[5] = x0, x1, x2, x3, x4, x5
+    return x0 + x1 + x2 + x3 + x4 + x5

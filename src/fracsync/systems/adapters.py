@@ -69,7 +69,10 @@ class ScaledSampledPlant:
         return getattr(self.plant, "input_names", None)
 
     def _show(self, y: Any) -> Array:
-        return (np.asarray(y, dtype=np.float64).reshape(-1) - self._offset) * self._scale
+        if type(y) is not np.ndarray or y.dtype != np.float64 or y.ndim != 1:
+            y = np.asarray(y, dtype=np.float64).reshape(-1)
+        out: Array = (y - self._offset) * self._scale
+        return out
 
     def reset(self) -> Array:
         """Reset the plant (at ``start`` if given) and return the scaled measurement."""

@@ -338,11 +338,21 @@ class EHAPlant:
     dt_control
         Control sample time [s]; each :meth:`step` advances by this much.
     substeps
-        RK4 substeps per control sample (``method="rk4"`` only). The default, 100 per
-        millisecond (a 10 us step), keeps RK4 inside its stability region for the friction's
-        ``tanh`` slope near zero velocity (``F_s / (eps M) = 2.25e5 1/s`` needs a step below
-        ``2.79 / 2.25e5 = 12.4 us``) and is converged to about 4e-11 m and 2e-6 m/s (see
-        docs/eha.md and the tests).
+        RK4 substeps per control sample (``method="rk4"`` only): the fine grid. The default,
+        100 per millisecond (a 10 us step), keeps RK4 inside its stability region for the
+        friction's ``tanh`` slope near zero velocity (``F_s / (eps M) = 2.25e5 1/s`` needs a
+        step below ``2.79 / 2.25e5 = 12.4 us``) and is converged to about 4e-11 m and 2e-6 m/s
+        (see docs/eha.md and the tests).
+    coarse_substeps
+        Substeps per sample while the piston moves freely (``method="rk4"`` only): at
+        ``|v| >= 10 eps`` in one direction, off the end stops and below the relief pressure
+        the friction's slope is ``8e-9 F_s/eps`` and the fastest mode is the motor's
+        (``|lambda| = 306 1/s``), so a step ``substeps / coarse_substeps`` times longer is
+        both stable and accurate there. Each coarse step is kept only if all its RK4 stages
+        stayed in that zone; otherwise (and whenever the piston is slow) the fine steps are
+        taken. ``None`` (default): ``substeps // 10`` when ``substeps`` is a multiple of 10
+        (10 per millisecond, a 100 us step), else ``substeps``; ``substeps`` gives plain
+        fixed-step RK4. Must divide ``substeps``.
     method
         ``"rk4"`` (default: fixed-step classical RK4 with ``substeps`` per sample, one
         compiled call per sample when numba is installed), or the reference
@@ -378,6 +388,7 @@ class EHAPlant:
         substeps: int | None = None,
         method: Method = "rk4",
         *,
+        coarse_substeps: int | None = None,
         model: Model = "reduced",
         rtol: float = 1e-7,
         atol: float = 1e-10,
@@ -392,8 +403,17 @@ class EHAPlant:
         if substeps is None:
             substeps = max(1, math.ceil(100 * dt / 1e-3))
         check_positive_int("substeps", substeps)
+        if coarse_substeps is None:
+            coarse_substeps = substeps // 10 if substeps % 10 == 0 else substeps
+        check_positive_int("coarse_substeps", coarse_substeps)
+        if substeps % coarse_substeps != 0:
+            raise expected(
+                "coarse_substeps", f"a divisor of substeps = {substeps}", coarse_substeps
+            )
         self.dt_control = dt
         self.substeps = int(substeps)
+        self.coarse_substeps = int(coarse_substeps)
+        self._ratio = self.substeps // self.coarse_substeps  # fine steps per coarse one
         self.method = method
         self.model: Model = model
         self.rtol = float(rtol)
@@ -474,18 +494,19 @@ class EHAPlant:
         if not math.isfinite(v):
             raise expected("voltage", "finite", voltage)
         V = min(max(v, -self._V_max), self._V_max)
-        if self.method != "rk4":
-            x = self._ivp(self._x, V)
-        elif self.use_jit:
-            # The kernel works in place on the spare buffer: a failed step keeps the state.
+        if self.use_jit:
+            # The kernel writes the spare buffer: a failed step keeps the state.
             x = self._spare
-            x[:] = self._x
-            self._rk4(x, V, self._p_array, self._h, self.substeps)
-        else:
+            total = self._rk4(self._x, x, V, self._p_array, self._h, self.substeps, self._ratio)
+        elif self.method == "rk4":
             xs = self._x.tolist()  # Python floats: the interpreter's fastest numbers
-            self._rk4(xs, V, self._p, self._h, self.substeps)
+            total = self._rk4(xs, xs, V, self._p, self._h, self.substeps, self._ratio)
             x = np.array(xs)
-        if not math.isfinite(x.sum()) and not np.isfinite(x).all():
+        else:
+            x = self._ivp(self._x, V)
+            total = float(x.sum())
+        # the kernels' sum of the state: the exact test only if it is not finite (overflow)
+        if not math.isfinite(total) and not np.isfinite(x).all():
             raise FloatingPointError(f"EHA state became non-finite at t = {self.t:.6g} s")
         if x is self._spare:
             self._spare = self._x

@@ -22,7 +22,7 @@ __all__ = ["EHA_PHYSICAL_KEYS", "EHA_PLANT_KEYS", "eha_plant"]
 EHA_PHYSICAL_KEYS: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(EHAParameters))
 
 #: Keys of the integrator (:class:`~fracsync.systems.eha.EHAPlant`).
-_PLANT_KEYS = ("dt_control", "substeps", "method", "model", "rtol", "atol")
+_PLANT_KEYS = ("dt_control", "substeps", "coarse_substeps", "method", "model", "rtol", "atol")
 
 #: Keys of the adapter (:class:`~fracsync.systems.adapters.ScaledSampledPlant`).
 _ADAPTER_KEYS = ("scale", "offset", "start", "order")
@@ -39,8 +39,8 @@ def eha_plant(**params: Any) -> ScaledSampledPlant:
     **params
         Any field of :class:`~fracsync.systems.eha.EHAParameters` (SI units: ``V_max``,
         ``F_c``, ``F_s``, ``v_s``, ``eps``, ``F_load``, ...); the integrator's ``dt_control``
-        (default 1e-3 s), ``substeps``, ``method`` (default ``"rk4"``), ``model`` (default
-        ``"reduced"``), ``rtol``, ``atol``; and the adapter's
+        (default 1e-3 s), ``substeps``, ``coarse_substeps``, ``method`` (default ``"rk4"``),
+        ``model`` (default ``"reduced"``), ``rtol``, ``atol``; and the adapter's
 
         ``scale``
             Factor(s) from plant units to the controller's: one for all measurements or
