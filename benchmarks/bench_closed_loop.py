@@ -1,7 +1,7 @@
 """Example 1's closed loop against its floor, compiled and numpy, and against a baseline (issue 14).
 
 Run: ``python benchmarks/bench_closed_loop.py [--repeats 3] [--t-final 10] [--baseline SRC]
-[--predictors working printed] [--no-numpy] [--reproduce-all]``.
+[--predictors working printed] [--no-numpy] [--reproduce-all] [--reproduce-all-only]``.
 
 Cells, each run in a fresh interpreter (imports and kernels loaded from numba's cache are not
 counted: every worker first runs its task for 50 samples), alternating between cells and
@@ -29,7 +29,12 @@ speed-up that changed the numbers shows.
 
 ``--reproduce-all`` also times ``fracsync reproduce all --workers 2`` (wall time and the CPU
 time of all its processes, ``--repeats`` times alternating with the baseline, each into a
-fresh directory); it takes several minutes per run.
+fresh directory, so that no run cache is reused); it takes several minutes per run.
+``--reproduce-all-only`` times only that. Before the first timed run each tree does
+``reproduce all --t-final 0.05`` once, so that both start with numba's kernel cache filled
+(a fresh checkout would otherwise compile in its first timed run). Printed: the medians,
+their ratio, the load average around each run and, from the progress lines, the seconds at
+which each part finished in the last run of each tree.
 """
 
 from __future__ import annotations
@@ -135,16 +140,19 @@ def _run(src: Path, cell: str, steps: int, jit: bool) -> dict[str, Any]:
     return dict(json.loads(proc.stdout.strip().splitlines()[-1]))
 
 
-def _reproduce_all(src: Path) -> dict[str, float]:
-    """Wall and CPU seconds (this process's children) of ``fracsync reproduce all``."""
+def _reproduce_all(src: Path, t_final: float | None = None) -> dict[str, Any]:
+    """Wall and CPU seconds (this process's children) of ``fracsync reproduce all``, the load
+    average before and after, and its progress lines (one per finished part)."""
     env = {k: v for k, v in os.environ.items() if not k.startswith("FRACSYNC_")}
     env.update(PYTHONPATH=str(src), FRACSYNC_QUIET_JIT="1")
+    extra = [] if t_final is None else ["--t-final", str(t_final)]
     with tempfile.TemporaryDirectory() as out:
+        load0 = os.getloadavg()[0]
         before = resource.getrusage(resource.RUSAGE_CHILDREN)
         w0 = time.perf_counter()
         proc = subprocess.run(
             [sys.executable, "-m", "fracsync", "reproduce", "all", "--workers", "2", "--out",
-             out, "--quiet"],
+             out, *extra],
             env=env, cwd=tempfile.gettempdir(), capture_output=True, text=True,
         )  # fmt: skip
         wall = time.perf_counter() - w0
@@ -152,7 +160,8 @@ def _reproduce_all(src: Path) -> dict[str, float]:
     if proc.returncode != 0:
         raise SystemExit(f"reproduce all failed ({src}):\n{proc.stderr[-2000:]}")
     cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
-    return {"wall": wall, "cpu": cpu}
+    lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
+    return {"wall": wall, "cpu": cpu, "load": (load0, os.getloadavg()[0]), "lines": lines}
 
 
 def _fmt(v: float | None, width: int = 12, prec: int = 1) -> str:
@@ -168,9 +177,16 @@ def main() -> None:
     ap.add_argument("--baseline", type=Path, default=None, help="another checkout's src/")
     ap.add_argument("--no-numpy", action="store_true", help="skip the numpy path")
     ap.add_argument("--reproduce-all", action="store_true", help="also time reproduce all")
+    ap.add_argument("--reproduce-all-only", action="store_true", help="time only reproduce all")
     args = ap.parse_args()
     if args.worker:
         _worker(args.worker[0], int(args.worker[1]))
+        return
+    if args.reproduce_all_only:
+        trees = {"after": ROOT / "src"}
+        if args.baseline is not None:
+            trees = {"baseline": args.baseline.resolve(), **trees}
+        _time_reproduce_all(trees, args.repeats)
         return
     steps = round(args.t_final / 1e-3)
     trees = {"after": ROOT / "src"}
@@ -220,17 +236,33 @@ def main() -> None:
                 mets = ", ".join(f"{k} {v:.10g}" for k, v in rs[0]["metrics"].items())
                 print(f"  {tree}/{'jit' if jit else 'numpy'}: {mets}")
     if args.reproduce_all:
-        rep: dict[str, list[dict[str, float]]] = {t: [] for t in trees}
-        for _ in range(args.repeats):
-            for tree, src in trees.items():
-                rep[tree].append(_reproduce_all(src))
-        print(f"\nreproduce all --workers 2 ({args.repeats} runs per tree, medians)")
-        for key in ("wall", "cpu"):
-            vals = {t: statistics.median(r[key] for r in rs) for t, rs in rep.items()}
-            line = "".join(f"{t} {v:9.1f} s  " for t, v in vals.items())
-            if "baseline" in vals:
-                line += f"baseline / after {vals['baseline'] / vals['after']:.2f}"
-            print(f"  {key:5s} {line}")
+        _time_reproduce_all(trees, args.repeats)
+
+
+def _time_reproduce_all(trees: dict[str, Path], repeats: int) -> None:
+    for src in trees.values():  # numba's kernel cache filled in every tree alike
+        _reproduce_all(src, t_final=0.05)
+    rep: dict[str, list[dict[str, Any]]] = {t: [] for t in trees}
+    for _ in range(repeats):
+        for tree, src in trees.items():
+            rep[tree].append(_reproduce_all(src))
+            r = rep[tree][-1]
+            print(
+                f"  {tree}: wall {r['wall']:.1f} s, CPU {r['cpu']:.1f} s, load average "
+                f"{r['load'][0]:.1f} -> {r['load'][1]:.1f}",
+                flush=True,
+            )
+    print(f"\nreproduce all --workers 2 ({repeats} runs per tree, medians)")
+    for key in ("wall", "cpu"):
+        vals = {t: statistics.median(r[key] for r in rs) for t, rs in rep.items()}
+        line = "".join(f"{t} {v:9.1f} s  " for t, v in vals.items())
+        if "baseline" in vals:
+            line += f"baseline / after {vals['baseline'] / vals['after']:.2f}"
+        print(f"  {key:5s} {line}")
+    for tree, rs in rep.items():
+        print(f"\n{tree}, last run, progress lines:")
+        for ln in rs[-1]["lines"]:
+            print(f"    {ln}")
 
 
 if __name__ == "__main__":

@@ -1,22 +1,26 @@
 """Example 3 with the EHA integrated by compiled RK4 against LSODA: metrics and time (issue 14).
 
-Run: ``python benchmarks/example3_integrator.py [--t-final 10] [--baseline SRC] [--workers 2]``.
+Run: ``python benchmarks/example3_integrator.py [--t-final 10] [--baseline [NAME=]SRC ...]
+[--workers 2] [--repeats 1] [--no-numpy]``.
 
 The four runs of ``fracsync reproduce example3`` (multi-sine and staircase references, ours
 and the PID) are run with the plant integrated by
 
-* ``rk4``: fixed-step RK4, 100 substeps per 1-ms sample, compiled (the default);
+* ``rk4``: the shipped default: RK4 on 10-us steps, 100-us ones while the piston moves
+  freely (``coarse_substeps = 10``), compiled, and the adaptive law on fast memory;
 * ``rk4-numpy``: the same RK4 in the interpreter (``FRACSYNC_JIT=0``, which also puts the
   controller on its numpy path);
 * ``LSODA``: ``scipy.integrate.solve_ivp`` restarted at every sample, ``rtol = 1e-7`` (the
   reference, and the integrator before issue 14);
 
-and, with ``--baseline SRC``, with the ``fracsync`` under ``SRC`` as it is (e.g. main's
-``src``, which integrates with LSODA). Each run is a fresh interpreter (a 20-sample warm-up
-first: imports, kernels from the cache); printed are the metrics of
-``example3/tracking.csv`` to 4 significant digits, the largest relative difference of each
-variant's metrics from LSODA's, and the CPU time per run split into the plant's share
-(``Result.info["timing"]["plant_s"]``) and the rest.
+and, with ``--baseline [NAME=]SRC`` (repeatable), with the ``fracsync`` under ``SRC`` as it
+is (e.g. an unpacked ``git archive 4c0a260 src``, issue 14's baseline, which integrates with
+LSODA). Each run is a fresh interpreter (a 20-sample warm-up first: imports, kernels from the
+cache), ``--workers`` at a time, all variants of one run interleaved, ``--repeats`` times;
+printed are the metrics of ``example3/tracking.csv`` to 4 significant digits, the largest
+relative difference of each variant's metrics from LSODA's and from each baseline's, and
+the median CPU time per run split into the plant's share
+(``Result.info["timing"]["plant_s"]``) and the rest, with the load average before and after.
 """
 
 from __future__ import annotations
@@ -24,6 +28,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -73,8 +78,11 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--worker", nargs=3, help=argparse.SUPPRESS)
     ap.add_argument("--t-final", type=float, default=10.0)
-    ap.add_argument("--baseline", type=Path, default=None, help="another checkout's src/")
+    ap.add_argument(
+        "--baseline", action="append", default=[], help="[NAME=]SRC: another checkout's src/"
+    )
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--repeats", type=int, default=1, help="runs per cell (medians)")
     ap.add_argument("--no-numpy", action="store_true", help="skip the rk4-numpy variant")
     args = ap.parse_args()
     if args.worker:
@@ -87,31 +95,56 @@ def main() -> None:
     }
     if not args.no_numpy:
         variants["rk4-numpy"] = (here, "rk4", False)
-    if args.baseline is not None:
-        variants["baseline"] = (args.baseline.resolve(), "as-is", True)
+    for k, spec in enumerate(args.baseline):
+        label, _, path = spec.rpartition("=")
+        variants[label or ("baseline" if k == 0 else f"baseline{k + 1}")] = (
+            Path(path).resolve(),
+            "as-is",
+            True,
+        )
     sys.path.insert(0, str(here))
     from fracsync.experiments.example3 import plan_example3
 
     names = list(plan_example3(1.0))
-    jobs = [(n, v) for n in names for v in variants]
+    jobs = [(r, n, v) for r in range(args.repeats) for n in names for v in variants]
 
-    def one(job: tuple[str, str]) -> dict[str, Any]:
-        src, method, jit = variants[job[1]]
-        return _run(src, job[0], method, jit, args.t_final)
+    def one(job: tuple[int, str, str]) -> dict[str, Any]:
+        src, method, jit = variants[job[2]]
+        return _run(src, job[1], method, jit, args.t_final)
 
+    load0 = os.getloadavg()
     with ThreadPoolExecutor(args.workers) as pool:  # each job is its own process
-        results = dict(zip(jobs, pool.map(one, jobs), strict=True))
-    print(f"t_final = {args.t_final} s; metrics of example3/tracking.csv; CPU s per run")
+        done = dict(zip(jobs, pool.map(one, jobs), strict=True))
+    load1 = os.getloadavg()
+    results: dict[tuple[str, str], dict[str, Any]] = {}
+    for n in names:
+        for v in variants:
+            rs = [done[(r, n, v)] for r in range(args.repeats)]
+            results[(n, v)] = {
+                "cpu": statistics.median(x["cpu"] for x in rs),
+                "plant": statistics.median(x["plant"] for x in rs),
+                "metrics": rs[0]["metrics"],
+            }
+    print(
+        f"t_final = {args.t_final} s; metrics of example3/tracking.csv; CPU s per run (median "
+        f"of {args.repeats}); load average {load0[0]:.1f} before, {load1[0]:.1f} after"
+    )
+    others = [v for v in variants if variants[v][1] == "as-is"]
+
+    def rel(m: dict[str, float], ref: dict[str, float]) -> float:
+        return max(abs(m[k] - ref[k]) / abs(ref[k]) for k in KEYS if ref[k] != 0.0)
+
     for n in names:
         print(f"\n{n}")
-        ref = results[(n, "LSODA")]["metrics"]
         for v in variants:
             r = results[(n, v)]
             m = r["metrics"]
-            rel = max(abs(m[k] - ref[k]) / abs(ref[k]) for k in KEYS if ref[k] != 0.0)
             shown = "  ".join(f"{k} {m[k]:.4g}" for k in KEYS)
+            diffs = "; ".join(
+                f"{b} {rel(m, results[(n, b)]['metrics']):.1e}" for b in ("LSODA", *others)
+            )
             print(
-                f"  {v:10s} {shown}  | max rel. diff. from LSODA {rel:.1e} | CPU {r['cpu']:.2f} s "
+                f"  {v:10s} {shown}  | max rel. diff. from {diffs} | CPU {r['cpu']:.2f} s "
                 f"(plant {r['plant']:.2f} s, rest {r['cpu'] - r['plant']:.2f} s)"
             )
     total = {v: sum(results[(n, v)]["cpu"] for n in names) for v in variants}
@@ -124,6 +157,11 @@ def main() -> None:
                 f"LSODA / {v}: whole loop {total['LSODA'] / total[v]:.1f}x, "
                 f"plant {plant['LSODA'] / plant[v]:.1f}x"
             )
+    for b in others:
+        print(
+            f"{b} / rk4: whole loop {total[b] / total['rk4']:.1f}x, "
+            f"plant {plant[b] / plant['rk4']:.1f}x"
+        )
 
 
 if __name__ == "__main__":
