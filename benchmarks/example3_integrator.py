@@ -21,6 +21,11 @@ printed are the metrics of ``example3/tracking.csv`` to 4 significant digits, th
 relative difference of each variant's metrics from LSODA's and from each baseline's, and
 the median CPU time per run split into the plant's share
 (``Result.info["timing"]["plant_s"]``) and the rest, with the load average before and after.
+
+``--plant-only`` instead records the commanded voltage of each of the four runs and replays
+it open loop through ``EHAPlant`` with fixed-step RK4 (``coarse_substeps = 100``) and with the
+default (``coarse_substeps = 10``), compiled, interleaved ``--repeats`` times in this process:
+the CPU time per sample of ``EHAPlant.step`` alone (median) and the ratio.
 """
 
 from __future__ import annotations
@@ -63,6 +68,35 @@ def _worker(name: str, method: str, t_final: float) -> None:
     print(json.dumps(out))
 
 
+def _plant_only(repeats: int) -> None:
+    sys.path.insert(0, str(ROOT / "src"))
+    from fracsync.experiments.closedloop import run_closed_loop
+    from fracsync.experiments.example3 import plan_example3
+    from fracsync.systems.eha import EHAPlant
+
+    def replay(plant: EHAPlant, u: list[float]) -> float:
+        plant.reset()
+        c0 = time.process_time()
+        for v in u:
+            plant.step(v)
+        return time.process_time() - c0
+
+    plants = {"fixed (100)": EHAPlant(coarse_substeps=100), "default (10)": EHAPlant()}
+    print(f"EHAPlant.step, CPU us per sample (median of {repeats}); load {os.getloadavg()[0]:.1f}")
+    for name, cfg in plan_example3(10.0).items():
+        u = [float(v) for v in run_closed_loop(cfg).u[:-1, 0]]
+        for plant in plants.values():
+            replay(plant, u[:20])  # compiled from the cache
+        times: dict[str, list[float]] = {k: [] for k in plants}
+        for _ in range(repeats):
+            for k, plant in plants.items():
+                times[k].append(replay(plant, u) / len(u) * 1e6)
+        med = {k: statistics.median(v) for k, v in times.items()}
+        shown = ", ".join(f"{k} {v:.1f}" for k, v in med.items())
+        print(f"  {name:26s} {shown}; ratio {med['fixed (100)'] / med['default (10)']:.2f}")
+    print(f"load {os.getloadavg()[0]:.1f}")
+
+
 def _run(src: Path, name: str, method: str, jit: bool, t_final: float) -> dict[str, Any]:
     env = {k: v for k, v in os.environ.items() if not k.startswith("FRACSYNC_")}
     env.update(PYTHONPATH=str(src), FRACSYNC_JIT="1" if jit else "0", FRACSYNC_QUIET_JIT="1")
@@ -84,9 +118,13 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--repeats", type=int, default=1, help="runs per cell (medians)")
     ap.add_argument("--no-numpy", action="store_true", help="skip the rk4-numpy variant")
+    ap.add_argument("--plant-only", action="store_true", help="time EHAPlant.step alone")
     args = ap.parse_args()
     if args.worker:
         _worker(args.worker[0], args.worker[1], float(args.worker[2]))
+        return
+    if args.plant_only:
+        _plant_only(args.repeats)
         return
     here = ROOT / "src"
     variants: dict[str, tuple[Path, str, bool]] = {

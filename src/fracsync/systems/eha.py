@@ -35,8 +35,9 @@ Nonlinearities (all in :class:`EHAParameters`):
 The plant is stiff for an explicit method at the control sample (hydraulic mode near 31 Hz,
 damping 0.1; the friction's ``tanh`` near zero velocity acts as a damper of
 ``F_s/eps = 4.5e6 N s/m``), so :class:`EHAPlant` integrates it between control samples, with the
-voltage held: by default with fixed-step RK4 at 100 substeps per millisecond (inside RK4's
-stability limit for that damper), compiled when numba is installed, or, as the reference, by
+voltage held: by default with RK4 on a 10-us grid (inside RK4's stability limit for that
+damper) that takes 100-us steps while the piston moves freely (away from that damper, the end
+stops and the relief valves), compiled when numba is installed, or, as the reference, by
 ``scipy.integrate.solve_ivp``. See ``docs/eha.md`` for the measured choice. The equations
 themselves are written once, in :mod:`fracsync.systems._eha_equations`.
 
@@ -354,8 +355,9 @@ class EHAPlant:
         (10 per millisecond, a 100 us step), else ``substeps``; ``substeps`` gives plain
         fixed-step RK4. Must divide ``substeps``.
     method
-        ``"rk4"`` (default: fixed-step classical RK4 with ``substeps`` per sample, one
-        compiled call per sample when numba is installed), or the reference
+        ``"rk4"`` (default: classical RK4 with ``substeps`` per sample, or
+        ``coarse_substeps`` in free motion, one compiled call per sample when numba is
+        installed), or the reference
         :func:`scipy.integrate.solve_ivp` restarted at every sample (the held voltage jumps
         there) with ``"LSODA"``, ``"Radau"`` or ``"BDF"``. RK4 compiled costs about 1/40 of
         LSODA per sample; without numba it runs in the interpreter and costs about as much

@@ -100,7 +100,7 @@ def plot_eha_loop(config: Mapping[str, Any]) -> Any:
         2.2,
         2.0,
         1.3,
-        "EHA, clip +-200 V\ncompiled RK4, 100 substeps\nper 1 ms sample (docs/eha.md)\n"
+        "EHA, clip +-200 V\ncompiled RK4, 10-100 substeps\nper 1 ms sample (docs/eha.md)\n"
         f"shown in 1/{scale:g} m",
         "#ddd",
     )
