@@ -30,7 +30,9 @@ speed-up that changed the numbers shows.
 ``--reproduce-all`` also times ``fracsync reproduce all --workers 2`` (wall time and the CPU
 time of all its processes, ``--repeats`` times alternating with the baseline, each into a
 fresh directory, so that no run cache is reused); it takes several minutes per run.
-``--reproduce-all-only`` times only that. Before the first timed run each tree does
+``--reproduce-all-only`` times only that; ``--side-by-side`` runs the trees' reproductions at the
+same time (each with its 2 workers) instead of one after the other, so that both see the same
+machine load and the whole takes half the wall time. Before the first timed run each tree does
 ``reproduce all --t-final 0.05`` once, so that both start with numba's kernel cache filled
 (a fresh checkout would otherwise compile in its first timed run). Printed: the medians,
 their ratio, the load average around each run and, from the progress lines, the seconds at
@@ -45,7 +47,6 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import argparse
 import json
-import resource
 import statistics
 import subprocess
 import sys
@@ -141,26 +142,29 @@ def _run(src: Path, cell: str, steps: int, jit: bool) -> dict[str, Any]:
 
 
 def _reproduce_all(src: Path, t_final: float | None = None) -> dict[str, Any]:
-    """Wall and CPU seconds (this process's children) of ``fracsync reproduce all``, the load
-    average before and after, and its progress lines (one per finished part)."""
+    """Wall and CPU seconds of ``fracsync reproduce all`` (the process and the workers it
+    waited for, from ``os.wait4``, so that two reproductions may run at once), the load average
+    before and after, and its progress lines (one per finished part)."""
     env = {k: v for k, v in os.environ.items() if not k.startswith("FRACSYNC_")}
     env.update(PYTHONPATH=str(src), FRACSYNC_QUIET_JIT="1")
     extra = [] if t_final is None else ["--t-final", str(t_final)]
-    with tempfile.TemporaryDirectory() as out:
+    with tempfile.TemporaryDirectory() as out, tempfile.TemporaryFile("w+") as err:
         load0 = os.getloadavg()[0]
-        before = resource.getrusage(resource.RUSAGE_CHILDREN)
         w0 = time.perf_counter()
-        proc = subprocess.run(
+        proc = subprocess.Popen(
             [sys.executable, "-m", "fracsync", "reproduce", "all", "--workers", "2", "--out",
              out, *extra],
-            env=env, cwd=tempfile.gettempdir(), capture_output=True, text=True,
+            env=env, cwd=tempfile.gettempdir(), stdout=subprocess.DEVNULL, stderr=err,
         )  # fmt: skip
+        _, status, usage = os.wait4(proc.pid, 0)
+        proc.returncode = os.waitstatus_to_exitcode(status)
         wall = time.perf_counter() - w0
-        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        err.seek(0)
+        stderr = err.read()
     if proc.returncode != 0:
-        raise SystemExit(f"reproduce all failed ({src}):\n{proc.stderr[-2000:]}")
-    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
-    lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
+        raise SystemExit(f"reproduce all failed ({src}):\n{stderr[-2000:]}")
+    lines = [ln for ln in stderr.splitlines() if ln.strip()]
+    cpu = usage.ru_utime + usage.ru_stime
     return {"wall": wall, "cpu": cpu, "load": (load0, os.getloadavg()[0]), "lines": lines}
 
 
@@ -178,6 +182,7 @@ def main() -> None:
     ap.add_argument("--no-numpy", action="store_true", help="skip the numpy path")
     ap.add_argument("--reproduce-all", action="store_true", help="also time reproduce all")
     ap.add_argument("--reproduce-all-only", action="store_true", help="time only reproduce all")
+    ap.add_argument("--side-by-side", action="store_true", help="the trees' reproductions at once")
     args = ap.parse_args()
     if args.worker:
         _worker(args.worker[0], int(args.worker[1]))
@@ -186,7 +191,7 @@ def main() -> None:
         trees = {"after": ROOT / "src"}
         if args.baseline is not None:
             trees = {"baseline": args.baseline.resolve(), **trees}
-        _time_reproduce_all(trees, args.repeats)
+        _time_reproduce_all(trees, args.repeats, args.side_by_side)
         return
     steps = round(args.t_final / 1e-3)
     trees = {"after": ROOT / "src"}
@@ -236,17 +241,26 @@ def main() -> None:
                 mets = ", ".join(f"{k} {v:.10g}" for k, v in rs[0]["metrics"].items())
                 print(f"  {tree}/{'jit' if jit else 'numpy'}: {mets}")
     if args.reproduce_all:
-        _time_reproduce_all(trees, args.repeats)
+        _time_reproduce_all(trees, args.repeats, args.side_by_side)
 
 
-def _time_reproduce_all(trees: dict[str, Path], repeats: int) -> None:
-    for src in trees.values():  # numba's kernel cache filled in every tree alike
-        _reproduce_all(src, t_final=0.05)
+def _time_reproduce_all(trees: dict[str, Path], repeats: int, side_by_side: bool) -> None:
+    from concurrent.futures import ThreadPoolExecutor
+
+    def each(t_final: float | None) -> dict[str, dict[str, Any]]:
+        if not side_by_side:
+            return {tree: _reproduce_all(src, t_final) for tree, src in trees.items()}
+        with ThreadPoolExecutor(len(trees)) as pool:  # each reproduction is its own process
+            futures = {
+                tree: pool.submit(_reproduce_all, src, t_final) for tree, src in trees.items()
+            }
+            return {tree: f.result() for tree, f in futures.items()}
+
+    each(0.05)  # numba's kernel cache filled in every tree alike
     rep: dict[str, list[dict[str, Any]]] = {t: [] for t in trees}
     for _ in range(repeats):
-        for tree, src in trees.items():
-            rep[tree].append(_reproduce_all(src))
-            r = rep[tree][-1]
+        for tree, r in each(None).items():
+            rep[tree].append(r)
             print(
                 f"  {tree}: wall {r['wall']:.1f} s, CPU {r['cpu']:.1f} s, load average "
                 f"{r['load'][0]:.1f} -> {r['load'][1]:.1f}",
