@@ -6,12 +6,14 @@ the hand-tuned file (:func:`fracsync.experiments.setup.derive_setup`), then comp
 with ``fracsync compare``'s paired statistics on 12 seeded initial states (root seed 2, not
 used by setup: its stabilised probe starts from the file's own state and from 4 draws of the
 same population with root seed 101, ``--tuning-draws``; its adaptation-rate probes from the
-file's state only). Reported: steady RMS of
-every error over the window, the geometric-mean ratio setup / hand-tuned and the mean paired
-relative difference with its 95 % interval.
+file's state only). Reported: steady RMS of every error over the window, the geometric-mean
+ratio setup / hand-tuned and the mean paired relative difference with its 95 % interval.
 
     PYTHONPATH=src:docs/examples:tests/experiments/data \\
         python benchmarks/setup_vs_hand.py --out results/setup_vs_hand --workers 2
+
+``--partition per-input`` measures setup's per-input MFs; ``--tuning-draws 0`` and
+``--cover-factor 8`` the alternatives docs/own_plant.md reports.
 """
 
 from __future__ import annotations
@@ -92,6 +94,12 @@ def main() -> None:
         "probe also starts from (0: the file's own state only)",
     )
     ap.add_argument(
+        "--partition",
+        choices=("shared", "per-input"),
+        default="shared",
+        help="setup's MF partition of f_hat (derive_setup's partition)",
+    )
+    ap.add_argument(
         "--cover-factor",
         type=float,
         default=None,
@@ -132,7 +140,7 @@ def main() -> None:
                     "n": args.tuning_draws,
                     "source": "the tuning population",
                 }
-            setup = derive_setup(src, initial_states=drawn)
+            setup = derive_setup(src, initial_states=drawn, partition=args.partition)
             derived: dict[str, Any] = {}  # the derived [controller] values, as nested tables
             for d in setup.derived:
                 set_path(derived, d.key.split(".", 1)[1], d.value)

@@ -225,17 +225,14 @@ class SynchronizingController:
         fb = cfg.feedback
         self.A = companion_matrix(fb.K)
         # the field's path in the message and on the error, for the TOML layer
-        for name, check in (
-            ("K", lambda: check_matignon(self.A, fb.order, name="K")),
-            ("H", lambda: lyapunov_P(self.A, fb.H)),
-        ):
-            try:
-                check()
-            except ValueError as exc:
-                raise ConfigFieldError(
-                    f"feedback.{name}", str(exc).removeprefix(f"{name} ")
-                ) from None
-        self.P = lyapunov_P(self.A, fb.H)
+        try:
+            check_matignon(self.A, fb.order, name="K")
+        except ValueError as exc:
+            raise ConfigFieldError("feedback.K", str(exc).removeprefix("K ")) from None
+        try:
+            self.P = lyapunov_P(self.A, fb.H)
+        except ValueError as exc:
+            raise ConfigFieldError("feedback.H", str(exc).removeprefix("H ")) from None
         self.b = input_vector(cfg.n)
         self._K = np.asarray(fb.K)
         self._Pb = self.P @ self.b
@@ -253,6 +250,7 @@ class SynchronizingController:
                 self._uc = SmoothCompensator(self.P, self.b, gain, width, cfg.compensator.kind)
         self.f_network: Any = None
         self._law: Any = None
+        self._law_step: Any = None  # the law's step method, bound at reset
         if cfg.estimator.enabled:
             net = build_f_network(cfg) if f_network is None else f_network
             n_in = getattr(net, "n_inputs", cfg.state_dim)
@@ -313,6 +311,9 @@ class SynchronizingController:
             self.f_network.theta = self._theta0.copy()
             self._theta = self._theta0.copy()
             self._law = self._new_law() if self.config.estimator.gamma > 0.0 else None
+            # the law's step: advance (no copy) where the law has it, else the protocol's update
+            law = self._law
+            self._law_step = None if law is None else getattr(law, "advance", law.update)
         if self.nmpc is not None:
             self.nmpc.reset()
         self._timings = {"fhat_s": 0.0, "adaptive_law_s": 0.0, "nmpc_s": 0.0}
@@ -401,10 +402,10 @@ class SynchronizingController:
         else:
             u_p = 0.0
         c2 = time.perf_counter()
-        if self._law is not None and zeta is not None:
+        if self._law_step is not None and zeta is not None:
             s = float(self._Pb.dot(e))
-            law = self._law  # advance: the law's own array (read here, never written)
-            self._theta = getattr(law, "advance", law.update)(s, zeta)
+            # the law's own array (read here and copied into the network, never written)
+            self._theta = self._law_step(s, zeta)
             self.f_network.theta = self._theta
         c3 = time.perf_counter()
         tm = self._timings

@@ -246,9 +246,13 @@ class CompensatorModel:
         return cls(kind, gain, width, tuple(pb))
 
     def __call__(self, e: Any) -> float:
+        return self.of_surface(float(np.dot(self.Pb, e)))
+
+    def of_surface(self, s: float) -> float:
+        """The predicted ``u_c`` for the surface value ``s = e^T P b`` (a Python float)."""
         if self.kind == "none":
             return 0.0
-        r = float(np.dot(self.Pb, e)) / self.width
+        r = s / self.width
         if self.kind == "tanh":
             return -self.gain * math.tanh(r)
         return -self.gain * min(1.0, max(-1.0, r))
@@ -488,8 +492,8 @@ class WorkingPredictiveController:
         n1, na, nb = self.n - 1, self.na, self.nb
         c, sy, su, se = self.c, self.sy, self.su, self.se
         rules, scale, K, Pb = self._scalar_model
-        kind, gain, width = self.compensator.kind, self.compensator.gain, self.compensator.width
-        exp, tanh = math.exp, math.tanh
+        uc_law = self.compensator.of_surface
+        exp = math.exp
         th = theta.tolist()
         e_, dE_ = e.tolist(), dE.tolist()
         # phi's lags of Delta e_n and Delta u, divided by their scales as phi holds them
@@ -515,11 +519,7 @@ class WorkingPredictiveController:
             e_ = list(map(add, e_, dE_))
             out.append(e_[0])
             yl = [dy / sy, *yl[: na - 1]]
-            if kind == "none":
-                u_c = 0.0
-            else:
-                r = sum(map(mul, Pb, e_)) / width
-                u_c = -gain * (tanh(r) if kind == "tanh" else min(1.0, max(-1.0, r)))
+            u_c = uc_law(sum(map(mul, Pb, e_)))
             du = -sum(map(mul, K, dE_)) + (u_c - uc_prev)
             uc_prev = u_c
             ul = [du / su, *ul[: nb - 1]]

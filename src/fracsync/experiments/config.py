@@ -21,8 +21,6 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from .._errors import ConfigError
 from .registry import merge_config
 
@@ -103,14 +101,6 @@ def _controller_defaults() -> dict[str, Any]:
     from ..control.config import declared_defaults
 
     return {"kind": "synchronizing", **declared_defaults()}
-
-
-def _tomlish(v: Any) -> Any:
-    if isinstance(v, tuple):
-        return [_tomlish(x) for x in v]
-    if isinstance(v, np.ndarray):
-        return v.tolist()
-    return v
 
 
 def example_config(name: str) -> dict[str, Any]:

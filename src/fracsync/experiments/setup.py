@@ -310,11 +310,6 @@ def _drawn_starts(
     return out
 
 
-def _rows(value: Any) -> bool:
-    """Whether ``value`` is given one row per input (a list of lists)."""
-    return isinstance(value, (list, tuple)) and bool(value) and isinstance(value[0], (list, tuple))
-
-
 def _noise_level(run: Mapping[str, Any]) -> float:
     noise = np.atleast_1d(np.asarray(run.get("noise", 0.0), dtype=float))
     return float(np.max(noise)) if noise.size else 0.0
@@ -488,12 +483,12 @@ def derive_setup(
         say(f"setup: stabilised probe ({t_cover:g} s) from {what} done")
         runs.append((np.asarray(lin.t), np.asarray(lin.x), np.asarray(lin.y)))
     t = runs[0][0]
-    pooled = [(r[0], r[1]) for r in runs]
-    lows, highs = input_ranges(pooled, 0.1 * t_probe, t_cover)
-    short = input_ranges(pooled[:1], 0.1 * t_probe, t_probe)
+    traces = [(r[0], r[1]) for r in runs]
+    lows, highs = input_ranges(traces, 0.1 * t_probe, t_cover)
     lo, hi = min(lows), max(highs)
     alone = ""
     if len(runs) > 1 or t_cover > t_probe:  # say what the file's state alone would give
+        short = input_ranges(traces[:1], 0.1 * t_probe, t_probe)
         alone = (
             f"; the file's state over its first {t_probe:g} s alone gave "
             f"[{min(short[0]):.4g}, {max(short[1]):.4g}]"
@@ -507,7 +502,7 @@ def derive_setup(
     )
     noise = _noise_level(run)
     given_centres = ctrl["estimator"]["network"]["centers"]
-    n_mf = len(given_centres[0]) if _rows(given_centres) else len(given_centres)
+    n_mf = int(np.shape(given_centres)[-1])  # MFs per input (one list, or a row per input)
     pairs = enumerate(zip(lows, highs, strict=True))
     ranges = ", ".join(f"x{j + 1} [{a:.3g}, {b:.3g}]" for j, (a, b) in pairs)
     where = (
