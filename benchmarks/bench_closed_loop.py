@@ -18,7 +18,9 @@ descheduled is not the code's), per step, and the ratios of those medians:
     Example 1's closed loop as ``fracsync reproduce`` runs it (``run_closed_loop``) with
     ``controller.predictor`` set (``working``: the shipped default; ``printed``: eq. 51, the
     paper's tables), split into the plant (the loop's ``plant_s``), ``f_hat``, the adaptive
-    law, ``u_p`` (the whole predictive term) and the rest (the loop, ``u_c``, the glue).
+    law, ``u_p`` (the whole predictive term), ``compiled`` (the controller's samples taken in
+    one compiled call, all its parts at once: the three before are then 0) and the rest (the
+    loop, ``u_c``, the glue).
 
 Each for the compiled path and the numpy path (``FRACSYNC_JIT=0``; ``--no-numpy`` skips it:
 the working predictor's numpy path takes about 10 s CPU per 10 s run), for the working tree and,
@@ -56,7 +58,7 @@ from pathlib import Path
 from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
-PARTS = ("plant", "f_hat", "law", "u_p", "other")
+PARTS = ("plant", "f_hat", "law", "u_p", "compiled", "other")
 WARMUP = 50
 
 
@@ -109,6 +111,7 @@ def _example1(predictor: str, steps: int) -> dict[str, Any]:
         "f_hat": parts.get("fhat_s", 0.0),
         "law": parts.get("adaptive_law_s", 0.0),
         "u_p": parts.get("nmpc_s", 0.0),
+        "compiled": parts.get("compiled_s", 0.0),  # all parts in one call (then the rest are 0)
     }
     split["other"] = cpu - sum(split.values())
     m = res.metrics(settle_time=0.0)

@@ -23,9 +23,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .._jit import njit
+from ..fde._kernels import held_fast_step
 from ..fuzzy._kernels import held_rollout, rls_update, zeta_one
 
 __all__ = [
+    "controller_layout",
+    "controller_sample",
     "nmpc_fast_step",
     "psi_rls_step",
     "working_layout",
@@ -248,21 +251,30 @@ def _zeta_into(
     """
     K = m_flat.shape[0]
     nz = x.shape[0]
-    nN = K // 2
-    N = nN // nz
-    for q in range(K):
-        d = x[(q % nN) // N] - m_flat[q]
-        mu[q] = math.exp((d * d) * neg_a[q])
     M = zeta.shape[0]
     tot = 0.0
-    for r in range(M):
-        lo = mu[gather[0, r]]
-        up = mu[gather[0, M + r]]
-        for i in range(1, nz):
-            lo *= mu[gather[i, r]]
-            up *= mu[gather[i, M + r]]
-        zeta[r] = lo + up
-        tot += zeta[r]
+    if nz == 1:  # psi's one input: no index arithmetic (integer divisions cost more than exp)
+        x0 = x[0]
+        for q in range(K):
+            d = x0 - m_flat[q]
+            mu[q] = math.exp((d * d) * neg_a[q])
+        for r in range(M):
+            zeta[r] = mu[gather[0, r]] + mu[gather[0, M + r]]
+            tot += zeta[r]
+    else:
+        nN = K // 2
+        N = nN // nz
+        for q in range(K):
+            d = x[(q % nN) // N] - m_flat[q]
+            mu[q] = math.exp((d * d) * neg_a[q])
+        for r in range(M):
+            lo = mu[gather[0, r]]
+            up = mu[gather[0, M + r]]
+            for i in range(1, nz):
+                lo *= mu[gather[i, r]]
+                up *= mu[gather[i, M + r]]
+            zeta[r] = lo + up
+            tot += zeta[r]
     if tot > 0.0:
         den = tot / scale
         for r in range(M):
@@ -639,4 +651,145 @@ def working_sample(ev: Array, u_c: float, u_rest: float, fb: Array, ib: IntArray
     kf[WK_UCPREV] = u_c
     kf[WK_ACTIVE] = 1.0 if active else 0.0
     kf[WK_K] = k + 1.0
+    return 0
+
+
+# -- one sample of the whole controller ----------------------------------------------------------
+# ``cf``, the controller's float block: the outputs (CO_*), the scalars (CS_*), then the parts
+# CB_* (sizes from :func:`controller_layout`); ``ci``, its int block: the sizes and switches
+# (CI_*), the offsets of the parts of ``cf`` (part ``k`` is ``cf[ci[CI_OFF + k] : ci[CI_OFF + k
+# + 1]]``), then the estimator's ``gather`` (``n_in`` rows of ``2 M``).
+CO_U, CO_FHAT, CO_FB, CO_UC, CO_UP, CO_UREST = range(6)  # u, -f_hat, u_fb, u_c, u_p, u_rest
+CS_GAMMA, CS_GAIN, CS_SCALE, CS_NSCALE = range(6, 10)  # gamma, u_c gain, 1 / width, Nie-Tan
+CS_N = 10
+(CB_K, CB_PB, CB_C, CB_E, CB_MF, CB_NEGA, CB_OML, CB_LAM, CB_WORK, CB_ZETA, CB_UU, CB_Y0,
+ CB_L1, CB_R1) = range(14)  # fmt: skip
+CI_N, CI_CH, CI_UC, CI_NET, CI_LAW, CI_WORK, CI_NIN, CI_M, CI_REC, CI_SORT = range(10)
+CI_OFF = 10
+CI_GATHER = CI_OFF + 15  # 14 parts: 15 offsets
+
+
+def controller_layout(n: int, n_mu: int, M: int) -> list[int]:
+    """The sizes of the parts ``CB_*`` of :func:`controller_sample`'s float block, which follow
+    its ``CS_N`` outputs and scalars: ``K``, ``P b``, the compensator's ``P b``, ``e`` (``n``
+    each), the estimator's ``m``, ``-a``, ``1 - lambda``, ``lambda`` (``n_mu`` flat
+    memberships each), its work buffer and ``zeta`` (``M`` rules), and the law's held input,
+    ``theta(0)``, ``L1`` and ``R1`` (``M`` each)."""
+    return [n, n, n, n, n_mu, n_mu, n_mu, n_mu, 3 * n_mu + 2 * M, M, M, M, M, M]
+
+
+@njit(inline=True)
+def _compensator(code: int, gain: float, scale: float, c: Array, e: Array) -> float:
+    """``u_c`` of :class:`~fracsync.control.SignCompensator` (1) or
+    :class:`~fracsync.control.SmoothCompensator` (2: tanh, 3: saturation), 0: none."""
+    if code == 0:
+        return 0.0
+    s = 0.0
+    for i in range(e.shape[0]):
+        s += c[i] * e[i]
+    if code == 1:
+        return -gain * (1.0 if s > 0.0 else (-1.0 if s < 0.0 else 0.0))
+    r = s * scale
+    if code == 2:
+        return -gain * math.tanh(r)
+    return -gain * min(1.0, max(-1.0, r))
+
+
+@njit
+def controller_sample(
+    x: Array,
+    y: Array,
+    dqy: float,
+    f_known: float,
+    slot: int,
+    cf: Array,
+    ci: IntArray,
+    z_flat: Array,
+    started: Array,
+    theta_net: Array,
+    tables: Array,
+    flat: Array,
+    theta: Array,
+    state: Array,
+    wfb: Array,
+    wib: IntArray,
+) -> int:
+    """One sample of :meth:`SynchronizingController.step`: eq. (6) and every part, in place.
+
+    In the order of the numpy path: ``e = x - y`` (eq. 5; or its entry ``ci[CI_CH] >= 0``),
+    ``u_fb = -K^T e``, ``f_hat = theta^T zeta(x)`` (eq. 17, the estimator's recurrent state
+    advanced: :func:`~fracsync.fuzzy._kernels.zeta_one` on the network's
+    :class:`~fracsync.fuzzy.network.SampleKernelView`), ``u_c`` (eq. 44), ``u_p`` of the working
+    predictor (:func:`working_sample` on its blocks ``wfb``, ``wib``), then one step of the
+    adaptive law (40), ``D^q theta = gamma s zeta`` with ``s = e^T P b``
+    (:func:`~fracsync.fde._kernels.held_fast_step` on the law's
+    :class:`~fracsync.fde.integrator.HeldStepView`, ring slot ``slot``; the new ``theta`` is
+    also copied into the network's ``theta_net``). The outputs go to ``cf[CO_*]``.
+
+    Returns 0; 3 if ``zeta`` is not finite (``x`` is not; nothing moved), 4 if ``s`` is not
+    finite or 5 if the law's input is not (the law did not move), or ``10 +`` the working
+    predictor's code (:func:`working_sample`).
+    """
+    n, ch, ucode = ci[CI_N], ci[CI_CH], ci[CI_UC]
+    o = ci[CI_OFF:CI_GATHER]
+    K = cf[o[CB_K] : o[CB_K + 1]]
+    Pb = cf[o[CB_PB] : o[CB_PB + 1]]
+    c = cf[o[CB_C] : o[CB_C + 1]]
+    e = cf[o[CB_E] : o[CB_E + 1]]
+    if ch < 0:
+        for i in range(n):
+            e[i] = x[i] - y[i]
+    else:
+        e[0] = x[ch] - y[ch]
+    acc = 0.0
+    for i in range(n):
+        acc += K[i] * e[i]
+    u_fb = -acc
+    f_hat = 0.0
+    zeta = cf[o[CB_ZETA] : o[CB_ZETA + 1]]
+    if ci[CI_NET] != 0:
+        M = ci[CI_M]
+        gather = ci[CI_GATHER : CI_GATHER + ci[CI_NIN] * 2 * M].reshape((ci[CI_NIN], 2 * M))
+        rec = ci[CI_REC]
+        tot = zeta_one(
+            x, cf[o[CB_MF] : o[CB_MF + 1]], cf[o[CB_NEGA] : o[CB_NEGA + 1]],
+            cf[o[CB_OML] : o[CB_OML + 1]], cf[o[CB_LAM] : o[CB_LAM + 1]], z_flat, rec,
+            started[0] != 0.0, ci[CI_SORT] != 0, True, gather, cf[CS_NSCALE],
+            cf[o[CB_WORK] : o[CB_WORK + 1]], zeta,
+        )  # fmt: skip
+        if not (tot > 0.0 or tot == 0.0):
+            return 3
+        if rec != 0:
+            started[0] = 1.0
+        for r in range(M):
+            f_hat += zeta[r] * theta[r]
+    u_c = _compensator(ucode, cf[CS_GAIN], cf[CS_SCALE], c, e)
+    cf[CO_UC] = u_c
+    u_p = 0.0
+    if ci[CI_WORK] != 0:
+        u_rest = -f_hat + u_fb + dqy + u_c - f_known  # eq. (6) without u_p
+        cf[CO_UREST] = u_rest
+        flag = working_sample(e, u_c, u_rest, wfb, wib)
+        if flag != 0:
+            return 10 + flag
+        u_p = wfb[WK_UP]  # the float state is the first part of wfb
+    if ci[CI_LAW] != 0:
+        s = 0.0
+        for i in range(n):
+            s += Pb[i] * e[i]
+        if not math.isfinite(s):
+            return 4
+        ok = held_fast_step(
+            zeta, cf[CS_GAMMA] * s, cf[o[CB_UU] : o[CB_UU + 1]], cf[o[CB_Y0] : o[CB_Y0 + 1]],
+            tables[slot], flat, cf[o[CB_L1] : o[CB_L1 + 1]], cf[o[CB_R1] : o[CB_R1 + 1]], theta,
+            state, slot,
+        )  # fmt: skip
+        if not ok:
+            return 5
+        for r in range(theta.shape[0]):
+            theta_net[r] = theta[r]
+    cf[CO_U] = -f_hat + u_fb + dqy + u_c + u_p - f_known
+    cf[CO_FHAT] = -f_hat
+    cf[CO_FB] = u_fb
+    cf[CO_UP] = u_p
     return 0

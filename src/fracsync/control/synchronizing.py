@@ -28,7 +28,9 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
+from .._jit import resolve_use_jit
 from ..fde.delay import DelayBuffer
+from . import _kernels
 from .compensators import SignCompensator, SmoothCompensator
 from .config import ConfigFieldError, ControllerConfig, NetworkSpec
 from .design import check_matignon, companion_matrix, input_vector, lyapunov_P
@@ -316,7 +318,109 @@ class SynchronizingController:
             self._law_step = None if law is None else getattr(law, "advance", law.update)
         if self.nmpc is not None:
             self.nmpc.reset()
-        self._timings = {"fhat_s": 0.0, "adaptive_law_s": 0.0, "nmpc_s": 0.0}
+        self._timings = {"fhat_s": 0.0, "adaptive_law_s": 0.0, "nmpc_s": 0.0, "compiled_s": 0.0}
+        self._law_n = 0  # steps of the law since reset (its memory's ring slot)
+        self._fused = self._compiled_sample()
+
+    def _compiled_sample(self) -> tuple[Any, ...] | None:
+        """The arguments of :func:`~fracsync.control._kernels.controller_sample` after its
+        first five, or ``None`` where a part has no compiled form (then :meth:`step` calls the
+        parts one by one).
+
+        Compiled: an estimator that is a fuzzy network (:meth:`~fracsync.fuzzy.FuzzyNetwork.
+        sample_view`) with a law on the compiled held-input path (no ``theta_radius``, fast
+        memory), or none; the working predictor, or none; any compensator. The arrays that
+        hold state are the parts' own (the network's recurrent state and ``theta``, the law's
+        memory and ``theta``, the predictor's blocks), so the parts read what the kernel wrote.
+        """
+        if not resolve_use_jit(None):
+            return None
+        net, law, nm, uc = self.f_network, self._law, self.nmpc, self._uc
+        nview = lview = None
+        if net is not None:
+            view = getattr(net, "sample_view", None)
+            if not (callable(view) and getattr(net, "use_jit", False)):
+                return None
+            nview = view()
+            if law is not None:
+                lview = law.kernel_view() if callable(getattr(law, "kernel_view", None)) else None
+                if lview is None:
+                    return None
+        if nm is not None and not (isinstance(nm, WorkingPredictiveController) and nm.use_jit):
+            return None
+        K_ = _kernels
+        n = self._e.shape[0]
+        M = 0 if nview is None else int(nview.theta.shape[0])
+        n_mu = 0 if nview is None else int(nview.m_flat.shape[0])
+        sizes = K_.controller_layout(n, n_mu, M)
+        offsets = K_.CS_N + np.concatenate(([0], np.cumsum(sizes))).astype(np.intp)
+        cf = np.zeros(int(offsets[-1]))
+
+        def part(k: int) -> Any:
+            return cf[offsets[k] : offsets[k + 1]]
+
+        code, gain, scale = 0, 0.0, 0.0
+        if isinstance(uc, SignCompensator):
+            code, gain = 1, uc.gain
+        elif isinstance(uc, SmoothCompensator):
+            code, gain, scale = (2 if uc.shape == "tanh" else 3), uc.gain, 1.0 / uc.width
+        elif uc is not None:
+            return None
+        cf[K_.CS_GAIN], cf[K_.CS_SCALE] = gain, scale
+        part(K_.CB_K)[:] = self._K
+        part(K_.CB_PB)[:] = self._Pb
+        if uc is not None:
+            part(K_.CB_C)[:] = uc.P @ uc.b  # the compensator's own surface weights
+        gather = np.zeros(0, dtype=np.intp)
+        n_in = 0
+        if nview is not None:
+            cf[K_.CS_NSCALE] = nview.scale
+            part(K_.CB_MF)[:] = nview.m_flat
+            part(K_.CB_NEGA)[:] = nview.neg_a_flat
+            part(K_.CB_OML)[:] = nview.oml_flat
+            part(K_.CB_LAM)[:] = nview.lam_flat
+            n_in = int(nview.gather.shape[0])
+            gather = np.asarray(nview.gather, dtype=np.intp).reshape(-1)
+        z3, z2 = np.zeros((1, 1, 1)), np.zeros((1, 1))
+        tables, flat, state, theta = z3, z2, z3, self._theta if net is not None else z2[0]
+        self._ring = 1
+        if lview is not None:
+            assert law is not None
+            cf[K_.CS_GAMMA] = law.gamma
+            part(K_.CB_Y0)[:] = lview.y0
+            part(K_.CB_L1)[:] = lview.L1
+            part(K_.CB_R1)[:] = lview.R1
+            tables, flat, state, theta = lview.tables, lview.flat, lview.state, lview.y
+            self._ring = lview.ring
+        flags = [
+            n,
+            -1 if self._ch is None else self._ch,  # e is x - y, or its entry of this channel
+            code,
+            nview is not None,
+            lview is not None,
+            nm is not None,
+            n_in,
+            M,
+            0 if nview is None else nview.recurrence,
+            0 if nview is None else nview.sort,
+        ]
+        ci = np.concatenate((flags, offsets, gather)).astype(np.intp)
+        wfb, wib = nm.kernel_blocks() if nm is not None else (np.zeros(1), np.zeros(1, np.intp))
+        self._cf = cf
+        self._e = part(K_.CB_E)  # the error, written by the kernel
+        self._count_step = None if lview is None else law.count_step
+        if nview is None:
+            return (cf, ci, z2[0], z2[0].copy(), z2[0].copy(), tables, flat, theta, state, wfb, wib)
+        return (cf, ci, nview.z_flat, nview.started, nview.theta, tables, flat, theta, state,
+                wfb, wib)  # fmt: skip
+
+    def __getstate__(self) -> dict[str, Any]:
+        # The compiled sample's arrays are the parts' own: a copy takes them from its parts.
+        return {k: v for k, v in self.__dict__.items() if k not in ("_fused", "_cf")}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._fused = self._compiled_sample()
 
     @property
     def timings(self) -> dict[str, float]:
@@ -324,7 +428,8 @@ class SynchronizingController:
 
         ``fhat_s`` (the network ``f_hat``), ``adaptive_law_s`` (eq. 40), ``nmpc_s`` (the whole
         predictive controller) and, with an NMPC, ``psi_rls_s``: the part of ``nmpc_s`` spent
-        advancing ``psi`` along the data and in its RLS update.
+        advancing ``psi`` along the data and in its RLS update. ``compiled_s``: the samples
+        taken in one compiled call (all parts at once; the others then stay 0).
         """
         out = dict(self._timings)
         if isinstance(self.nmpc, PredictiveController):
@@ -375,15 +480,17 @@ class SynchronizingController:
         ya = _vector(y)
         if xa.shape != (self._d,) or ya.shape != (self._d,):
             raise ValueError(f"x and y must have shape ({self._d},), got {xa.shape} and {ya.shape}")
+        if type(dqy) is np.ndarray and dqy.shape == (self._d,):  # the loop's row of D^q y
+            dqy_n = float(dqy[-1] if self._ch is None else dqy[self._ch])
+        else:
+            dqy_n = float(dqy) if type(dqy) is float else self._dq(dqy)
+        if self._fused is not None:  # the kernel forms e in self._e
+            return self._step_compiled(xa, ya, dqy_n, float(f_known))
         e = self._e  # the error, in the controller's own array (read by the parts below)
         if self._ch is None:
             np.subtract(xa, ya, out=e)
         else:
             e[0] = xa[self._ch] - ya[self._ch]
-        if type(dqy) is np.ndarray and dqy.shape == (self._d,):  # the loop's row of D^q y
-            dqy_n = float(dqy[-1] if self._ch is None else dqy[self._ch])
-        else:
-            dqy_n = float(dqy) if type(dqy) is float else self._dq(dqy)
         u_fb = -float(self._K.dot(e))
         c0 = time.perf_counter()
         f_hat = 0.0
@@ -414,6 +521,39 @@ class SynchronizingController:
         tm["adaptive_law_s"] += c3 - c2
         u = -f_hat + u_fb + dqy_n + u_c + u_p - float(f_known)
         return ControlOutput(u, -f_hat, u_fb, u_c, u_p, dqy_n)
+
+    def _step_compiled(self, xa: Array, ya: Array, dqy_n: float, f_known: float) -> ControlOutput:
+        """:meth:`step` in one compiled call (:func:`~fracsync.control._kernels.
+        controller_sample`), the same operations in the same order."""
+        c0 = time.perf_counter()
+        n = self._law_n
+        args = self._fused
+        assert args is not None
+        flag = _kernels.controller_sample(xa, ya, dqy_n, f_known, n % self._ring, *args)
+        if flag:
+            self._compiled_error(flag, xa)
+        if self._count_step is not None:
+            self._theta = self._count_step()  # the count and the folds of the law's memory
+            self._law_n = n + 1
+        self._timings["compiled_s"] += time.perf_counter() - c0
+        u, u_fhat, u_fb, u_c, u_p = self._cf[: _kernels.CO_UREST].tolist()
+        return ControlOutput(u, u_fhat, u_fb, u_c, u_p, dqy_n)
+
+    def _compiled_error(self, flag: int, xa: Array) -> None:
+        """Raise what the parts raise on the numpy path for a code of ``controller_sample``."""
+        cf, e = self._cf, self._e
+        if flag == 3:
+            raise ValueError(f"x must be finite, got {xa!r}")
+        if flag == 4:
+            raise ValueError(f"s must be finite, got {float(self._Pb.dot(e))!r}")
+        if flag == 5:
+            raise ValueError("the held input must be finite (gamma s zeta)")
+        if flag == 12:
+            raise ValueError(
+                f"e, u_c and u_rest must be finite, got {e!r}, {cf[_kernels.CO_UC]!r}, "
+                f"{cf[_kernels.CO_UREST]!r}"
+            )
+        raise FloatingPointError(f"psi's prediction or its RLS update is not finite (e={e!r})")
 
     def __call__(self, t: float, x: Any, y: Any, dqy: Any) -> tuple[float, dict[str, float]]:
         out = self.step(t, x, y, dqy)

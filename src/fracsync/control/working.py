@@ -424,12 +424,11 @@ class WorkingPredictiveController:
         self._kv[...] = 0.0
         self._kP[...] = 0.0
         self._kP.flat[:: self._kP.shape[0] + 1] = self.learner.p0
-        self._k_stepped = False
 
     @property
     def last(self) -> WorkingInfo | None:
         """What the last :meth:`step` computed (``None`` before the first)."""
-        if not (self.use_jit and self._k_stepped):
+        if not (self.use_jit and self._kf[_kernels.WK_K] > 0.0):
             return self._last
         kf = self._kf
         u_p, e_hat = float(kf[_kernels.WK_UP]), float(kf[_kernels.WK_EHAT])
@@ -655,6 +654,18 @@ class WorkingPredictiveController:
         self._kg = part(K_.WB_G)
         self._kdU = part(K_.WB_DU)
 
+    def kernel_blocks(self) -> tuple[Array, NDArray[np.intp]]:
+        """The compiled path's float and int blocks, the state and parameters of
+        :func:`~fracsync.control._kernels.working_sample` (``use_jit`` only).
+
+        A compiled caller that takes :meth:`step` itself calls ``working_sample(e, u_c,
+        u_rest, *kernel_blocks())``; the blocks are this controller's own, so its properties
+        then read what the kernel wrote.
+        """
+        if not self.use_jit:
+            raise ValueError("kernel_blocks needs a controller built with use_jit")
+        return self._kb, self._ki
+
     def _step_jit(self, ev: Array, u_c: float, u_rest: float) -> float:
         flag = _kernels.working_sample(ev, u_c, u_rest, self._kb, self._ki)
         if flag:
@@ -663,5 +674,4 @@ class WorkingPredictiveController:
                     f"e, u_c and u_rest must be finite, got {ev!r}, {u_c!r}, {u_rest!r}"
                 )
             raise FloatingPointError(f"psi's prediction or its RLS update is not finite (e={ev!r})")
-        self._k_stepped = True
         return float(self._kf[_kernels.WK_UP])

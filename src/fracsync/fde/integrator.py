@@ -21,7 +21,7 @@ the same memory to the last bit.
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -38,9 +38,44 @@ from . import _kernels
 from .fastmemory import FastMemory, FastMemoryView
 from .weights import abm_weights
 
-__all__ = ["HeldInputIntegrator"]
+__all__ = ["HeldInputIntegrator", "HeldStepView"]
 
 Array = NDArray[np.float64]
+
+
+class HeldStepView(NamedTuple):
+    """What a compiled caller reads and writes to take :meth:`HeldInputIntegrator.step_scaled`
+    itself (:meth:`HeldInputIntegrator.kernel_view`): the arguments of
+    :func:`fracsync.fde._kernels.held_fast_step` at step ``n``, which are ``u, c, uu, y0,
+    tables[n % ring], flat, L1, R1, y, state, n % ring``. After each step so taken the caller
+    calls :meth:`HeldInputIntegrator.count_step` (the count and the memory's folds).
+
+    Attributes
+    ----------
+    uu
+        The held input's buffer (written).
+    y0, L1, R1
+        The initial value and the last interval's corrector weights (read).
+    tables
+        The memory's ``ring`` weight tables stacked, shape ``(ring, 2, 2 J)`` (a read-only copy).
+    flat, state
+        The memory's state, ``(2 J, d)`` and ``(2, J, d)`` views of one array (written).
+    y
+        ``y_n``: the integrator's own buffer, which :meth:`~HeldInputIntegrator.step_scaled`
+        returns (written).
+    ring
+        The number of ring slots.
+    """
+
+    uu: Array
+    y0: Array
+    tables: Array
+    flat: Array
+    L1: Array
+    R1: Array
+    y: Array
+    state: Array
+    ring: int
 
 
 class HeldInputIntegrator:
@@ -150,6 +185,35 @@ class HeldInputIntegrator:
     def n(self) -> int:
         """Number of steps taken."""
         return self._n
+
+    def kernel_view(self) -> HeldStepView | None:
+        """The arrays a compiled caller needs to take the step itself (:class:`HeldStepView`).
+
+        ``None`` unless the step is compiled (``memory="fast"``, one order, numba). The
+        view's arrays are this integrator's own; after each step a caller takes through them it
+        must call :meth:`count_step`.
+        """
+        view = self._view
+        if view is None:
+            return None
+        tables = np.stack(view.tables)
+        tables.setflags(write=False)
+        return HeldStepView(
+            self._u, self._y0, tables, view.flat, self._L1, self._R1, self._y, view.state,
+            view.ring,
+        )  # fmt: skip
+
+    def count_step(self) -> Array:
+        """Record one step taken through :meth:`kernel_view`; return ``y_{n+1}`` (the buffer).
+
+        The same bookkeeping as :meth:`step_scaled` after its kernel call: the step count and
+        the memory's (its folds at every multiple of its window).
+        """
+        if self._view is None or self._fast is None:
+            raise RuntimeError("count_step is for steps taken through kernel_view()")
+        self._fast.appended()
+        self._n += 1
+        return self._y
 
     @property
     def t(self) -> float:

@@ -15,7 +15,7 @@ from numpy.typing import NDArray
 from .._jit import resolve_use_jit
 from .._validation import check_order, check_positive_finite
 from ..fde import FractionalStepper
-from ..fde.integrator import HeldInputIntegrator
+from ..fde.integrator import HeldInputIntegrator, HeldStepView
 from . import _kernels
 
 __all__ = ["RLS", "FractionalAdaptiveLaw", "RLSKernelView"]
@@ -356,6 +356,29 @@ class FractionalAdaptiveLaw:
         else:
             th = self._stepper.step(u)
             self._theta = self._clip(th) if self._radius is not None else th
+        return self._theta
+
+    def kernel_view(self) -> HeldStepView | None:
+        """The integrator's :class:`~fracsync.fde.integrator.HeldStepView`, for a compiled
+        caller that takes the step itself (the held input is ``gamma s zeta``).
+
+        ``None`` unless the law runs on the compiled held-input path (``order < 1``, no
+        ``radius``, ``memory="fast"``, numba). After each step taken through it, call
+        :meth:`count_step`.
+        """
+        return None if self._integrator is None else self._integrator.kernel_view()
+
+    @property
+    def gamma(self) -> float:
+        """The adaptation rate."""
+        return self._gamma
+
+    def count_step(self) -> Array:
+        """Record a step taken through :meth:`kernel_view`; return ``theta(t_{n+1})`` as
+        :meth:`advance` does (the law's own array)."""
+        if self._integrator is None:
+            raise RuntimeError("count_step is for steps taken through kernel_view()")
+        self._theta = self._integrator.count_step()
         return self._theta
 
     def _clip(self, th: Array) -> Array:

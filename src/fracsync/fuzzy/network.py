@@ -71,6 +71,7 @@ __all__ = [
     "NetworkKernelView",
     "Recurrence",
     "RecurrentState",
+    "SampleKernelView",
     "nie_tan",
     "rule_firing",
 ]
@@ -162,6 +163,50 @@ class FuzzyEvaluation:
     firing_lower: Array
     firing_upper: Array
     zeta: Array
+
+
+class SampleKernelView(NamedTuple):
+    """What a compiled caller needs to evaluate ``zeta`` of one sample, recurrence included,
+    and to learn ``theta`` (:meth:`FuzzyNetwork.sample_view`).
+
+    The evaluation is :func:`fracsync.fuzzy._kernels.zeta_one`'s: its arguments are ``x,
+    m_flat, neg_a_flat, oml_flat, lam_flat, z_flat, recurrence, started[0] != 0, sort,
+    commit, gather, scale, work, zeta`` (``work`` of ``3 K + 2 M`` floats, ``K =
+    m_flat.size``; ``zeta`` of ``M``). A caller that commits a sample of a recurrent network
+    sets ``started[0] = 1``, as :meth:`FuzzyNetwork.regressor` does.
+
+    Attributes
+    ----------
+    m_flat, neg_a_flat, oml_flat, lam_flat
+        The antecedents (flat ``(lower/upper, input, MF)``; see :class:`NetworkKernelView`), the
+        recurrent weights ``lambda`` and ``1 - lambda`` (read).
+    gather
+        The rule layer's gather, ``(n, 2 M)`` (read).
+    scale
+        Nie-Tan's normalisation scale.
+    recurrence
+        0 (none), 1 (convex) or 2 (the paper's eq. 12).
+    sort
+        Whether the lower and upper recurrences are re-ordered per MF.
+    z_flat
+        The recurrent state ``lambda mu(t-1)`` (written on commit).
+    started
+        ``[1.0]`` once ``z_flat`` holds a sample, else ``[0.0]`` (written).
+    theta
+        The consequents' own array (a caller that learns them writes it).
+    """
+
+    m_flat: Array
+    neg_a_flat: Array
+    oml_flat: Array
+    lam_flat: Array
+    gather: NDArray[np.intp]
+    scale: float
+    recurrence: int
+    sort: bool
+    z_flat: Array
+    started: Array
+    theta: Array
 
 
 class NetworkKernelView(NamedTuple):
@@ -334,9 +379,18 @@ class FuzzyNetwork:
         self._work = np.empty(3 * K + 2 * self._M)  # the compiled path's (_kernels.zeta_one)
         self._fire_lo, self._fire_up = self._fire[: self._M], self._fire[self._M :]
         self._ones = np.ones(self._M)
-        self._started = False
+        self._flag = np.zeros(1)  # [started]: an array, so that a compiled caller can set it
         self._rec_code = {"none": 0, "convex": 1, "paper": 2}[recurrence]
         self._use_jit = resolve_use_jit(None)
+
+    @property
+    def _started(self) -> bool:
+        """Whether the recurrent state ``z`` holds a previous sample's memberships."""
+        return bool(self._flag[0])
+
+    @_started.setter
+    def _started(self, value: bool) -> None:
+        self._flag[0] = 1.0 if value else 0.0
 
     # -- description ---------------------------------------------------------------------------
     @property
@@ -440,7 +494,7 @@ class FuzzyNetwork:
         arr = _finite_array("theta", value)
         if arr.shape != (self._M,):
             raise ValueError(f"theta must have shape ({self._M},), got shape {arr.shape}")
-        self._theta = arr
+        self._theta[...] = arr  # in place: a sample_view() holds this array
 
     def __repr__(self) -> str:
         return (
@@ -489,6 +543,19 @@ class FuzzyNetwork:
         if not is_stateless(self):
             raise ValueError("kernel_view describes a stateless network (no recurrence)")
         return NetworkKernelView(self._m_flat, self._neg_a_flat, self._gather, float(self._scale))
+
+    def sample_view(self) -> SampleKernelView:
+        """The network's arrays for a compiled one-sample evaluation (:class:`SampleKernelView`).
+
+        The arrays are the network's own: the state a caller writes through them (``z_flat``,
+        ``started``, ``theta``) is what :meth:`regressor`, :meth:`snapshot` and :attr:`theta`
+        then see.
+        """
+        return SampleKernelView(
+            self._m_flat, self._neg_a_flat, self._oml_flat, self._lam_flat, self._gather,
+            float(self._scale), self._rec_code, self._sort, self._z_flat, self._flag,
+            self._theta,
+        )  # fmt: skip
 
     # -- evaluation ----------------------------------------------------------------------------
     def regressor(self, x: Any) -> Array:

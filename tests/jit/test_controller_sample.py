@@ -1,0 +1,206 @@
+"""The controller's sample in one compiled call against its parts called one by one.
+
+:func:`fracsync.control._kernels.controller_sample` does, in one call, what
+:meth:`SynchronizingController.step` otherwise does through the compiled kernels of each part
+(the estimator's regressor, the compensator, the working predictor, the adaptive law): the
+same operations in the same order, so the closed loops agree **bit for bit** -- inputs,
+logged parts and the parts' state afterwards -- wherever numpy's small dot products sum in
+order (Examples 1 and 3); with 27 rules (Example 2) numpy's ``theta^T zeta`` sums in another
+order, and the two agree to round-off. The parts-one-by-one path is obtained by
+refusing the one-call path (``_compiled_sample`` returns ``None``, as it does for a part
+without a compiled form).
+"""
+
+from __future__ import annotations
+
+import copy
+import pickle
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import pytest
+
+pytest.importorskip("numba")
+
+from fracsync._jit import jit_available
+from fracsync.control import SynchronizingController
+from fracsync.experiments.closedloop import (
+    build_controller,
+    build_reference,
+    build_system,
+    example_config,
+)
+from fracsync.sim import simulate
+
+pytestmark = pytest.mark.skipif(not jit_available(), reason="FRACSYNC_NO_JIT is set")
+
+
+def _controllers(ctrl: Any) -> list[Any]:
+    inner = getattr(ctrl, "inner", None)
+    if inner is not None:
+        return [inner]
+    return list(getattr(ctrl, "controllers", [ctrl]))
+
+
+def _build(name: str, edit: Callable[[dict[str, Any]], None] | None) -> tuple[Any, ...]:
+    cfg = example_config(name)
+    if edit is not None:
+        edit(cfg)
+    plant = build_system(cfg["plant"], key="plant")
+    master = build_system(cfg["master"], key="master") if "master" in cfg else None
+    ctrl = build_controller(cfg["controller"], master, plant)
+    return cfg, plant, master, ctrl
+
+
+def _run(
+    name: str, one_call: bool, monkeypatch: Any, edit: Any = None, t_final: float = 0.6
+) -> tuple[Any, Any]:
+    with monkeypatch.context() as m:
+        if not one_call:
+            m.setattr(SynchronizingController, "_compiled_sample", lambda self: None)
+        cfg, plant, master, ctrl = _build(name, edit)
+        fused = [c._fused is not None for c in _controllers(ctrl)]
+        assert all(fused) == one_call, fused
+        kw: dict[str, Any] = {"t_final": t_final, "dt": float(cfg["run"].get("dt", 1e-3))}
+        if master is not None:
+            kw["master"] = master
+        else:
+            kw["reference"] = build_reference(cfg["reference"])
+        return simulate(plant, ctrl, **kw), ctrl
+
+
+def _same(a: Any, b: Any) -> None:
+    np.testing.assert_array_equal(a.u, b.u)
+    np.testing.assert_array_equal(a.x, b.x)
+    assert sorted(a.parts) == sorted(b.parts)
+    for k in a.parts:
+        np.testing.assert_array_equal(a.parts[k], b.parts[k], err_msg=k)
+
+
+def _set(path: str, value: Any) -> Callable[[dict[str, Any]], None]:
+    def edit(cfg: dict[str, Any]) -> None:
+        node = cfg["controller"]
+        *parents, last = path.split(".")
+        for p in parents:
+            node = node.setdefault(p, {})
+        node[last] = value
+
+    return edit
+
+
+VARIANTS = {
+    "shipped": None,
+    "sign compensator": _set("compensator.kind", "sign"),
+    "saturation compensator": _set("compensator.kind", "saturation"),
+    "no compensator": _set("compensator.enabled", False),
+    "no predictor": _set("predictor.enabled", False),
+    "no estimator": _set("estimator.enabled", False),
+    "frozen estimator": _set("estimator.gamma", 0.0),
+    "type-1 estimator": _set("estimator.network.kind", "type1"),
+}
+
+
+@pytest.mark.parametrize("variant", sorted(VARIANTS))
+def test_example1_one_call_is_the_parts_bit_for_bit(variant: str, monkeypatch: Any) -> None:
+    edit = VARIANTS[variant]
+    ref, c_ref = _run("example1", False, monkeypatch, edit)
+    got, c_got = _run("example1", True, monkeypatch, edit)
+    _same(got, ref)
+    assert np.ptp(ref.u) > 1.0  # the loop really acts
+    # the parts' own state is what the kernel wrote
+    if c_ref.theta is not None:
+        np.testing.assert_array_equal(c_got.theta, c_ref.theta)
+        np.testing.assert_array_equal(c_got.f_network.theta, c_ref.f_network.theta)
+        assert np.any(c_got.theta != c_got._theta0) == (variant != "frozen estimator")
+        s_ref, s_got = c_ref.f_network.snapshot(), c_got.f_network.snapshot()
+        np.testing.assert_array_equal(s_got.z, s_ref.z)
+    if c_ref.nmpc is not None:
+        last_ref, last_got = c_ref.nmpc.last, c_got.nmpc.last
+        for field in last_ref._fields:
+            a, b = getattr(last_got, field), getattr(last_ref, field)
+            assert np.array_equal(a, b, equal_nan=True), field
+        np.testing.assert_array_equal(c_got.nmpc.theta, c_ref.nmpc.theta)
+
+
+def _no_radius(cfg: dict[str, Any]) -> None:
+    cfg["controller"]["estimator"].pop("theta_radius")  # the projected law is not compiled
+
+
+def test_tracking_one_call_bit_for_bit(monkeypatch: Any) -> None:
+    """Example 3 (a tracking loop, one channel of a sampled plant), its law unprojected."""
+    ref, _ = _run("example3", False, monkeypatch, _no_radius, t_final=0.5)
+    got, _ = _run("example3", True, monkeypatch, _no_radius, t_final=0.5)
+    _same(got, ref)
+    assert np.ptp(ref.u) > 0.0
+
+
+def test_example2_one_call_to_round_off(monkeypatch: Any) -> None:
+    """Three channels, an estimator of 27 rules: numpy's dot product of ``theta^T zeta`` then
+    sums in another order than the kernel's loop, so the two agree to round-off (measured:
+    2e-12 relative in ``u`` over 0.3 s), not bit for bit."""
+    ref, _ = _run("example2", False, monkeypatch, t_final=0.3)
+    got, _ = _run("example2", True, monkeypatch, t_final=0.3)
+    scale = float(np.max(np.abs(ref.u)))
+    assert scale > 1.0
+    np.testing.assert_allclose(got.u, ref.u, rtol=0.0, atol=1e-9 * scale)
+    np.testing.assert_allclose(got.x, ref.x, rtol=1e-9, atol=1e-12)
+
+
+def test_a_known_part_of_f_is_cancelled_in_the_one_call(monkeypatch: Any) -> None:
+    """The ideal estimator passes ``f_known`` (the plant's exact f) to the inner controller."""
+    edit = _set("kind", "ideal_estimator")
+    ref, _ = _run("example1", False, monkeypatch, edit)
+    got, _ = _run("example1", True, monkeypatch, edit)
+    _same(got, ref)
+
+
+def test_parts_without_a_compiled_form_take_the_parts_path(monkeypatch: Any) -> None:
+    _, _, _, ctrl = _build("example1", _set("estimator.theta_radius", 50.0))
+    assert ctrl._fused is None  # the projected law steps in Python
+    monkeypatch.setenv("FRACSYNC_JIT", "0")
+    _, _, _, ctrl = _build("example1", None)
+    assert ctrl._fused is None
+
+
+def test_a_copy_mid_run_continues_as_the_original() -> None:
+    """Pickling or copying drops the kernel's arguments; the copy rebuilds them from its own
+    parts (the arrays must be the copy's, not the original's)."""
+    _, _, _, ctrl = _build("example1", None)
+    rng = np.random.default_rng(3)
+    x = rng.normal(size=(400, 2))
+    y = rng.normal(size=(400, 2))
+    dq = rng.normal(size=(400, 2))
+    for n in range(200):
+        ctrl(n * 1e-3, x[n], y[n], dq[n])
+    twins = [pickle.loads(pickle.dumps(ctrl)), copy.deepcopy(ctrl)]
+    for twin in twins:
+        assert twin._fused is not None and twin._fused[0] is not ctrl._fused[0]
+    for n in range(200, 400):
+        u, parts = ctrl(n * 1e-3, x[n], y[n], dq[n])
+        for twin in twins:
+            assert twin(n * 1e-3, x[n], y[n], dq[n]) == (u, parts)
+    for twin in twins:
+        np.testing.assert_array_equal(twin.theta, ctrl.theta)
+
+
+def test_a_non_finite_state_is_refused_as_by_the_parts(monkeypatch: Any) -> None:
+    msgs = []
+    for one_call in (False, True):
+        with monkeypatch.context() as m:
+            if not one_call:
+                m.setattr(SynchronizingController, "_compiled_sample", lambda self: None)
+            _, _, _, ctrl = _build("example1", None)
+            with pytest.raises(ValueError, match="must be finite") as info:
+                ctrl(0.0, np.array([np.nan, 0.0]), np.zeros(2), np.zeros(2))
+            msgs.append(str(info.value))
+    assert msgs[0] == msgs[1]
+
+
+def test_the_timing_is_reported_as_one_part() -> None:
+    _, _, _, ctrl = _build("example1", None)
+    for n in range(5):
+        ctrl(n * 1e-3, np.ones(2), np.zeros(2), np.zeros(2))
+    tm = ctrl.timings
+    assert tm["compiled_s"] > 0.0
+    assert tm["fhat_s"] == tm["adaptive_law_s"] == tm["nmpc_s"] == 0.0
