@@ -556,13 +556,8 @@ class SynchronizingController:
         raise FloatingPointError(f"psi's prediction or its RLS update is not finite (e={e!r})")
 
     def __call__(self, t: float, x: Any, y: Any, dqy: Any) -> tuple[float, dict[str, float]]:
-        out = self.step(t, x, y, dqy)
-        return out.u, {
-            "u_fhat": out.u_fhat,
-            "u_fb": out.u_fb,
-            "u_c": out.u_c,
-            "u_p": out.u_p,
-        }
+        u, u_fhat, u_fb, u_c, u_p, _ = self.step(t, x, y, dqy)
+        return u, {"u_fhat": u_fhat, "u_fb": u_fb, "u_c": u_c, "u_p": u_p}
 
 
 class ChannelBank:

@@ -376,10 +376,11 @@ class FractionalAdaptiveLaw:
     def count_step(self) -> Array:
         """Record a step taken through :meth:`kernel_view`; return ``theta(t_{n+1})`` as
         :meth:`advance` does (the law's own array)."""
-        if self._integrator is None:
+        integ = self._integrator
+        if integ is None:
             raise RuntimeError("count_step is for steps taken through kernel_view()")
-        self._theta = self._integrator.count_step()
-        return self._theta
+        self._theta = th = integ.count_step()
+        return th
 
     def _clip(self, th: Array) -> Array:
         assert self._radius is not None

@@ -456,11 +456,12 @@ def simulate(
             if U is None:
                 ua = np.atleast_1d(np.asarray(u, dtype=np.float64))
                 U = np.zeros((n_steps + 1, ua.shape[0]))
+                U0 = U[:, 0]  # a scalar input's column (one index per sample, not two)
                 scalar_u = ua.shape[0] == 1
                 for k, v in logged.items():
                     parts[k] = np.zeros((n_steps + 1, *np.shape(v)))
-            if scalar_u and isinstance(u, (float, int)):
-                U[n, 0] = u
+            if scalar_u and (type(u) is float or isinstance(u, (float, int))):
+                U0[n] = u
                 finite = math.isfinite(u)
             else:
                 row = U[n]
