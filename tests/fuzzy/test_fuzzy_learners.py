@@ -116,6 +116,34 @@ def test_projection_keeps_theta_in_the_ball(q):
     assert np.linalg.norm([free.update(1.0, z) for _ in range(300)][-1]) > 2.0
 
 
+@pytest.mark.parametrize("memory", ["fast", "exact"])
+def test_projected_law_compiled_step_is_its_python_rhs(memory, monkeypatch):
+    """With numba the projected law's stepper takes each step in one compiled call
+    (``fracsync.fuzzy._law_kernel``); its numbers are the Python rhs's (numpy path) to
+    round-off, on and off the sphere."""
+    pytest.importorskip("numba")
+    from fracsync._jit import jit_available
+
+    if not jit_available():
+        pytest.skip("FRACSYNC_NO_JIT is set")
+    rng = np.random.default_rng(8)
+    data = [(rng.normal(), rng.uniform(size=9)) for _ in range(400)]
+
+    def run(jit: str) -> tuple[np.ndarray, list[float]]:
+        monkeypatch.setenv("FRACSYNC_JIT", jit)
+        law = FractionalAdaptiveLaw(9, 0.9, 1e-3, gamma=400.0, radius=2.0, memory=memory)
+        assert law._stepper.use_jit == (jit == "1")
+        out = [law.update(s, z) for s, z in data]
+        return np.array(out), [float(np.linalg.norm(t)) for t in out]
+
+    jit, _ = run("1")
+    ref, ref_norms = run("0")
+    assert max(ref_norms) == pytest.approx(2.0)  # the projection acted
+    assert min(ref_norms) < 1.0
+    # (equal bit for bit on the development machine; BLAS may order numpy's sums otherwise)
+    np.testing.assert_allclose(jit, ref, rtol=1e-12, atol=1e-14)
+
+
 def test_adaptive_law_fast_memory_agrees_with_exact():
     rng = np.random.default_rng(12)
     exact = FractionalAdaptiveLaw(3, 0.8, 0.01, 2.0, memory="exact")

@@ -12,7 +12,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from .._jit import resolve_use_jit
+from .._jit import jit_available, resolve_use_jit
 from .._validation import check_order, check_positive_finite
 from ..fde import FractionalStepper
 from ..fde.integrator import HeldInputIntegrator, HeldStepView
@@ -298,14 +298,20 @@ class FractionalAdaptiveLaw:
         if self._radius is not None:
             th0 = self._clip(th0)
         self._steps = 0  # samples taken by the Euler variant
+        self._u = np.empty(self._n)  # the stepper's held input gamma s zeta
         self._stepper: FractionalStepper | None = None
         self._integrator: HeldInputIntegrator | None = None
         if self._q < 1.0:
             if self._radius is None:
                 self._integrator = HeldInputIntegrator(self._q, th0, dt=self._dt, memory=memory)
             else:
+                rhs: Any = self._rhs_projected
+                if jit_available():  # the stepper's step in one compiled call
+                    from ._law_kernel import projected_rhs
+
+                    rhs = projected_rhs(self._n, self._radius, self._rhs_projected)
                 self._stepper = FractionalStepper(
-                    self._rhs_projected, self._q, th0, dt=self._dt, memory=memory, keep_every=0
+                    rhs, self._q, th0, dt=self._dt, memory=memory, keep_every=0
                 )
         self._theta = th0
 
@@ -348,13 +354,15 @@ class FractionalAdaptiveLaw:
             # the integrator's buffer, read through self._theta until the next step
             self._theta = self._integrator.step_scaled(z, self._gamma * sv)
             return self._theta
-        u = (self._gamma * sv) * z
         if self._stepper is None:
-            th = self._theta + self._dt * u
+            th = self._theta + self._dt * ((self._gamma * sv) * z)
             self._theta = self._clip(th) if self._radius is not None else th
             self._steps += 1
         else:
-            th = self._stepper.step(u)
+            u = self._u
+            np.multiply(z, self._gamma * sv, out=u)
+            self._stepper.advance(u)  # the stepper copies u; its state is read, not copied
+            th = self._stepper.current()[0]
             self._theta = self._clip(th) if self._radius is not None else th
         return self._theta
 
@@ -384,7 +392,7 @@ class FractionalAdaptiveLaw:
 
     def _clip(self, th: Array) -> Array:
         assert self._radius is not None
-        nrm = float(np.linalg.norm(th))
+        nrm = math.sqrt(float(th.dot(th)))  # np.linalg.norm's arithmetic, without its checks
         return th * (self._radius / nrm) if nrm > self._radius else th
 
     def _rhs_projected(self, t: float, th: Array, thd: Array, u: Array) -> Array:
