@@ -51,9 +51,9 @@ _NUMBA: Any = None
 _CHECKED = False
 _ANNOUNCED = False  # the first-run message was printed
 #: Cold-cache compile time of the kernels a closed loop uses, as measured on the development
-#: machine (``benchmarks/bench_compile.py``: Example 1, 12-14 s CPU on two shared cores, imports
-#: included); printed as an order of magnitude.
-COMPILE_SECONDS = 13
+#: machine (``benchmarks/bench_compile.py``: Example 1, 13.7-14.4 s CPU on two idle shared
+#: cores, imports included, 17-19 s on a busy one); printed as an order of magnitude.
+COMPILE_SECONDS = 14
 
 
 def _flag(name: str) -> bool:

@@ -1,14 +1,14 @@
-"""The controller's sample in one compiled call against its parts called one by one.
+"""The controller's compiled sample against its parts called one by one.
 
-:func:`fracsync.control._kernels.controller_sample` does, in one call, what
-:meth:`SynchronizingController.step` otherwise does through the compiled kernels of each part
-(the estimator's regressor, the compensator, the working predictor, the adaptive law): the
-same operations in the same order, so the closed loops agree **bit for bit** -- inputs,
-logged parts and the parts' state afterwards -- wherever numpy's small dot products sum in
-order (Examples 1 and 3); with 27 rules (Example 2) numpy's ``theta^T zeta`` sums in another
-order, and the two agree to round-off. The parts-one-by-one path is obtained by
-refusing the one-call path (``_compiled_sample`` returns ``None``, as it does for a part
-without a compiled form).
+:func:`fracsync.control._kernels.controller_terms`, ``working_sample`` and
+``controller_law`` do, in three calls, what :meth:`SynchronizingController.step` otherwise
+does through the Python methods of each part (the estimator's regressor, the compensator, the
+working predictor, the adaptive law, each on its own kernel): the same operations in the same
+order, so the closed loops agree **bit for bit** -- inputs, logged parts and the parts' state
+afterwards -- wherever numpy's small dot products sum in order (Examples 1 and 3); with 27
+rules (Example 2) numpy's ``theta^T zeta`` sums in another order, and the two agree to
+round-off. The parts-one-by-one path is obtained by refusing the compiled sample
+(``_compiled_sample`` returns ``None``, as it does for a part without a compiled form).
 """
 
 from __future__ import annotations
@@ -54,14 +54,14 @@ def _build(name: str, edit: Callable[[dict[str, Any]], None] | None) -> tuple[An
 
 
 def _run(
-    name: str, one_call: bool, monkeypatch: Any, edit: Any = None, t_final: float = 0.6
+    name: str, compiled: bool, monkeypatch: Any, edit: Any = None, t_final: float = 0.6
 ) -> tuple[Any, Any]:
     with monkeypatch.context() as m:
-        if not one_call:
+        if not compiled:
             m.setattr(SynchronizingController, "_compiled_sample", lambda self: None)
         cfg, plant, master, ctrl = _build(name, edit)
         fused = [c._fused is not None for c in _controllers(ctrl)]
-        assert all(fused) == one_call, fused
+        assert all(fused) == compiled, fused
         kw: dict[str, Any] = {"t_final": t_final, "dt": float(cfg["run"].get("dt", 1e-3))}
         if master is not None:
             kw["master"] = master
@@ -102,7 +102,7 @@ VARIANTS = {
 
 
 @pytest.mark.parametrize("variant", sorted(VARIANTS))
-def test_example1_one_call_is_the_parts_bit_for_bit(variant: str, monkeypatch: Any) -> None:
+def test_example1_compiled_sample_is_the_parts_bit_for_bit(variant: str, monkeypatch: Any) -> None:
     edit = VARIANTS[variant]
     ref, c_ref = _run("example1", False, monkeypatch, edit)
     got, c_got = _run("example1", True, monkeypatch, edit)
@@ -127,7 +127,7 @@ def _no_radius(cfg: dict[str, Any]) -> None:
     cfg["controller"]["estimator"].pop("theta_radius")  # the projected law is not compiled
 
 
-def test_tracking_one_call_bit_for_bit(monkeypatch: Any) -> None:
+def test_tracking_compiled_bit_for_bit(monkeypatch: Any) -> None:
     """Example 3 (a tracking loop, one channel of a sampled plant), its law unprojected."""
     ref, _ = _run("example3", False, monkeypatch, _no_radius, t_final=0.5)
     got, _ = _run("example3", True, monkeypatch, _no_radius, t_final=0.5)
@@ -135,7 +135,7 @@ def test_tracking_one_call_bit_for_bit(monkeypatch: Any) -> None:
     assert np.ptp(ref.u) > 0.0
 
 
-def test_example2_one_call_to_round_off(monkeypatch: Any) -> None:
+def test_example2_compiled_to_round_off(monkeypatch: Any) -> None:
     """Three channels, an estimator of 27 rules: numpy's dot product of ``theta^T zeta`` then
     sums in another order than the kernel's loop, so the two agree to round-off (measured:
     2e-12 relative in ``u`` over 0.3 s), not bit for bit."""
@@ -147,7 +147,7 @@ def test_example2_one_call_to_round_off(monkeypatch: Any) -> None:
     np.testing.assert_allclose(got.x, ref.x, rtol=1e-9, atol=1e-12)
 
 
-def test_a_known_part_of_f_is_cancelled_in_the_one_call(monkeypatch: Any) -> None:
+def test_a_known_part_of_f_is_cancelled_in_the_compiled_sample(monkeypatch: Any) -> None:
     """The ideal estimator passes ``f_known`` (the plant's exact f) to the inner controller."""
     edit = _set("kind", "ideal_estimator")
     ref, _ = _run("example1", False, monkeypatch, edit)
@@ -175,7 +175,7 @@ def test_a_copy_mid_run_continues_as_the_original() -> None:
         ctrl(n * 1e-3, x[n], y[n], dq[n])
     twins = [pickle.loads(pickle.dumps(ctrl)), copy.deepcopy(ctrl)]
     for twin in twins:
-        assert twin._fused is not None and twin._fused[0] is not ctrl._fused[0]
+        assert twin._fused is not None and twin._fused[0][0] is not ctrl._fused[0][0]
     for n in range(200, 400):
         u, parts = ctrl(n * 1e-3, x[n], y[n], dq[n])
         for twin in twins:
@@ -186,9 +186,9 @@ def test_a_copy_mid_run_continues_as_the_original() -> None:
 
 def test_a_non_finite_state_is_refused_as_by_the_parts(monkeypatch: Any) -> None:
     msgs = []
-    for one_call in (False, True):
+    for compiled in (False, True):
         with monkeypatch.context() as m:
-            if not one_call:
+            if not compiled:
                 m.setattr(SynchronizingController, "_compiled_sample", lambda self: None)
             _, _, _, ctrl = _build("example1", None)
             with pytest.raises(ValueError, match="must be finite") as info:

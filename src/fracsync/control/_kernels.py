@@ -27,8 +27,9 @@ from ..fde._kernels import held_fast_step
 from ..fuzzy._kernels import held_rollout, rls_update, zeta_one
 
 __all__ = [
+    "controller_law",
     "controller_layout",
-    "controller_sample",
+    "controller_terms",
     "nmpc_fast_step",
     "psi_rls_step",
     "working_layout",
@@ -654,7 +655,7 @@ def working_sample(ev: Array, u_c: float, u_rest: float, fb: Array, ib: IntArray
     return 0
 
 
-# -- one sample of the whole controller ----------------------------------------------------------
+# -- the controller's sample: controller_terms, working_sample, controller_law -------------------
 # ``cf``, the controller's float block: the outputs (CO_*), the scalars (CS_*), then the parts
 # CB_* (sizes from :func:`controller_layout`); ``ci``, its int block: the sizes and switches
 # (CI_*), the offsets of the parts of ``cf`` (part ``k`` is ``cf[ci[CI_OFF + k] : ci[CI_OFF + k
@@ -670,11 +671,11 @@ CI_GATHER = CI_OFF + 15  # 14 parts: 15 offsets
 
 
 def controller_layout(n: int, n_mu: int, M: int) -> list[int]:
-    """The sizes of the parts ``CB_*`` of :func:`controller_sample`'s float block, which follow
-    its ``CS_N`` outputs and scalars: ``K``, ``P b``, the compensator's ``P b``, ``e`` (``n``
-    each), the estimator's ``m``, ``-a``, ``1 - lambda``, ``lambda`` (``n_mu`` flat
-    memberships each), its work buffer and ``zeta`` (``M`` rules), and the law's held input,
-    ``theta(0)``, ``L1`` and ``R1`` (``M`` each)."""
+    """The sizes of the parts ``CB_*`` of the controller's float block (:func:`controller_terms`,
+    :func:`controller_law`), which follow its ``CS_N`` outputs and scalars: ``K``, ``P b``, the
+    compensator's ``P b``, ``e`` (``n`` each), the estimator's ``m``, ``-a``, ``1 - lambda``,
+    ``lambda`` (``n_mu`` flat memberships each), its work buffer and ``zeta`` (``M`` rules),
+    and the law's held input, ``theta(0)``, ``L1`` and ``R1`` (``M`` each)."""
     return [n, n, n, n, n_mu, n_mu, n_mu, n_mu, 3 * n_mu + 2 * M, M, M, M, M, M]
 
 
@@ -696,44 +697,34 @@ def _compensator(code: int, gain: float, scale: float, c: Array, e: Array) -> fl
 
 
 @njit
-def controller_sample(
+def controller_terms(
     x: Array,
     y: Array,
     dqy: float,
     f_known: float,
-    slot: int,
     cf: Array,
     ci: IntArray,
     z_flat: Array,
     started: Array,
-    theta_net: Array,
-    tables: Array,
-    flat: Array,
     theta: Array,
-    state: Array,
-    wfb: Array,
-    wib: IntArray,
 ) -> int:
-    """One sample of :meth:`SynchronizingController.step`: eq. (6) and every part, in place.
+    """The terms of eq. (6) before ``u_p`` (:meth:`SynchronizingController.step`), in place.
 
     In the order of the numpy path: ``e = x - y`` (eq. 5; or its entry ``ci[CI_CH] >= 0``),
     ``u_fb = -K^T e``, ``f_hat = theta^T zeta(x)`` (eq. 17, the estimator's recurrent state
     advanced: :func:`~fracsync.fuzzy._kernels.zeta_one` on the network's
-    :class:`~fracsync.fuzzy.network.SampleKernelView`), ``u_c`` (eq. 44), ``u_p`` of the working
-    predictor (:func:`working_sample` on its blocks ``wfb``, ``wib``), then one step of the
-    adaptive law (40), ``D^q theta = gamma s zeta`` with ``s = e^T P b``
-    (:func:`~fracsync.fde._kernels.held_fast_step` on the law's
-    :class:`~fracsync.fde.integrator.HeldStepView`, ring slot ``slot``; the new ``theta`` is
-    also copied into the network's ``theta_net``). The outputs go to ``cf[CO_*]``.
+    :class:`~fracsync.fuzzy.network.SampleKernelView`), ``u_c`` (eq. 44) and ``u_rest``, the
+    input without ``u_p``, into ``cf[CO_*]``. Returns 0, or 3 if ``zeta`` is not finite (``x``
+    is not; nothing moved).
 
-    Returns 0; 3 if ``zeta`` is not finite (``x`` is not; nothing moved), 4 if ``s`` is not
-    finite or 5 if the law's input is not (the law did not move), or ``10 +`` the working
-    predictor's code (:func:`working_sample`).
+    The working predictor's :func:`working_sample` is called between this kernel and
+    :func:`controller_law` rather than from either: linked into a caller, numba optimises a
+    kernel's code again with it, which would double the first run's compile time of the
+    largest kernel.
     """
-    n, ch, ucode = ci[CI_N], ci[CI_CH], ci[CI_UC]
+    n, ch = ci[CI_N], ci[CI_CH]
     o = ci[CI_OFF:CI_GATHER]
     K = cf[o[CB_K] : o[CB_K + 1]]
-    Pb = cf[o[CB_PB] : o[CB_PB + 1]]
     c = cf[o[CB_C] : o[CB_C + 1]]
     e = cf[o[CB_E] : o[CB_E + 1]]
     if ch < 0:
@@ -746,11 +737,11 @@ def controller_sample(
         acc += K[i] * e[i]
     u_fb = -acc
     f_hat = 0.0
-    zeta = cf[o[CB_ZETA] : o[CB_ZETA + 1]]
     if ci[CI_NET] != 0:
         M = ci[CI_M]
         gather = ci[CI_GATHER : CI_GATHER + ci[CI_NIN] * 2 * M].reshape((ci[CI_NIN], 2 * M))
         rec = ci[CI_REC]
+        zeta = cf[o[CB_ZETA] : o[CB_ZETA + 1]]
         tot = zeta_one(
             x, cf[o[CB_MF] : o[CB_MF + 1]], cf[o[CB_NEGA] : o[CB_NEGA + 1]],
             cf[o[CB_OML] : o[CB_OML + 1]], cf[o[CB_LAM] : o[CB_LAM + 1]], z_flat, rec,
@@ -763,33 +754,55 @@ def controller_sample(
             started[0] = 1.0
         for r in range(M):
             f_hat += zeta[r] * theta[r]
-    u_c = _compensator(ucode, cf[CS_GAIN], cf[CS_SCALE], c, e)
+    u_c = _compensator(ci[CI_UC], cf[CS_GAIN], cf[CS_SCALE], c, e)
     cf[CO_UC] = u_c
-    u_p = 0.0
-    if ci[CI_WORK] != 0:
-        u_rest = -f_hat + u_fb + dqy + u_c - f_known  # eq. (6) without u_p
-        cf[CO_UREST] = u_rest
-        flag = working_sample(e, u_c, u_rest, wfb, wib)
-        if flag != 0:
-            return 10 + flag
-        u_p = wfb[WK_UP]  # the float state is the first part of wfb
+    cf[CO_UREST] = -f_hat + u_fb + dqy + u_c - f_known  # eq. (6) without u_p
+    cf[CO_FHAT] = -f_hat
+    cf[CO_FB] = u_fb
+    return 0
+
+
+@njit
+def controller_law(
+    u_p: float,
+    dqy: float,
+    f_known: float,
+    slot: int,
+    cf: Array,
+    ci: IntArray,
+    theta_net: Array,
+    tables: Array,
+    flat: Array,
+    theta: Array,
+    state: Array,
+) -> int:
+    """The rest of :meth:`SynchronizingController.step` after :func:`controller_terms` and
+    ``u_p``: one step of the adaptive law (40), ``D^q theta = gamma s zeta`` with ``s = e^T P
+    b`` (:func:`~fracsync.fde._kernels.held_fast_step` on the law's
+    :class:`~fracsync.fde.integrator.HeldStepView`, ring slot ``slot``; the new ``theta`` also
+    copied into the network's ``theta_net``), and ``u`` (eq. 6) into ``cf[CO_U]``.
+
+    Returns 0; 4 if ``s`` is not finite or 5 if the law's input is not (the law did not move).
+    """
+    n = ci[CI_N]
+    o = ci[CI_OFF:CI_GATHER]
     if ci[CI_LAW] != 0:
+        Pb = cf[o[CB_PB] : o[CB_PB + 1]]
+        e = cf[o[CB_E] : o[CB_E + 1]]
         s = 0.0
         for i in range(n):
             s += Pb[i] * e[i]
         if not math.isfinite(s):
             return 4
         ok = held_fast_step(
-            zeta, cf[CS_GAMMA] * s, cf[o[CB_UU] : o[CB_UU + 1]], cf[o[CB_Y0] : o[CB_Y0 + 1]],
-            tables[slot], flat, cf[o[CB_L1] : o[CB_L1 + 1]], cf[o[CB_R1] : o[CB_R1 + 1]], theta,
-            state, slot,
+            cf[o[CB_ZETA] : o[CB_ZETA + 1]], cf[CS_GAMMA] * s, cf[o[CB_UU] : o[CB_UU + 1]],
+            cf[o[CB_Y0] : o[CB_Y0 + 1]], tables[slot], flat, cf[o[CB_L1] : o[CB_L1 + 1]],
+            cf[o[CB_R1] : o[CB_R1 + 1]], theta, state, slot,
         )  # fmt: skip
         if not ok:
             return 5
         for r in range(theta.shape[0]):
             theta_net[r] = theta[r]
-    cf[CO_U] = -f_hat + u_fb + dqy + u_c + u_p - f_known
-    cf[CO_FHAT] = -f_hat
-    cf[CO_FB] = u_fb
+    cf[CO_U] = cf[CO_FHAT] + cf[CO_FB] + dqy + cf[CO_UC] + u_p - f_known  # (-f_hat) + ...
     cf[CO_UP] = u_p
     return 0

@@ -323,9 +323,11 @@ class SynchronizingController:
         self._fused = self._compiled_sample()
 
     def _compiled_sample(self) -> tuple[Any, ...] | None:
-        """The arguments of :func:`~fracsync.control._kernels.controller_sample` after its
-        first five, or ``None`` where a part has no compiled form (then :meth:`step` calls the
-        parts one by one).
+        """The arguments of the compiled sample (:meth:`_step_compiled`): of
+        :func:`~fracsync.control._kernels.controller_terms` after its first four, the working
+        predictor's blocks (or ``None``) and those of
+        :func:`~fracsync.control._kernels.controller_law` after its first four; ``None`` where
+        a part has no compiled form (then :meth:`step` calls the parts one by one).
 
         Compiled: an estimator that is a fuzzy network (:meth:`~fracsync.fuzzy.FuzzyNetwork.
         sample_view`) with a law on the compiled held-input path (no ``theta_radius``, fast
@@ -405,14 +407,19 @@ class SynchronizingController:
             0 if nview is None else nview.sort,
         ]
         ci = np.concatenate((flags, offsets, gather)).astype(np.intp)
-        wfb, wib = nm.kernel_blocks() if nm is not None else (np.zeros(1), np.zeros(1, np.intp))
         self._cf = cf
         self._e = part(K_.CB_E)  # the error, written by the kernel
         self._count_step = None if lview is None else law.count_step
-        if nview is None:
-            return (cf, ci, z2[0], z2[0].copy(), z2[0].copy(), tables, flat, theta, state, wfb, wib)
-        return (cf, ci, nview.z_flat, nview.started, nview.theta, tables, flat, theta, state,
-                wfb, wib)  # fmt: skip
+        z_flat, started, theta_net = (
+            (z2[0], z2[0].copy(), z2[0].copy())
+            if nview is None
+            else (nview.z_flat, nview.started, nview.theta)
+        )
+        return (
+            (cf, ci, z_flat, started, theta),
+            None if nm is None else nm.kernel_blocks(),
+            (cf, ci, theta_net, tables, flat, theta, state),
+        )
 
     def __getstate__(self) -> dict[str, Any]:
         # The compiled sample's arrays are the parts' own: a copy takes them from its parts.
@@ -523,24 +530,39 @@ class SynchronizingController:
         return ControlOutput(u, -f_hat, u_fb, u_c, u_p, dqy_n)
 
     def _step_compiled(self, xa: Array, ya: Array, dqy_n: float, f_known: float) -> ControlOutput:
-        """:meth:`step` in one compiled call (:func:`~fracsync.control._kernels.
-        controller_sample`), the same operations in the same order."""
+        """:meth:`step` in three compiled calls, the same operations in the same order: the
+        terms before ``u_p`` (:func:`~fracsync.control._kernels.controller_terms`), the working
+        predictor (:func:`~fracsync.control._kernels.working_sample`), the adaptive law and
+        ``u`` (:func:`~fracsync.control._kernels.controller_law`)."""
         c0 = time.perf_counter()
-        n = self._law_n
         args = self._fused
         assert args is not None
-        flag = _kernels.controller_sample(xa, ya, dqy_n, f_known, n % self._ring, *args)
+        terms, working, law = args
+        K_ = _kernels
+        flag = K_.controller_terms(xa, ya, dqy_n, f_known, *terms)
+        if flag:
+            self._compiled_error(flag, xa)
+        cf = self._cf
+        u_p = 0.0
+        if working is not None:
+            flag = K_.working_sample(self._e, cf[K_.CO_UC], cf[K_.CO_UREST], *working)
+            if flag:
+                self._compiled_error(10 + flag, xa)
+            u_p = float(working[0][K_.WK_UP])  # the float state leads the float block
+        n = self._law_n
+        flag = K_.controller_law(u_p, dqy_n, f_known, n % self._ring, *law)
         if flag:
             self._compiled_error(flag, xa)
         if self._count_step is not None:
             self._theta = self._count_step()  # the count and the folds of the law's memory
             self._law_n = n + 1
         self._timings["compiled_s"] += time.perf_counter() - c0
-        u, u_fhat, u_fb, u_c, u_p = self._cf[: _kernels.CO_UREST].tolist()
+        u, u_fhat, u_fb, u_c, u_p = cf[: K_.CO_UREST].tolist()
         return ControlOutput(u, u_fhat, u_fb, u_c, u_p, dqy_n)
 
     def _compiled_error(self, flag: int, xa: Array) -> None:
-        """Raise what the parts raise on the numpy path for a code of ``controller_sample``."""
+        """Raise what the parts raise on the numpy path for a kernel's code (10 + a code of
+        ``working_sample``)."""
         cf, e = self._cf, self._e
         if flag == 3:
             raise ValueError(f"x must be finite, got {xa!r}")

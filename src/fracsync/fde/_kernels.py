@@ -24,7 +24,7 @@ __all__ = ["held_fast_step"]
 Array = NDArray[np.float64]
 
 
-@njit
+@njit(inline=True)  # compiled into each caller: once, not once more when linked
 def held_fast_step(
     u: Array,
     c: float,

@@ -48,7 +48,7 @@ def _firing(mu: Array, f: Array) -> None:
             size *= N
 
 
-@njit
+@njit(inline=True)  # compiled into each caller: once, not once more when linked
 def zeta_one(
     x: Array,
     m_flat: Array,
