@@ -719,8 +719,8 @@ def controller_terms(
 
     The working predictor's :func:`working_sample` is called between this kernel and
     :func:`controller_law` rather than from either: linked into a caller, numba optimises a
-    kernel's code again with it, which would double the first run's compile time of the
-    largest kernel.
+    kernel's code again with it (one kernel calling the others added 50-60 % to Example 1's
+    cold compile, ``benchmarks/bench_compile.py``).
     """
     n, ch = ci[CI_N], ci[CI_CH]
     o = ci[CI_OFF:CI_GATHER]
