@@ -29,6 +29,10 @@ with ``--baseline SRC``, for the ``fracsync`` under ``SRC`` (e.g. an unpacked
 numpy/compiled, and baseline/after; the metrics of the first run of each variant, so that a
 speed-up that changed the numbers shows.
 
+Under each ratio of medians, ``paired``: the median and range over the repeats of the ratio
+of the two runs of one repeat, which ran seconds apart (on a shared machine whose speed
+swings over minutes, the paired ratio is the steadier number).
+
 ``--reproduce-all`` also times ``fracsync reproduce all --workers 2`` (wall time and the CPU
 time of all its processes, ``--repeats`` times alternating with the baseline, each into a
 fresh directory, so that no run cache is reused); it takes several minutes per run.
@@ -217,6 +221,11 @@ def main() -> None:
         vals = [r["cpu"] if part is None else r["split"][part] for r in runs[key]]
         return statistics.median(vals) / steps * 1e6
 
+    def paired(a: tuple[str, str, bool], b: tuple[str, str, bool]) -> str:
+        # Repeat i of a over repeat i of b (seconds apart): the machine's slow swings cancel.
+        q = [x["cpu"] / y["cpu"] for x, y in zip(runs[a], runs[b], strict=True)]
+        return f"{statistics.median(q):16.2f}  [{min(q):.2f}, {max(q):.2f}]"
+
     floor = us(("after", "floor", True))
     print(f"Example 1, {steps} steps, dt = 1e-3, {args.repeats} runs per cell, "
           "CPU us per step (medians), each cell in a fresh interpreter")  # fmt: skip
@@ -231,6 +240,9 @@ def main() -> None:
             print(f"{label:36s}{vals}")
         ratios = "".join(f"{us((t, cell, j)) / floor:16.2f}" for t, j in cols)
         print(f"{'total / floor':36s}{ratios}")
+        for t, j in cols:
+            label = f"  paired, {t}/{'jit' if j else 'numpy'}"
+            print(f"{label:36s}{paired((t, cell, j), ('after', 'floor', True))}")
         for tree in trees:
             if not args.no_numpy:
                 r = us((tree, cell, False)) / us((tree, cell, True))
@@ -239,6 +251,8 @@ def main() -> None:
             for jit in modes:
                 r = us(("baseline", cell, jit)) / us(("after", cell, jit))
                 print(f"{'baseline / after (' + ('jit' if jit else 'numpy') + ')':36s}{r:16.2f}")
+                pair = paired(("baseline", cell, jit), ("after", cell, jit))
+                print(f"{'  paired per repeat':36s}{pair}")
         for (tree, c, jit), rs in runs.items():
             if c == cell:
                 mets = ", ".join(f"{k} {v:.10g}" for k, v in rs[0]["metrics"].items())
