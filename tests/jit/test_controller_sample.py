@@ -163,6 +163,27 @@ def test_parts_without_a_compiled_form_take_the_parts_path(monkeypatch: Any) -> 
     assert ctrl._fused is None
 
 
+def test_a_network_with_its_own_regressor_is_called_as_written() -> None:
+    """A subclass that evaluates otherwise has no sample view: the controller calls it."""
+    from fracsync.control.synchronizing import build_f_network
+
+    config = _build("example1", None)[3].config
+    net = build_f_network(config)
+    calls = []
+
+    class Doubled(type(net)):  # type: ignore[misc]
+        def regressor(self, x: Any) -> Any:
+            calls.append(1)
+            return 2.0 * super().regressor(x)
+
+    net.__class__ = Doubled
+    assert net.sample_view() is None
+    ctrl = SynchronizingController(config, f_network=net)
+    assert ctrl._fused is None
+    ctrl(0.0, np.ones(2), np.zeros(2), np.zeros(2))
+    assert calls == [1]
+
+
 def test_a_copy_mid_run_continues_as_the_original() -> None:
     """Pickling or copying drops the kernel's arguments; the copy rebuilds them from its own
     parts (the arrays must be the copy's, not the original's)."""

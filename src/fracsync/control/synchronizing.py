@@ -344,6 +344,8 @@ class SynchronizingController:
             if not (callable(view) and getattr(net, "use_jit", False)):
                 return None
             nview = view()
+            if nview is None:  # e.g. a subclass with its own regressor: its Python methods
+                return None
             if law is not None:
                 lview = law.kernel_view() if callable(getattr(law, "kernel_view", None)) else None
                 if lview is None:

@@ -544,13 +544,20 @@ class FuzzyNetwork:
             raise ValueError("kernel_view describes a stateless network (no recurrence)")
         return NetworkKernelView(self._m_flat, self._neg_a_flat, self._gather, float(self._scale))
 
-    def sample_view(self) -> SampleKernelView:
+    def sample_view(self) -> SampleKernelView | None:
         """The network's arrays for a compiled one-sample evaluation (:class:`SampleKernelView`).
 
         The arrays are the network's own: the state a caller writes through them (``z_flat``,
         ``started``, ``theta``) is what :meth:`regressor`, :meth:`snapshot` and :attr:`theta`
-        then see.
+        then see. ``None`` for a subclass that evaluates a sample otherwise (its own
+        :meth:`regressor`): the view would not describe it.
         """
+        cls = type(self)
+        if (
+            cls.regressor is not FuzzyNetwork.regressor
+            or cls._zeta_one is not FuzzyNetwork._zeta_one
+        ):
+            return None
         return SampleKernelView(
             self._m_flat, self._neg_a_flat, self._oml_flat, self._lam_flat, self._gather,
             float(self._scale), self._rec_code, self._sort, self._z_flat, self._flag,
