@@ -238,3 +238,29 @@ def test_theta_setter_copies_and_the_getter_hands_out_copies():
     assert np.array_equal(net.theta, np.arange(net.n_rules, dtype=float))
     with pytest.raises(ValueError, match="finite"):
         net.theta = np.full(net.n_rules, np.nan)
+
+
+@pytest.mark.parametrize("use_jit", [False, True])
+@pytest.mark.parametrize("lam", [0.6, (0.5, 0.8)])  # one recurrence, and crossed (re-ordered)
+@pytest.mark.parametrize("how", ["pickle", "deepcopy"])
+def test_a_copied_recurrent_network_continues_as_the_original(use_jit, lam, how):
+    """The one-sample buffers are views (of the recurrent state among them): a copy rebinds
+    them to its own arrays, so its state does not fork from what its kernel writes."""
+    import copy
+    import pickle
+
+    from fracsync._jit import jit_available
+
+    if use_jit and not jit_available():
+        pytest.skip("FRACSYNC_NO_JIT is set")
+    rng = np.random.default_rng(4)
+    x = rng.normal(size=(60, 2))
+    w = np.broadcast_to(np.asarray(lam, dtype=float).reshape(-1, 1, 1), (2, 2, 3)).copy()
+    net = RNT2FNN(np.tile([-1.0, 0.0, 1.0], (2, 1)), (0.5, 0.8), recurrent_weight=w)
+    net.use_jit = use_jit
+    for k in range(30):
+        net.regressor(x[k])
+    twin = pickle.loads(pickle.dumps(net)) if how == "pickle" else copy.deepcopy(net)
+    for k in range(30, 60):
+        np.testing.assert_array_equal(twin.regressor(x[k]), net.regressor(x[k]))
+    np.testing.assert_array_equal(twin.snapshot().z, net.snapshot().z)

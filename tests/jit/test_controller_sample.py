@@ -115,6 +115,8 @@ def test_example1_compiled_sample_is_the_parts_bit_for_bit(variant: str, monkeyp
         assert np.any(c_got.theta != c_got._theta0) == (variant != "frozen estimator")
         s_ref, s_got = c_ref.f_network.snapshot(), c_got.f_network.snapshot()
         np.testing.assert_array_equal(s_got.z, s_ref.z)
+        if c_ref._law is not None:  # the law counted every sample (its memory's ring slot)
+            assert c_got._law.steps == c_ref._law.steps == ref.t.shape[0]
     if c_ref.nmpc is not None:
         last_ref, last_got = c_ref.nmpc.last, c_got.nmpc.last
         for field in last_ref._fields:
@@ -205,13 +207,33 @@ def test_a_copy_mid_run_continues_as_the_original() -> None:
         np.testing.assert_array_equal(twin.theta, ctrl.theta)
 
 
-def test_a_non_finite_state_is_refused_as_by_the_parts(monkeypatch: Any) -> None:
+def test_a_copied_working_predictor_continues_as_the_original() -> None:
+    """Its named parts are views of its float block: a copy rebinds them to its own block
+    (before, a pickled predictor returned a stale ``u_p``)."""
+    nm = _build("example1", None)[3].nmpc
+    rng = np.random.default_rng(5)
+    e = rng.normal(scale=0.1, size=(600, 2))
+    uc, ur = rng.normal(size=600), rng.normal(size=600)
+    for n in range(300):
+        nm.step(e[n], uc[n], ur[n])
+    twin = pickle.loads(pickle.dumps(nm))
+    moved = []
+    for n in range(300, 600):
+        u_p = nm.step(e[n], uc[n], ur[n])
+        assert twin.step(e[n], uc[n], ur[n]) == u_p
+        moved.append(u_p)
+    assert np.ptp(moved) > 0.0 and twin.u_p == nm.u_p and twin.skill == nm.skill
+
+
+@pytest.mark.parametrize("variant", ["shipped", "no estimator"])
+def test_a_non_finite_state_is_refused_as_by_the_parts(variant: str, monkeypatch: Any) -> None:
+    """Refused by the estimator's regressor, or (no estimator) by the working predictor."""
     msgs = []
     for compiled in (False, True):
         with monkeypatch.context() as m:
             if not compiled:
                 m.setattr(SynchronizingController, "_compiled_sample", lambda self: None)
-            _, _, _, ctrl = _build("example1", None)
+            _, _, _, ctrl = _build("example1", VARIANTS[variant])
             with pytest.raises(ValueError, match="must be finite") as info:
                 ctrl(0.0, np.array([np.nan, 0.0]), np.zeros(2), np.zeros(2))
             msgs.append(str(info.value))

@@ -323,16 +323,34 @@ def _working_phi(
 
 
 @njit(inline=True)
-def _uc_law(code: int, gain: float, width: float, Pb: Array, e: Array) -> float:
-    if code == 0:
-        return 0.0
+def _surface(Pb: Array, e: Array) -> float:
+    """``s = e^T P b``, summed left to right (numpy's order for these short vectors)."""
     s = 0.0
     for i in range(e.shape[0]):
         s += Pb[i] * e[i]
-    r = s / width
+    return s
+
+
+@njit(inline=True)
+def _shaped(code: int, gain: float, r: float) -> float:
+    """``-gain * phi(r)`` of a compensator: ``phi`` is sign (1), tanh (2) or the saturation
+    (3); 0 is no compensator (the codes of ``working._UC_CODES``)."""
+    if code == 0:
+        return 0.0
+    if code == 1:
+        return -gain * (1.0 if r > 0.0 else (-1.0 if r < 0.0 else 0.0))
     if code == 2:
         return -gain * math.tanh(r)
     return -gain * min(1.0, max(-1.0, r))
+
+
+@njit(inline=True)
+def _uc_law(code: int, gain: float, width: float, Pb: Array, e: Array) -> float:
+    """The rollout's model of ``u_c`` (``CompensatorModel``): a sign compensator by its
+    average over the boundary layer ``width``, i.e. the saturation."""
+    if code == 0:
+        return 0.0
+    return _shaped(2 if code == 2 else 3, gain, _surface(Pb, e) / width)
 
 
 @njit
@@ -663,37 +681,21 @@ def working_sample(ev: Array, u_c: float, u_rest: float, fb: Array, ib: IntArray
 CO_U, CO_FHAT, CO_FB, CO_UC, CO_UP, CO_UREST = range(6)  # u, -f_hat, u_fb, u_c, u_p, u_rest
 CS_GAMMA, CS_GAIN, CS_SCALE, CS_NSCALE = range(6, 10)  # gamma, u_c gain, 1 / width, Nie-Tan
 CS_N = 10
-(CB_K, CB_PB, CB_C, CB_E, CB_MF, CB_NEGA, CB_OML, CB_LAM, CB_WORK, CB_ZETA, CB_UU, CB_Y0,
- CB_L1, CB_R1) = range(14)  # fmt: skip
-CI_N, CI_CH, CI_UC, CI_NET, CI_LAW, CI_WORK, CI_NIN, CI_M, CI_REC, CI_SORT = range(10)
-CI_OFF = 10
-CI_GATHER = CI_OFF + 15  # 14 parts: 15 offsets
+(CB_K, CB_PB, CB_E, CB_MF, CB_NEGA, CB_OML, CB_LAM, CB_WORK, CB_ZETA, CB_UU, CB_Y0, CB_L1,
+ CB_R1) = range(13)  # fmt: skip
+CI_N, CI_CH, CI_UC, CI_NET, CI_LAW, CI_NIN, CI_M, CI_REC, CI_SORT = range(9)
+CI_OFF = 9
+CI_GATHER = CI_OFF + 14  # 13 parts: 14 offsets
 
 
 def controller_layout(n: int, n_mu: int, M: int) -> list[int]:
     """The sizes of the parts ``CB_*`` of the controller's float block (:func:`controller_terms`,
-    :func:`controller_law`), which follow its ``CS_N`` outputs and scalars: ``K``, ``P b``, the
-    compensator's ``P b``, ``e`` (``n`` each), the estimator's ``m``, ``-a``, ``1 - lambda``,
-    ``lambda`` (``n_mu`` flat memberships each), its work buffer and ``zeta`` (``M`` rules),
-    and the law's held input, ``theta(0)``, ``L1`` and ``R1`` (``M`` each)."""
-    return [n, n, n, n, n_mu, n_mu, n_mu, n_mu, 3 * n_mu + 2 * M, M, M, M, M, M]
-
-
-@njit(inline=True)
-def _compensator(code: int, gain: float, scale: float, c: Array, e: Array) -> float:
-    """``u_c`` of :class:`~fracsync.control.SignCompensator` (1) or
-    :class:`~fracsync.control.SmoothCompensator` (2: tanh, 3: saturation), 0: none."""
-    if code == 0:
-        return 0.0
-    s = 0.0
-    for i in range(e.shape[0]):
-        s += c[i] * e[i]
-    if code == 1:
-        return -gain * (1.0 if s > 0.0 else (-1.0 if s < 0.0 else 0.0))
-    r = s * scale
-    if code == 2:
-        return -gain * math.tanh(r)
-    return -gain * min(1.0, max(-1.0, r))
+    :func:`controller_law`), which follow its ``CS_N`` outputs and scalars: ``K``, ``P b``
+    (the surface of the compensator and of the law) and ``e`` (``n`` each), the estimator's
+    ``m``, ``-a``, ``1 - lambda``, ``lambda`` (``n_mu`` flat memberships each), its work buffer
+    and ``zeta`` (``M`` rules), and the law's held input, ``theta(0)``, ``L1`` and ``R1`` (``M``
+    each)."""
+    return [n, n, n, n_mu, n_mu, n_mu, n_mu, 3 * n_mu + 2 * M, M, M, M, M, M]
 
 
 @njit
@@ -725,7 +727,7 @@ def controller_terms(
     n, ch = ci[CI_N], ci[CI_CH]
     o = ci[CI_OFF:CI_GATHER]
     K = cf[o[CB_K] : o[CB_K + 1]]
-    c = cf[o[CB_C] : o[CB_C + 1]]
+    Pb = cf[o[CB_PB] : o[CB_PB + 1]]
     e = cf[o[CB_E] : o[CB_E + 1]]
     if ch < 0:
         for i in range(n):
@@ -754,7 +756,9 @@ def controller_terms(
             started[0] = 1.0
         for r in range(M):
             f_hat += zeta[r] * theta[r]
-    u_c = _compensator(ci[CI_UC], cf[CS_GAIN], cf[CS_SCALE], c, e)
+    # u_c of SignCompensator (sign of s) or SmoothCompensator (phi(s / width), as s * scale)
+    code, s = ci[CI_UC], _surface(Pb, e)
+    u_c = _shaped(code, cf[CS_GAIN], s if code == 1 else s * cf[CS_SCALE])
     cf[CO_UC] = u_c
     cf[CO_UREST] = -f_hat + u_fb + dqy + u_c - f_known  # eq. (6) without u_p
     cf[CO_FHAT] = -f_hat
@@ -784,14 +788,9 @@ def controller_law(
 
     Returns 0; 4 if ``s`` is not finite or 5 if the law's input is not (the law did not move).
     """
-    n = ci[CI_N]
     o = ci[CI_OFF:CI_GATHER]
     if ci[CI_LAW] != 0:
-        Pb = cf[o[CB_PB] : o[CB_PB + 1]]
-        e = cf[o[CB_E] : o[CB_E + 1]]
-        s = 0.0
-        for i in range(n):
-            s += Pb[i] * e[i]
+        s = _surface(cf[o[CB_PB] : o[CB_PB + 1]], cf[o[CB_E] : o[CB_E + 1]])
         if not math.isfinite(s):
             return 4
         ok = held_fast_step(

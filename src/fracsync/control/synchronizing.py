@@ -319,15 +319,15 @@ class SynchronizingController:
         if self.nmpc is not None:
             self.nmpc.reset()
         self._timings = {"fhat_s": 0.0, "adaptive_law_s": 0.0, "nmpc_s": 0.0, "compiled_s": 0.0}
-        self._law_n = 0  # steps of the law since reset (its memory's ring slot)
         self._fused = self._compiled_sample()
 
     def _compiled_sample(self) -> tuple[Any, ...] | None:
-        """The arguments of the compiled sample (:meth:`_step_compiled`): of
+        """What the compiled sample (:meth:`_step_compiled`) calls: the arguments of
         :func:`~fracsync.control._kernels.controller_terms` after its first four, the working
-        predictor's blocks (or ``None``) and those of
-        :func:`~fracsync.control._kernels.controller_law` after its first four; ``None`` where
-        a part has no compiled form (then :meth:`step` calls the parts one by one).
+        predictor's :meth:`~WorkingPredictiveController.advance` (or ``None``), the arguments of
+        :func:`~fracsync.control._kernels.controller_law` after its first four, and the law (or
+        ``None``); ``None`` where a part has no compiled form (then :meth:`step` calls the parts
+        one by one).
 
         Compiled: an estimator that is a fuzzy network (:meth:`~fracsync.fuzzy.FuzzyNetwork.
         sample_view`) with a law on the compiled held-input path (no ``theta_radius``, fast
@@ -372,9 +372,7 @@ class SynchronizingController:
             return None
         cf[K_.CS_GAIN], cf[K_.CS_SCALE] = gain, scale
         part(K_.CB_K)[:] = self._K
-        part(K_.CB_PB)[:] = self._Pb
-        if uc is not None:
-            part(K_.CB_C)[:] = uc.P @ uc.b  # the compensator's own surface weights
+        part(K_.CB_PB)[:] = self._Pb  # the compensators' surface weights too (both P b)
         gather = np.zeros(0, dtype=np.intp)
         n_in = 0
         if nview is not None:
@@ -385,8 +383,9 @@ class SynchronizingController:
             part(K_.CB_LAM)[:] = nview.lam_flat
             n_in = int(nview.gather.shape[0])
             gather = np.asarray(nview.gather, dtype=np.intp).reshape(-1)
-        z3, z2 = np.zeros((1, 1, 1)), np.zeros((1, 1))
-        tables, flat, state, theta = z3, z2, z3, self._theta if net is not None else z2[0]
+        # placeholders of the right types for the parts a loop does not have
+        tables, flat, state = np.zeros((1, 1, 1)), np.zeros((1, 1)), np.zeros((1, 1, 1))
+        theta = self._theta if net is not None else np.zeros(1)
         self._ring = 1
         if lview is not None:
             assert law is not None
@@ -402,7 +401,6 @@ class SynchronizingController:
             code,
             nview is not None,
             lview is not None,
-            nm is not None,
             n_in,
             M,
             0 if nview is None else nview.recurrence,
@@ -411,16 +409,16 @@ class SynchronizingController:
         ci = np.concatenate((flags, offsets, gather)).astype(np.intp)
         self._cf = cf
         self._e = part(K_.CB_E)  # the error, written by the kernel
-        self._count_step = None if lview is None else law.count_step
         z_flat, started, theta_net = (
-            (z2[0], z2[0].copy(), z2[0].copy())
+            (np.zeros(1), np.zeros(1), np.zeros(1))
             if nview is None
             else (nview.z_flat, nview.started, nview.theta)
         )
         return (
             (cf, ci, z_flat, started, theta),
-            None if nm is None else nm.kernel_blocks(),
+            None if nm is None else nm.advance,
             (cf, ci, theta_net, tables, flat, theta, state),
+            None if lview is None else law,
         )
 
     def __getstate__(self) -> dict[str, Any]:
@@ -539,45 +537,32 @@ class SynchronizingController:
         c0 = time.perf_counter()
         args = self._fused
         assert args is not None
-        terms, working, law = args
+        terms, working, law_args, law = args
         K_ = _kernels
         flag = K_.controller_terms(xa, ya, dqy_n, f_known, *terms)
         if flag:
             self._compiled_error(flag, xa)
         cf = self._cf
-        u_p = 0.0
-        if working is not None:
-            flag = K_.working_sample(self._e, cf[K_.CO_UC], cf[K_.CO_UREST], *working)
-            if flag:
-                self._compiled_error(10 + flag, xa)
-            u_p = float(working[0][K_.WK_UP])  # the float state leads the float block
-        n = self._law_n
-        flag = K_.controller_law(u_p, dqy_n, f_known, n % self._ring, *law)
+        # the working predictor's own compiled step (it raises as its step does)
+        u_p = 0.0 if working is None else working(self._e, cf[K_.CO_UC], cf[K_.CO_UREST])
+        slot = 0 if law is None else law.steps % self._ring  # the law's memory's ring slot
+        flag = K_.controller_law(u_p, dqy_n, f_known, slot, *law_args)
         if flag:
             self._compiled_error(flag, xa)
-        if self._count_step is not None:
-            self._theta = self._count_step()  # the count and the folds of the law's memory
-            self._law_n = n + 1
+        if law is not None:
+            self._theta = law.count_step()  # the count and the folds of the law's memory
         self._timings["compiled_s"] += time.perf_counter() - c0
         u, u_fhat, u_fb, u_c, u_p = cf[: K_.CO_UREST].tolist()
         return ControlOutput(u, u_fhat, u_fb, u_c, u_p, dqy_n)
 
     def _compiled_error(self, flag: int, xa: Array) -> None:
-        """Raise what the parts raise on the numpy path for a kernel's code (10 + a code of
-        ``working_sample``)."""
-        cf, e = self._cf, self._e
-        if flag == 3:
+        """Raise what the parts raise on the numpy path for a code of ``controller_terms`` or
+        ``controller_law``."""
+        if flag == 3:  # the estimator's regressor
             raise ValueError(f"x must be finite, got {xa!r}")
-        if flag == 4:
-            raise ValueError(f"s must be finite, got {float(self._Pb.dot(e))!r}")
-        if flag == 5:
-            raise ValueError("the held input must be finite (gamma s zeta)")
-        if flag == 12:
-            raise ValueError(
-                f"e, u_c and u_rest must be finite, got {e!r}, {cf[_kernels.CO_UC]!r}, "
-                f"{cf[_kernels.CO_UREST]!r}"
-            )
-        raise FloatingPointError(f"psi's prediction or its RLS update is not finite (e={e!r})")
+        if flag == 4:  # the adaptive law's surface
+            raise ValueError(f"s must be finite, got {float(self._Pb.dot(self._e))!r}")
+        raise ValueError("the held input must be finite (gamma s zeta)")  # the law's input
 
     def __call__(self, t: float, x: Any, y: Any, dqy: Any) -> tuple[float, dict[str, float]]:
         u, u_fhat, u_fb, u_c, u_p, _ = self.step(t, x, y, dqy)

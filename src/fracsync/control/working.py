@@ -646,6 +646,16 @@ class WorkingPredictiveController:
         part(K_.WB_SL1)[:] = self._SL1
         part(K_.WB_MF)[:] = view.m_flat
         part(K_.WB_NEGA)[:] = view.neg_a_flat
+        self._bind_views()
+
+    def _bind_views(self) -> None:
+        """The named parts of the float block as views of it (again after a copy: pickling
+        copies a view as an array of its own, which the kernel would no longer write)."""
+        K_ = _kernels
+
+        def part(k: int) -> Array:
+            return self._kb[self._ki[K_.WI_OFF + k] : self._ki[K_.WI_OFF + k + 1]]
+
         Mp = self.M * self.p
         self._kf = part(K_.WB_KF)
         self._kv = part(K_.WB_KV)
@@ -654,17 +664,16 @@ class WorkingPredictiveController:
         self._kg = part(K_.WB_G)
         self._kdU = part(K_.WB_DU)
 
-    def kernel_blocks(self) -> tuple[Array, NDArray[np.intp]]:
-        """The compiled path's float and int blocks, the state and parameters of
-        :func:`~fracsync.control._kernels.working_sample` (``use_jit`` only).
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._bind_views()
 
-        A compiled caller that takes :meth:`step` itself calls ``working_sample(e, u_c,
-        u_rest, *kernel_blocks())``; the blocks are this controller's own, so its properties
-        then read what the kernel wrote.
-        """
-        if not self.use_jit:
-            raise ValueError("kernel_blocks needs a controller built with use_jit")
-        return self._kb, self._ki
+    def advance(self, e: Array, u_c: float, u_rest: float) -> float:
+        """:meth:`step` without converting its arguments: ``e`` a float64 array of shape
+        ``(n,)``, ``u_c`` and ``u_rest`` numbers (a caller that has them so, every sample)."""
+        if self.use_jit:  # the kernel checks that the inputs are finite
+            return self._step_jit(e, float(u_c), float(u_rest))
+        return self.step(e, u_c, u_rest)
 
     def _step_jit(self, ev: Array, u_c: float, u_rest: float) -> float:
         flag = _kernels.working_sample(ev, u_c, u_rest, self._kb, self._ki)

@@ -381,6 +381,13 @@ class FractionalAdaptiveLaw:
         """The adaptation rate."""
         return self._gamma
 
+    @property
+    def steps(self) -> int:
+        """Samples taken since construction."""
+        if self._integrator is not None:
+            return self._integrator.n
+        return self._stepper.n if self._stepper is not None else self._steps
+
     def count_step(self) -> Array:
         """Record a step taken through :meth:`kernel_view`; return ``theta(t_{n+1})`` as
         :meth:`advance` does (the law's own array)."""

@@ -355,18 +355,8 @@ class FuzzyNetwork:
         # The state is z = lambda * mu(t-1) (valid when self._started): the one term of eq. (12)
         # the next step needs, and exactly lfilter's initial condition in _filter.
         self._z = np.zeros((2, n, N))
-        self._z_flat = self._z.reshape(-1)
         self._mu_new = np.empty(K)
         self._ord = np.empty((2, n, N))
-        if recurrence == "none":
-            self._lohi = self._g
-        elif self._sort:
-            self._lohi = self._ord.reshape(-1)
-            new = self._mu_new.reshape(2, n, N)
-            lohi = self._ord
-            self._sort_args = (new[_LO], new[_UP], lohi[_LO], lohi[_UP])
-        else:
-            self._lohi = self._mu_new
         # Rule layer as one gather and n - 1 products of contiguous rows: row i of
         # lohi[gather] holds input i's membership in every rule, lower rules then upper rules.
         # (Broadcast outer products on tiny 3-D views cost several times more per call.)
@@ -377,11 +367,31 @@ class FuzzyNetwork:
             self._gather[:, cols] = k * n * N + np.arange(n)[:, None] * N + rules.T
         self._fire = np.empty(2 * self._M)
         self._work = np.empty(3 * K + 2 * self._M)  # the compiled path's (_kernels.zeta_one)
-        self._fire_lo, self._fire_up = self._fire[: self._M], self._fire[self._M :]
         self._ones = np.ones(self._M)
         self._flag = np.zeros(1)  # [started]: an array, so that a compiled caller can set it
         self._rec_code = {"none": 0, "convex": 1, "paper": 2}[recurrence]
         self._use_jit = resolve_use_jit(None)
+        self._bind_views()
+
+    def _bind_views(self) -> None:
+        """The views of the one-sample buffers (again after a copy: pickling and deepcopy copy
+        a view as an array of its own, and the recurrent state would then fork)."""
+        n, N, M = self._n, self._N, self._M
+        self._z_flat = self._z.reshape(-1)
+        if self._recurrence == "none":
+            self._lohi = self._g
+        elif self._sort:
+            self._lohi = self._ord.reshape(-1)
+            new = self._mu_new.reshape(2, n, N)
+            lohi = self._ord
+            self._sort_args = (new[_LO], new[_UP], lohi[_LO], lohi[_UP])
+        else:
+            self._lohi = self._mu_new
+        self._fire_lo, self._fire_up = self._fire[:M], self._fire[M:]
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._bind_views()
 
     @property
     def _started(self) -> bool:
