@@ -29,10 +29,12 @@ kernels then carry no zero test per division (less code to compile).
 
 **First run.** numba compiles a kernel on its first call and caches the machine code (in
 ``__pycache__`` next to the module, or under ``NUMBA_CACHE_DIR``); later processes load it in
-milliseconds. When it starts compiling one of fracsync's kernels (the cache is cold or
-stale), ``fracsync: compiling kernels, about N s, cached afterwards`` is printed once to
-standard error, so that a first run does not look like a hang (``FRACSYNC_QUIET_JIT=1``
-silences it).
+milliseconds. numba keys a cached kernel on its own source file; fracsync's are also keyed on
+every file of the package that holds compiled code (:func:`kernel_files_stamp`), because a
+kernel compiles in helpers from other files. When it starts compiling one of fracsync's
+kernels (the cache is cold or stale), ``fracsync: compiling kernels, about N s, cached
+afterwards`` is printed once to standard error, so that a first run does not look like a hang
+(``FRACSYNC_QUIET_JIT=1`` silences it).
 """
 
 from __future__ import annotations
@@ -43,7 +45,15 @@ import warnings
 from collections.abc import Callable
 from typing import Any, TypeVar, overload
 
-__all__ = ["jit_available", "jit_default", "jitable", "njit", "py_func", "resolve_use_jit"]
+__all__ = [
+    "jit_available",
+    "jit_default",
+    "jitable",
+    "kernel_files_stamp",
+    "njit",
+    "py_func",
+    "resolve_use_jit",
+]
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -143,7 +153,56 @@ def njit(func: F | None = None, *, inline: bool = False) -> F | Callable[[F], F]
     options: dict[str, Any] = {"cache": True, "fastmath": False, "error_model": "numpy"}
     if inline:
         options["inline"] = "always"
-    return nb.njit(**options)(func)
+    kernel: F = nb.njit(**options)(func)
+    _key_cache_on_kernel_files(kernel)
+    return kernel
+
+
+_KERNEL_FILES: tuple[tuple[str, float, int], ...] | None = None
+
+
+def kernel_files_stamp(root: str | None = None) -> tuple[tuple[str, float, int], ...]:
+    """``(path, mtime, size)`` of every ``.py`` file under ``root`` (fracsync's package by
+    default, then computed once per process) whose source mentions ``njit`` or ``jitable``.
+
+    numba keeps a cached kernel while the kernel's own file is unchanged, but fracsync's kernels
+    also compile in code from other files (inlined helpers such as ``zeta_one`` and
+    ``held_fast_step``, and the systems' equations as jitables): an edit there would leave
+    stale machine code in the cache. Every kernel's cache is therefore also keyed on this stamp.
+    """
+    global _KERNEL_FILES
+    if root is None and _KERNEL_FILES is not None:
+        return _KERNEL_FILES
+    base = os.path.dirname(os.path.abspath(__file__)) if root is None else root
+    found = []
+    for folder, _dirs, files in os.walk(base):
+        for name in files:
+            if not name.endswith(".py"):
+                continue
+            path = os.path.join(folder, name)
+            try:
+                with open(path, "rb") as f:
+                    text = f.read()
+                st = os.stat(path)
+            except OSError:
+                continue
+            if b"njit" in text or b"jitable" in text:
+                found.append((os.path.relpath(path, base), st.st_mtime, st.st_size))
+    stamp = tuple(sorted(found))
+    if root is None:
+        _KERNEL_FILES = stamp
+    return stamp
+
+
+def _key_cache_on_kernel_files(kernel: Any) -> None:
+    """Add :func:`kernel_files_stamp` to the source stamp numba's cache index compares.
+
+    The index's stamp is an attribute of numba's cache file object (numba >= 0.49); with
+    another layout the kernel keeps numba's own key.
+    """
+    cache_file = getattr(getattr(kernel, "_cache", None), "_cache_file", None)
+    if cache_file is not None and hasattr(cache_file, "_source_stamp"):
+        cache_file._source_stamp = (cache_file._source_stamp, kernel_files_stamp())
 
 
 def announce_compile() -> None:

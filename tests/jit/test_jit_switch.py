@@ -126,3 +126,42 @@ def test_a_cold_cache_is_announced_once_and_a_warm_one_not_at_all(tmp_path) -> N
     assert "compiling kernels" not in run()  # the kernels now load from the cache
     quiet_dir = tmp_path / "quiet"
     assert "compiling" not in run(NUMBA_CACHE_DIR=str(quiet_dir), FRACSYNC_QUIET_JIT="1")
+
+
+def test_the_cache_key_covers_every_file_with_kernels(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    from fracsync._jit import kernel_files_stamp
+
+    (tmp_path / "sub").mkdir()
+    (tmp_path / "a.py").write_text("@njit\ndef f(): pass\n")
+    (tmp_path / "b.py").write_text("def g(): pass\n")
+    (tmp_path / "sub" / "c.py").write_text("h = jitable(lambda: 0)\n")
+    (tmp_path / "d.txt").write_text("njit\n")
+    stamp = kernel_files_stamp(str(tmp_path))
+    assert [s[0] for s in stamp] == ["a.py", os.path.join("sub", "c.py")]
+    os.utime(tmp_path / "sub" / "c.py", (1.0, 1.0))  # a helper's file is edited
+    assert kernel_files_stamp(str(tmp_path)) != stamp
+    # the package's own: the kernels' files and the files whose code they compile in
+    names = {s[0] for s in kernel_files_stamp()}
+    for f in ("control/_kernels.py", "fde/_kernels.py", "fuzzy/_kernels.py"):
+        assert f.replace("/", os.sep) in names
+    assert "sim/loop.py".replace("/", os.sep) not in names
+
+
+def test_a_kernel_recompiles_when_another_kernel_file_changes(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    # numba alone keys a kernel's cache on its own file: controller_law, which compiles in
+    # held_fast_step from fde/_kernels.py, would keep stale machine code after an edit there.
+    pytest.importorskip("numba")
+    env = {k: v for k, v in os.environ.items() if not k.startswith(("FRACSYNC_", "NUMBA_"))}
+    env["NUMBA_CACHE_DIR"] = str(tmp_path)
+    edited = "import fracsync._jit as j\nj._KERNEL_FILES = (('fde/_kernels.py', 1.0, 1),)\n"
+
+    def run(prefix: str = "") -> str:
+        out = subprocess.run([sys.executable, "-c", prefix + _COMPILE], env=env,
+                             capture_output=True, text=True, check=True)  # fmt: skip
+        assert out.stdout.strip() == "done"
+        return out.stderr
+
+    assert "compiling kernels" in run()
+    assert "compiling kernels" not in run()  # warm
+    assert "compiling kernels" in run(edited)  # another stamp: the cached code is not used
+    assert "compiling kernels" not in run(edited)
