@@ -54,11 +54,16 @@ def held_fast_step(
             if not math.isfinite(uu[i]):
                 return False
     J2 = table.shape[1]
+    # y = table[1] @ flat, each entry summed over j in ascending order; j outside, so that the
+    # d sums advance together along flat's rows (not one latency-bound sum at a time)
     for i in range(d):
-        corr = 0.0
-        for j in range(J2):
-            corr += table[1, j] * flat[j, i]
-        v = y0[i] + corr
+        y[i] = 0.0
+    for j in range(J2):
+        t = table[1, j]
+        for i in range(d):
+            y[i] += t * flat[j, i]
+    for i in range(d):
+        v = y0[i] + y[i]
         v = v + L1[i] * uu[i]
         y[i] = v + R1[i] * uu[i]
     for i in range(d):  # interval n: fp[n] = fm[n+1] = u (the input is held)
