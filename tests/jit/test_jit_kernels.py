@@ -264,3 +264,35 @@ def test_held_input_integrator_fast_memory() -> None:
     assert np.shares_memory(twin._view.flat, twin._fast.kernel_view().state)
     for u in U[:100]:
         assert np.array_equal(twin.step_scaled(u, 1.0), jit.step_scaled(u, 1.0))
+
+
+@pytest.mark.parametrize("how", ["pickle", "deepcopy"])
+def test_a_copied_printed_nmpc_continues_as_the_original(how: str) -> None:
+    # Its compiled state (W, the Cholesky factor, g, dU, E_free) lives in one block, read
+    # through views; a copy must read its own block, not a stale array of its own.
+    import copy
+    import pickle
+
+    cfg = example_config("example1")
+    cfg["controller"]["predictor"]["kind"] = "printed"
+    # samples that reuse the factor read it from the copied block
+    cfg["controller"]["predictor"]["printed"]["step_response_every"] = 3
+    master = build_system(cfg["master"], key="master")
+    plant = build_system(cfg["plant"], key="plant")
+    nm = build_controller(cfg["controller"], master, plant).nmpc
+    assert isinstance(nm, PredictiveController) and nm.step_response_every == 3
+    assert nm._kb is not None
+    t = np.arange(120) * 1e-2
+    errors = 0.5 * np.sin(7 * t) * np.exp(-t)
+    for e in errors[:60]:
+        nm.step(float(e), 0.1)
+    twin = pickle.loads(pickle.dumps(nm)) if how == "pickle" else copy.deepcopy(nm)
+    a, b = [], []
+    for e in errors[60:]:
+        a.append((nm.step(float(e), 0.1), nm.last))
+        b.append((twin.step(float(e), 0.1), twin.last))
+    assert any(u != 0.0 for u, _ in a)
+    for (ua, la), (ub, lb) in zip(a, b, strict=True):
+        assert ua == ub
+        assert np.array_equal(la.E_free, lb.E_free) and np.array_equal(la.dU, lb.dU)
+        assert np.array_equal(la.g, lb.g)

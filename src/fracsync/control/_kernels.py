@@ -5,7 +5,8 @@
 RLS update, in one call. :func:`nmpc_fast_step` is steps 2-4: shift the measured error into
 the history, both rollouts (:func:`fracsync.fuzzy._kernels.held_rollout`), the step
 response (24), ``G`` (27), the Cholesky factor of ``G^T Q G + R`` and the increments ``dU``
-(31). Numpy spends about a microsecond per call on these few-element arrays; here each part
+(31), on the controller's float and int blocks (:func:`nmpc_layout`: its constants, state and
+work buffers, built once, so that a step allocates nothing). Numpy spends about a microsecond per call on these few-element arrays; here each part
 is one call. The arithmetic is the numpy path's except for the order of the sums in the
 dot and matrix products and in the Cholesky factorisation (plain loops instead of
 BLAS/LAPACK), so the results agree to round-off (times the conditioning of
@@ -31,6 +32,7 @@ __all__ = [
     "controller_layout",
     "controller_terms",
     "nmpc_fast_step",
+    "nmpc_layout",
     "psi_rls_step",
     "working_layout",
     "working_sample",
@@ -42,17 +44,17 @@ IntArray = NDArray[np.intp]
 
 
 @njit
-def _factor(g: Array, q: float, Qm: Array, Rm: Array, W: Array, chol: Array) -> int:
-    """``W = G^T Q`` and the upper Cholesky factor ``U`` of ``W G + R`` (``U^T U``), in place.
+def _factor(g: Array, q: float, Qm: Array, Rm: Array, W: Array, chol: Array, G: Array) -> int:
+    """``G`` (27) from ``g``, ``W = G^T Q`` and the upper Cholesky factor ``U`` of ``W G + R``
+    (``U^T U``), in place.
 
     ``q > 0`` is a scalar weight ``q I`` (else ``Qm``). Returns 0, or the order of the first
     non-positive pivot (as LAPACK's ``info``).
     """
     Nc, Np = W.shape
-    G = np.zeros((Np, Nc))
     for k in range(Np):
-        for j in range(min(k + 1, Nc)):
-            G[k, j] = g[k - j]
+        for j in range(Nc):
+            G[k, j] = g[k - j] if j <= k else 0.0
     for j in range(Nc):
         for k in range(Np):
             if q > 0.0:
@@ -86,58 +88,82 @@ def _factor(g: Array, q: float, Qm: Array, Rm: Array, W: Array, chol: Array) -> 
     return 0
 
 
+# The printed NMPC's compiled steps 2-4 (:func:`nmpc_fast_step`). Its float block ``fb``: the
+# scalars (NP_*), then the parts NB_* (sizes from :func:`nmpc_layout`); its int block ``ib``:
+# the sizes and switches (NI_*), the offsets of the parts (part ``k`` is ``fb[ib[NI_OFF + k] :
+# ib[NI_OFF + k + 1]]``), then the buffer indices of the held inputs and the lags of psi's
+# leading inputs.
+NP_STEP_TOL, NP_Q, NP_SCALE = range(3)  # step_tol, q (-1: the matrix Q), psi's Nie-Tan scale
+NP_N = 3
+(NB_QM, NB_RM, NB_W, NB_CHOL, NB_G, NB_DU, NB_GM, NB_HELD, NB_M, NB_NEGA, NB_OUT, NB_POS,
+ NB_MU, NB_F) = range(14)  # fmt: skip
+NI_L, NI_LH, NI_IUC, NI_UP, NI_NP, NI_NC, NI_N, NI_NMF, NI_NE, NI_P = range(10)
+NI_OFF = 10
+NI_TAIL = NI_OFF + 15  # 14 parts: 15 offsets
+
+
+def nmpc_layout(Np: int, Nc: int, n: int, N: int, ne: int, P: int) -> list[int]:
+    """The sizes of the parts ``NB_*`` of :func:`nmpc_fast_step`'s float block, which follow
+    its ``NP_N`` scalars: ``Q`` (``Np x Np``), ``R`` (``Nc x Nc``), ``W = G^T Q``, the
+    Cholesky factor, the step response ``g``, the increments ``dU``, ``G`` (27), the held
+    inputs of the two rollouts (``2 x nh``), psi's centres ``(n, N)`` and negated coefficients
+    ``(2, n, N)``, the rollouts ``(2, Np)`` (``E_free`` first) and the rollout's work buffers
+    (memberships per position ``(P, ne, 2, N)``, ``(2, n, N)`` and the firing ``(2, N^n)``)."""
+    return [
+        Np * Np, Nc * Nc, Nc * Np, Nc * Nc, Np, Nc, Np * Nc, 2 * (n - ne), n * N, 2 * n * N,
+        2 * Np, P * ne * 2 * N, 2 * n * N, 2 * N**n,
+    ]  # fmt: skip
+
+
 @njit
 def nmpc_fast_step(
-    buf: Array,
-    L: int,
-    Lh: int,
-    iuc: int,
-    tail: IntArray,
-    use_up: bool,
-    e: float,
-    u_c: float,
-    du: float,
-    new_g: bool,
-    step_tol: float,
-    theta: Array,
-    m: Array,
-    neg_a: Array,
-    lags: IntArray,
-    scale: float,
-    out: Array,
-    pos: Array,
-    held: Array,
-    q: float,
-    Qm: Array,
-    Rm: Array,
-    W: Array,
-    chol: Array,
-    g: Array,
-    dU: Array,
+    buf: Array, e: float, u_c: float, du: float, new_g: bool, theta: Array, fb: Array, ib: IntArray
 ) -> int:
-    """Steps 2-4 of the fast path; ``E_free`` is left in ``out[0]``, ``dU`` in ``dU``.
+    """Steps 2-4 of the fast path (:meth:`PredictiveController._predict`): ``E_free`` is left
+    in the first row of the part ``NB_OUT``, the increments in ``NB_DU``.
 
     ``buf`` is the controller's buffer ``[e(t-L+1) .. e(t) | predictions | u_c | u_p]``;
-    the rollouts read its last ``Lh`` errors and the held inputs at ``tail``. With ``new_g``
-    the step response (coefficients at the ``step_tol`` round-off floor set to 0) is written
-    to ``g`` and ``W``, ``chol`` are refactored; otherwise the
-    previous ones are used. Returns 0, 1 (a NaN firing total) or ``2 + info`` (not SPD).
+    the rollouts (:func:`~fracsync.fuzzy._kernels.held_rollout`) read its last ``Lh``
+    errors and the held inputs at the indices ``ib[NI_TAIL:]``. With ``new_g`` the step
+    response (coefficients at the ``step_tol`` round-off floor set to 0) is written to ``g``,
+    and ``W`` and the Cholesky factor are refactored; otherwise the previous ones are used.
+    ``fb`` and ``ib`` are the blocks of :func:`nmpc_layout` (the controller's own arrays,
+    built once). Returns 0, 1 (a NaN firing total) or ``2 + info`` (not SPD).
     """
+    o = ib[NI_OFF:NI_TAIL]
+    L, Lh, iuc, use_up = ib[NI_L], ib[NI_LH], ib[NI_IUC], ib[NI_UP] != 0
+    Np, Nc, n, N, ne, P = ib[NI_NP], ib[NI_NC], ib[NI_N], ib[NI_NMF], ib[NI_NE], ib[NI_P]
+    nh = n - ne
+    tail = ib[NI_TAIL : NI_TAIL + nh]
+    lags = ib[NI_TAIL + nh : NI_TAIL + nh + ne]
+    step_tol, q, scale = fb[NP_STEP_TOL], fb[NP_Q], fb[NP_SCALE]
+    Qm = fb[o[NB_QM] : o[NB_QM + 1]].reshape((Np, Np))
+    Rm = fb[o[NB_RM] : o[NB_RM + 1]].reshape((Nc, Nc))
+    W = fb[o[NB_W] : o[NB_W + 1]].reshape((Nc, Np))
+    chol = fb[o[NB_CHOL] : o[NB_CHOL + 1]].reshape((Nc, Nc))
+    g = fb[o[NB_G] : o[NB_G + 1]]
+    dU = fb[o[NB_DU] : o[NB_DU + 1]]
+    held = fb[o[NB_HELD] : o[NB_HELD + 1]].reshape((2, nh))
+    out = fb[o[NB_OUT] : o[NB_OUT + 1]].reshape((2, Np))
     for i in range(L - 1):  # 2. shift in e(t) and u_c(t)
         buf[i] = buf[i + 1]
     buf[L - 1] = e
     buf[iuc] = u_c
-    nh = tail.shape[0]
     for i in range(nh):
         held[0, i] = buf[tail[i]]
         held[1, i] = held[0, i]
     if use_up:
         held[1, nh - 1] += du
     b = 2 if new_g else 1
-    flag = held_rollout(buf[L - Lh : L], held[:b], theta, m, neg_a, lags, scale, out[:b], pos)
+    flag = held_rollout(
+        buf[L - Lh : L], held[:b], theta, fb[o[NB_M] : o[NB_M + 1]].reshape((n, N)),
+        fb[o[NB_NEGA] : o[NB_NEGA + 1]].reshape((2, n, N)), lags, scale, out[:b],
+        fb[o[NB_POS] : o[NB_POS + 1]].reshape((P, ne, 2, N)),
+        fb[o[NB_MU] : o[NB_MU + 1]].reshape((2, n, N)),
+        fb[o[NB_F] : o[NB_F + 1]].reshape((2, N**n)),
+    )  # fmt: skip
     if flag:
         return 1
-    Nc, Np = W.shape
     if new_g:
         inv = 1.0 / du
         floor = 0.0
@@ -147,7 +173,8 @@ def nmpc_fast_step(
         for k in range(Np):
             diff = out[1, k] - out[0, k]
             g[k] = 0.0 if step_tol > 0.0 and abs(diff) <= floor else diff * inv
-        info = _factor(g, q, Qm, Rm, W, chol)
+        GM = fb[o[NB_GM] : o[NB_GM + 1]].reshape((Np, Nc))
+        info = _factor(g, q, Qm, Rm, W, chol, GM)
         if info:
             return 2 + info
     for j in range(Nc):  # rhs = -(W E_free), then U^T y = rhs, U dU = y

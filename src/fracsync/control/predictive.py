@@ -395,6 +395,8 @@ class PredictiveController:
         ]
         self._Gidx = _toeplitz_index(self.Np, self.Nc)
         self._rollout: Any = None
+        self._kb: Array | None = None  # the compiled path's blocks (_kernel_blocks)
+        self._ki: NDArray[np.intp] | None = None
         from ..fuzzy.rollout import HeldInputRollout, is_stateless
 
         # (The fast path's gather plans take about 32 Np n M bytes: keep it to modest M.)
@@ -408,13 +410,7 @@ class PredictiveController:
             self._held = np.empty((2, n_held))
             self._hist = slice(L - self._rollout.n_history, L)
             if self.use_jit:
-                self._rollout_view = self._rollout.kernel_view()
-                # The kernel's state: W = G^T Q, the Cholesky factor, g, dU (in place).
-                self._kW = np.zeros((self.Nc, self.Np))
-                self._kchol = np.zeros((self.Nc, self.Nc))
-                self._kg = np.zeros(self.Np)
-                self._kdU = np.zeros(self.Nc)
-                self._kq = -1.0 if self._q is None else self._q
+                self._kernel_blocks(self._rollout.kernel_view())
         # Step 1 in one compiled call: a stateless fuzzy psi (the fast path) learnt by the
         # compiled RLS, or not learnt. It reads psi's structure, not its regressor method.
         self._fused: tuple[Any, ...] | None = None
@@ -431,6 +427,60 @@ class PredictiveController:
         self._gabs = np.zeros(self.Np)  # work buffers of the step_tol floor
         self._gbelow = np.zeros(self.Np, dtype=bool)
         self.reset()
+
+    def _kernel_blocks(self, view: Any) -> None:
+        """The float and int blocks of :func:`~fracsync.control._kernels.nmpc_fast_step`
+        (parts of :func:`~fracsync.control._kernels.nmpc_layout`), built once: the weights,
+        psi's memberships from the rollout's :class:`~fracsync.fuzzy.rollout.RolloutKernelView`,
+        and the kernel's state and work buffers."""
+        K_ = _kernels
+        n, N = view.m.shape
+        ne, P = int(view.lags.shape[0]), int(view.pos.shape[0])
+        sizes = K_.nmpc_layout(self.Np, self.Nc, n, N, ne, P)
+        offsets = K_.NP_N + np.concatenate(([0], np.cumsum(sizes))).astype(np.intp)
+        fb = np.zeros(int(offsets[-1]))
+        fb[K_.NP_STEP_TOL] = self.step_tol
+        fb[K_.NP_Q] = -1.0 if self._q is None else self._q  # -1: the matrix Q
+        fb[K_.NP_SCALE] = view.scale
+        for k, value in ((K_.NB_QM, self._Qm), (K_.NB_RM, self._Rm), (K_.NB_M, view.m),
+                         (K_.NB_NEGA, view.neg_a)):  # fmt: skip
+            fb[offsets[k] : offsets[k + 1]] = np.asarray(value, dtype=np.float64).reshape(-1)
+        flags = [
+            self._L,
+            self._rollout.n_history,
+            self._iuc,
+            self.inputs.use_up,
+            self.Np,
+            self.Nc,
+            n,
+            N,
+            ne,
+            P,
+        ]
+        parts = (flags, offsets, self._tail, view.lags)
+        self._kb, self._ki = fb, np.concatenate(parts).astype(np.intp)
+        self._bind_views()
+
+    def _bind_views(self) -> None:
+        """The kernel's state as views of its float block (again after a copy: pickling
+        copies a view as an array of its own, which the kernel would no longer write)."""
+        kb, ki = self._kb, self._ki
+        if kb is None or ki is None:
+            return
+        K_ = _kernels
+
+        def part(k: int) -> Array:
+            return kb[ki[K_.NI_OFF + k] : ki[K_.NI_OFF + k + 1]]
+
+        self._kW = part(K_.NB_W).reshape(self.Nc, self.Np)  # W = G^T Q
+        self._kchol = part(K_.NB_CHOL).reshape(self.Nc, self.Nc)
+        self._kg = part(K_.NB_G)
+        self._kdU = part(K_.NB_DU)
+        self._kout = part(K_.NB_OUT).reshape(2, self.Np)  # E_free, E_step
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._bind_views()
 
     # -- state -----------------------------------------------------------------------------
     def reset(self) -> None:
@@ -531,36 +581,9 @@ class PredictiveController:
         new_g = self._chol is None or self._n % self.step_response_every == 0
         if self._rollout is not None and self.use_jit:
             # 2-4 in one compiled call (module docstring, fast path)
-            roll = self._rollout
-            kv = self._rollout_view
-            info = _kernels.nmpc_fast_step(
-                buf,
-                L,
-                roll.n_history,
-                self._iuc,
-                self._tail,
-                self.inputs.use_up,
-                e,
-                u_c,
-                du,
-                new_g,
-                self.step_tol,
-                theta,
-                kv.m,
-                kv.neg_a,
-                kv.lags,
-                kv.scale,
-                kv.out,
-                kv.pos,
-                self._held,
-                self._kq,
-                self._Qm,
-                self._Rm,
-                self._kW,
-                self._kchol,
-                self._kg,
-                self._kdU,
-            )
+            kb, ki = self._kb, self._ki
+            assert kb is not None and ki is not None  # built with the rollout (use_jit)
+            info = _kernels.nmpc_fast_step(buf, e, u_c, du, new_g, theta, kb, ki)
             if info == 1:
                 raise FloatingPointError(
                     "a firing total of psi is NaN (non-finite inputs or theta)"
@@ -570,7 +593,7 @@ class PredictiveController:
             if new_g:
                 self._g_last = self._kg.copy()
                 self._W, self._chol = self._kW, self._kchol
-            E_free = kv.out[0].copy()
+            E_free = self._kout[0].copy()
             dU = self._kdU.copy()
             return self._finish(e_hat, E_free, dU, du)
         # 2. shift in e(t), u_c(t); u_p keeps u_p(t-1)

@@ -129,13 +129,16 @@ def held_rollout(
     scale: float,
     out: Array,
     pos: Array,
+    mu: Array,
+    f: Array,
 ) -> int:
     """The rollouts of :meth:`HeldInputRollout.run` into ``out`` (shape ``(b, H)``).
 
     ``m`` is ``(n, N)``, ``neg_a`` ``(2, n, N)`` (minus the membership coefficients);
     ``lags`` are the ``ne`` leading inputs' lags, the other ``nh = n - ne`` inputs are held.
     Work buffers: ``pos`` ``(L + H, ne, 2, N)`` (memberships of every measured or predicted
-    value under every lag input). Returns 0, or 1 if a firing total is NaN.
+    value under every lag input), ``mu`` ``(2, n, N)`` and ``f`` ``(2, N^n)`` (the firing).
+    Returns 0, or 1 if a firing total is NaN.
     """
     b, H = out.shape
     n, N = m.shape
@@ -143,8 +146,6 @@ def held_rollout(
     nh = n - ne
     L = history.shape[0]
     M = N**n
-    mu = np.empty((2, n, N))
-    f = np.empty((2, M))
     for p in range(L):  # the measured history: shared by every row
         for i in range(ne):
             for k in range(2):

@@ -187,6 +187,8 @@ class HeldInputRollout:
             self._k_neg_a = np.ascontiguousarray(neg_a, dtype=np.float64)
             self._k_lags = np.asarray(lg, dtype=np.intp)
             self._k_pos = np.empty((P, ne, _K, N))
+            self._k_mu = np.empty((_K, n, N))
+            self._k_f = np.empty((_K, M))
         for b in range(1, B + 1):
             k_ = np.arange(_K)[:, None, None]
             r_ = np.arange(b)[None, :, None]
@@ -274,6 +276,8 @@ class HeldInputRollout:
                 self._scale,
                 out,
                 self._k_pos,
+                self._k_mu,
+                self._k_f,
             )
             if flag:
                 raise FloatingPointError("a firing total is NaN (non-finite inputs or theta)")
