@@ -5,11 +5,12 @@
 RLS update, in one call. :func:`nmpc_fast_step` is steps 2-4: shift the measured error into
 the history, both rollouts (:func:`fracsync.fuzzy._kernels.held_rollout`), the step
 response (24), ``G`` (27), the Cholesky factor of ``G^T Q G + R`` and the increments ``dU``
-(31), on the controller's float and int blocks (:func:`nmpc_layout`: its constants, state and
-work buffers, built once, so that a step allocates nothing). Numpy spends about a microsecond per call on these few-element arrays; here each part
-is one call. The arithmetic is the numpy path's except for the order of the sums in the
-dot and matrix products and in the Cholesky factorisation (plain loops instead of
-BLAS/LAPACK), so the results agree to round-off (times the conditioning of
+(31). Both work on the controller's float and int blocks (:func:`nmpc_layout`: constants,
+state and work buffers, built once, so that a sample allocates nothing). Numpy spends about a
+microsecond per call on these few-element arrays; here each part is one call. The arithmetic
+is the numpy path's except for the order of the sums in the dot and matrix products and in
+the Cholesky factorisation (plain loops instead of BLAS/LAPACK), so the results agree to
+round-off (times the conditioning of
 ``G^T Q G + R`` for ``dU``).
 
 (Over 500 lines: the package's compiled kernels, each the mirror of a numpy method named in
@@ -93,25 +94,31 @@ def _factor(g: Array, q: float, Qm: Array, Rm: Array, W: Array, chol: Array, G: 
 # the sizes and switches (NI_*), the offsets of the parts (part ``k`` is ``fb[ib[NI_OFF + k] :
 # ib[NI_OFF + k + 1]]``), then the buffer indices of the held inputs and the lags of psi's
 # leading inputs.
+# The blocks also serve step 1 (:func:`psi_rls_step`): psi's flat memberships and work buffers
+# are parts NB_PMF..NB_PWORK, and ``ib`` ends with psi's input indices into the buffer and its
+# ``gather``.
 NP_STEP_TOL, NP_Q, NP_SCALE = range(3)  # step_tol, q (-1: the matrix Q), psi's Nie-Tan scale
 NP_N = 3
 (NB_QM, NB_RM, NB_W, NB_CHOL, NB_G, NB_DU, NB_GM, NB_HELD, NB_M, NB_NEGA, NB_OUT, NB_POS,
- NB_MU, NB_F) = range(14)  # fmt: skip
+ NB_MU, NB_F, NB_PMF, NB_PNEGA, NB_PX, NB_PZETA, NB_PWORK) = range(19)  # fmt: skip
 NI_L, NI_LH, NI_IUC, NI_UP, NI_NP, NI_NC, NI_N, NI_NMF, NI_NE, NI_P = range(10)
 NI_OFF = 10
-NI_TAIL = NI_OFF + 15  # 14 parts: 15 offsets
+NI_TAIL = NI_OFF + 20  # 19 parts: 20 offsets
 
 
 def nmpc_layout(Np: int, Nc: int, n: int, N: int, ne: int, P: int) -> list[int]:
-    """The sizes of the parts ``NB_*`` of :func:`nmpc_fast_step`'s float block, which follow
-    its ``NP_N`` scalars: ``Q`` (``Np x Np``), ``R`` (``Nc x Nc``), ``W = G^T Q``, the
-    Cholesky factor, the step response ``g``, the increments ``dU``, ``G`` (27), the held
-    inputs of the two rollouts (``2 x nh``), psi's centres ``(n, N)`` and negated coefficients
-    ``(2, n, N)``, the rollouts ``(2, Np)`` (``E_free`` first) and the rollout's work buffers
-    (memberships per position ``(P, ne, 2, N)``, ``(2, n, N)`` and the firing ``(2, N^n)``)."""
+    """The sizes of the parts ``NB_*`` of the printed NMPC's float block (:func:`nmpc_fast_step`,
+    :func:`psi_rls_step`), which follow its ``NP_N`` scalars: ``Q`` (``Np x Np``), ``R``
+    (``Nc x Nc``), ``W = G^T Q``, the Cholesky factor, the step response ``g``, the increments
+    ``dU``, ``G`` (27), the held inputs of the two rollouts (``2 x nh``), psi's centres ``(n,
+    N)`` and negated coefficients ``(2, n, N)``, the rollouts ``(2, Np)`` (``E_free`` first),
+    the rollout's work buffers (memberships per position ``(P, ne, 2, N)``, ``(2, n, N)`` and
+    the firing ``(2, N^n)``), then for step 1 psi's flat centres and negated coefficients
+    (``2 n N`` each), its input (``n``), ``zeta`` (``N^n``) and its work buffer."""
+    M, nmu = N**n, 2 * n * N
     return [
         Np * Np, Nc * Nc, Nc * Np, Nc * Nc, Np, Nc, Np * Nc, 2 * (n - ne), n * N, 2 * n * N,
-        2 * Np, P * ne * 2 * N, 2 * n * N, 2 * N**n,
+        2 * Np, P * ne * 2 * N, 2 * n * N, 2 * M, nmu, nmu, n, M, 3 * nmu + 2 * M,
     ]  # fmt: skip
 
 
@@ -198,14 +205,11 @@ def nmpc_fast_step(
 @njit
 def psi_rls_step(
     buf: Array,
-    idx: IntArray,
-    m_flat: Array,
-    neg_a_flat: Array,
-    gather: IntArray,
-    scale: float,
-    theta: Array,
-    learn: bool,
     target: float,
+    learn: bool,
+    theta: Array,
+    fb: Array,
+    ib: IntArray,
     P: Array,
     theta_rls: Array,
     rho: float,
@@ -215,22 +219,28 @@ def psi_rls_step(
 ) -> tuple[float, int]:
     """Step 1 for a stateless ``psi``: ``(e_hat, flag)``; with ``learn``, RLS in place.
 
-    ``psi``'s input is ``buf[idx]``; without recurrent state its memberships are the
-    fuzzified ones (the recurrent forms with zero weights give the same numbers), so no
-    state is read or written. ``theta`` is the controller's (for ``e_hat``); ``P``,
-    ``theta_rls`` and the work buffers are the learner's (:func:`rls_update`). ``flag`` is 0,
-    1 (the firing total is NaN) or 2 (the RLS error is not finite; nothing was changed).
+    ``psi``'s input is ``buf`` at the indices that end ``ib`` (the blocks of
+    :func:`nmpc_layout`, which hold psi's flat memberships, ``gather`` and scale, and the work
+    buffers); without recurrent state its memberships are the fuzzified ones (the recurrent
+    forms with zero weights give the same numbers), so no state is read or written. ``theta``
+    is the controller's (for ``e_hat``); ``P``, ``theta_rls`` and the work buffers ``Pphi``,
+    ``k`` are the learner's (:func:`rls_update`). ``flag`` is 0, 1 (the firing total is NaN)
+    or 2 (the RLS error is not finite; nothing was changed).
     """
-    x = np.empty(idx.shape[0])
-    for i in range(idx.shape[0]):
+    o = ib[NI_OFF:NI_TAIL]
+    n, N, ne = ib[NI_N], ib[NI_NMF], ib[NI_NE]
+    M = N**n
+    base = NI_TAIL + (n - ne) + ne  # after the held inputs' indices and the lags
+    idx = ib[base : base + n]
+    gather = ib[base + n : base + n + n * 2 * M].reshape((n, 2 * M))
+    x = fb[o[NB_PX] : o[NB_PX + 1]]
+    for i in range(n):
         x[i] = buf[idx[i]]
-    empty = np.empty(0)
-    M = gather.shape[1] // 2
-    zeta = np.empty(M)
-    work = np.empty(3 * m_flat.shape[0] + 2 * M)
+    empty = fb[0:0]
+    zeta = fb[o[NB_PZETA] : o[NB_PZETA + 1]]
     tot = zeta_one(
-        x, m_flat, neg_a_flat, empty, empty, empty, 0, False, False, False, gather, scale, work,
-        zeta,
+        x, fb[o[NB_PMF] : o[NB_PMF + 1]], fb[o[NB_PNEGA] : o[NB_PNEGA + 1]], empty, empty, empty,
+        0, False, False, False, gather, fb[NP_SCALE], fb[o[NB_PWORK] : o[NB_PWORK + 1]], zeta,
     )  # fmt: skip
     if not (tot > 0.0 or tot == 0.0):
         return 0.0, 1

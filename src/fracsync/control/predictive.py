@@ -413,13 +413,13 @@ class PredictiveController:
                 self._kernel_blocks(self._rollout.kernel_view())
         # Step 1 in one compiled call: a stateless fuzzy psi (the fast path) learnt by the
         # compiled RLS, or not learnt. It reads psi's structure, not its regressor method.
-        self._fused: tuple[Any, ...] | None = None
+        self._step1_compiled = False
         if self._rollout is not None and self.use_jit:
             from ..fuzzy import RLS
 
             jit_rls = type(self.learner) is RLS and bool(getattr(self.learner, "use_jit", False))
             if jit_rls or not self.learn:
-                self._fused = tuple(net.kernel_view())
+                self._step1_compiled = True  # psi's arrays are in the kernels' blocks
                 self._no_rls = (np.zeros((0, 0)), np.zeros(0), 1.0, -1.0, np.zeros(0), np.zeros(0))
         self._buf = np.zeros(L + self.Np + 2)
         self._sbuf = np.zeros_like(self._buf)
@@ -442,8 +442,13 @@ class PredictiveController:
         fb[K_.NP_STEP_TOL] = self.step_tol
         fb[K_.NP_Q] = -1.0 if self._q is None else self._q  # -1: the matrix Q
         fb[K_.NP_SCALE] = view.scale
+        net: Any = self.model  # a stateless FuzzyNetwork (the rollout's condition)
+        psi = net.kernel_view()  # step 1's arrays (the rollout's, laid out per entry)
+        if psi.scale != view.scale or psi.gather.shape != (n, 2 * N**n):  # pragma: no cover
+            raise AssertionError("psi's kernel view and its rollout's disagree")
         for k, value in ((K_.NB_QM, self._Qm), (K_.NB_RM, self._Rm), (K_.NB_M, view.m),
-                         (K_.NB_NEGA, view.neg_a)):  # fmt: skip
+                         (K_.NB_NEGA, view.neg_a), (K_.NB_PMF, psi.m_flat),
+                         (K_.NB_PNEGA, psi.neg_a_flat)):  # fmt: skip
             fb[offsets[k] : offsets[k + 1]] = np.asarray(value, dtype=np.float64).reshape(-1)
         flags = [
             self._L,
@@ -457,7 +462,7 @@ class PredictiveController:
             ne,
             P,
         ]
-        parts = (flags, offsets, self._tail, view.lags)
+        parts = (flags, offsets, self._tail, view.lags, self._idx[0], psi.gather.reshape(-1))
         self._kb, self._ki = fb, np.concatenate(parts).astype(np.intp)
         self._bind_views()
 
@@ -531,27 +536,14 @@ class PredictiveController:
         if self._n == 0:  # no past yet: a constant error history (as the solver's history)
             buf[:L] = e
         # 1. advance psi along the data; learn from the a-priori error (eqs. 19-20)
-        if self._fused is not None:
+        if self._step1_compiled:
             learn = self.learn and self._n >= self.inputs.max_lag
             rls: Any = self.learner
             P, th, rho, mt, Pphi, k = tuple(rls.kernel_view()) if learn else self._no_rls
-            m_flat, neg_a, gather, scale = self._fused
+            kb, ki = self._kb, self._ki
+            assert kb is not None and ki is not None  # built with the rollout (use_jit)
             e_hat, flag = _kernels.psi_rls_step(
-                buf,
-                self._idx[0],
-                m_flat,
-                neg_a,
-                gather,
-                scale,
-                self._theta,
-                learn,
-                e,
-                P,
-                th,
-                rho,
-                mt,
-                Pphi,
-                k,
+                buf, e, learn, self._theta, kb, ki, P, th, rho, mt, Pphi, k
             )
             if flag:
                 raise FloatingPointError(
