@@ -98,6 +98,7 @@ VARIANTS = {
     "no estimator": _set("estimator.enabled", False),
     "frozen estimator": _set("estimator.gamma", 0.0),
     "type-1 estimator": _set("estimator.network.kind", "type1"),
+    "printed predictor": _set("predictor.kind", "printed"),  # eq. 51: its own step, 2 kernels
 }
 
 

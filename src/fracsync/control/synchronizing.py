@@ -323,15 +323,18 @@ class SynchronizingController:
 
     def _compiled_sample(self) -> tuple[Any, ...] | None:
         """What the compiled sample (:meth:`_step_compiled`) calls: the arguments of
-        :func:`~fracsync.control._kernels.controller_terms` after its first four, the working
-        predictor's :meth:`~WorkingPredictiveController.advance` (or ``None``), the arguments of
-        :func:`~fracsync.control._kernels.controller_law` after its first four, and the law (or
-        ``None``); ``None`` where a part has no compiled form (then :meth:`step` calls the parts
-        one by one).
+        :func:`~fracsync.control._kernels.controller_terms` after its first four, the
+        predictor's step as ``u_p = f(e, u_c, u_rest)`` (the working predictor's
+        :meth:`~WorkingPredictiveController.advance`, the printed NMPC's
+        :meth:`~fracsync.control.PredictiveController.step` on ``e[0]``, or ``None``), the
+        arguments of :func:`~fracsync.control._kernels.controller_law` after its first four,
+        and the law (or ``None``); ``None`` where a part has no compiled form (then
+        :meth:`step` calls the parts one by one).
 
         Compiled: an estimator that is a fuzzy network (:meth:`~fracsync.fuzzy.FuzzyNetwork.
         sample_view`) with a law on the compiled held-input path (no ``theta_radius``, fast
-        memory), or none; the working predictor, or none; any compensator. The arrays that
+        memory), or none; the working predictor (compiled), the printed NMPC (its own step, which
+        runs its two kernels), or none; any compensator. The arrays that
         hold state are the parts' own (the network's recurrent state and ``theta``, the law's
         memory and ``theta``, the predictor's blocks), so the parts read what the kernel wrote.
         """
@@ -350,7 +353,18 @@ class SynchronizingController:
                 lview = law.kernel_view() if callable(getattr(law, "kernel_view", None)) else None
                 if lview is None:
                     return None
-        if nm is not None and not (isinstance(nm, WorkingPredictiveController) and nm.use_jit):
+        predict: Any = None  # u_p from (e, u_c, u_rest), as the parts path asks each predictor
+        if isinstance(nm, WorkingPredictiveController):
+            if not nm.use_jit:
+                return None
+            predict = nm.advance
+        elif isinstance(nm, PredictiveController):  # the printed NMPC: its own step (2 kernels)
+            step = nm.step
+
+            def predict(e: Array, u_c: float, u_rest: float) -> float:
+                return step(float(e[0]), u_c)
+
+        elif nm is not None:
             return None
         K_ = _kernels
         n = self._e.shape[0]
@@ -416,7 +430,7 @@ class SynchronizingController:
         )
         return (
             (cf, ci, z_flat, started, theta),
-            None if nm is None else nm.advance,
+            predict,
             (cf, ci, theta_net, tables, flat, theta, state),
             None if lview is None else law,
         )
@@ -531,20 +545,21 @@ class SynchronizingController:
 
     def _step_compiled(self, xa: Array, ya: Array, dqy_n: float, f_known: float) -> ControlOutput:
         """:meth:`step` in three compiled calls, the same operations in the same order: the
-        terms before ``u_p`` (:func:`~fracsync.control._kernels.controller_terms`), the working
-        predictor (:func:`~fracsync.control._kernels.working_sample`), the adaptive law and
-        ``u`` (:func:`~fracsync.control._kernels.controller_law`)."""
+        terms before ``u_p`` (:func:`~fracsync.control._kernels.controller_terms`), the
+        predictor (the working one's :func:`~fracsync.control._kernels.working_sample`, or the
+        printed NMPC's step), the adaptive law and ``u``
+        (:func:`~fracsync.control._kernels.controller_law`)."""
         c0 = time.perf_counter()
         args = self._fused
         assert args is not None
-        terms, working, law_args, law = args
+        terms, predict, law_args, law = args
         K_ = _kernels
         flag = K_.controller_terms(xa, ya, dqy_n, f_known, *terms)
         if flag:
             self._compiled_error(flag, xa)
         cf = self._cf
-        # the working predictor's own compiled step (it raises as its step does)
-        u_p = 0.0 if working is None else working(self._e, cf[K_.CO_UC], cf[K_.CO_UREST])
+        # the predictor's own step (it raises as its step does)
+        u_p = 0.0 if predict is None else predict(self._e, cf[K_.CO_UC], cf[K_.CO_UREST])
         slot = 0 if law is None else law.steps % self._ring  # the law's memory's ring slot
         flag = K_.controller_law(u_p, dqy_n, f_known, slot, *law_args)
         if flag:
