@@ -114,3 +114,31 @@ def test_workers_die_with_a_killed_parent(write_spec, tmp_path: Path) -> None:
         _wait(lambda: not _alive(workers), "workers kept computing", timeout=15)
     finally:
         proc.kill()
+
+
+_HALF_A_RESULT = """
+import struct, time
+from fracsync.experiments.pool import open_pool
+
+if __name__ == "__main__":
+    ex, close = open_pool(1)
+    assert ex.submit(abs, -1).result() == 1  # the workers and the manager thread run
+    # What a worker killed while sending its result leaves: half a message in the pipe (the
+    # header announces 1 MiB, 100 bytes follow), which the manager thread starts reading.
+    ex._result_queue._writer._send(struct.pack("!i", 1 << 20) + b"y" * 100)
+    time.sleep(0.5)
+    close(True)  # as on Ctrl-C or SIGTERM
+    print("closed", flush=True)
+"""
+
+
+@pytest.mark.reliability(
+    tried="a pool worker killed while it sends a result (half a message in the pipe), then exit",
+    happens="the pool counts as broken and the process exits; it used to hang at exit",
+)
+def test_a_half_sent_result_does_not_hang_the_exit(tmp_path: Path) -> None:
+    script = tmp_path / "half.py"
+    script.write_text(_HALF_A_RESULT)
+    out = subprocess.run([sys.executable, str(script)], env=subprocess_env(), capture_output=True,
+                         text=True, timeout=30)  # fmt: skip
+    assert out.stdout.strip() == "closed", out.stderr

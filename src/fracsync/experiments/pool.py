@@ -130,6 +130,22 @@ class SerialExecutor(Executor):
         return future
 
 
+def _close_result_writer(pool: Any) -> None:
+    """Close this process's end for writing of the pool's result pipe (after its workers died).
+
+    A worker killed while it sends a result leaves half a message in that pipe. The pool's
+    manager thread then waits for the rest forever, and the interpreter's exit waits for that
+    thread (seen: ``fracsync reproduce`` hung after SIGTERM, about 1 run in 5 on a loaded
+    machine), because this process holds the pipe's write end too. With that end closed the
+    reader gets end-of-file instead: the pool counts as broken and its thread stops. (The
+    attributes are CPython's; another layout leaves the pipe as it is.)
+    """
+    writer = getattr(getattr(pool, "_result_queue", None), "_writer", None)
+    if writer is not None:
+        with contextlib.suppress(Exception):
+            writer.close()
+
+
 def open_pool(n_workers: int) -> tuple[Executor, Callable[[bool], None]]:
     """A pool of ``n_workers`` spawned single-threaded processes.
 
@@ -147,10 +163,14 @@ def open_pool(n_workers: int) -> tuple[Executor, Callable[[bool], None]]:
     def close(abort: bool) -> None:
         try:
             if abort:  # SIGKILL: the workers ignore SIGTERM (it is the parent's to handle)
-                procs = getattr(pool, "_processes", None) or {}
-                for proc in list(procs.values()):
+                procs = list((getattr(pool, "_processes", None) or {}).values())
+                for proc in procs:
                     with contextlib.suppress(Exception):
                         proc.kill()
+                for proc in procs:
+                    with contextlib.suppress(Exception):
+                        proc.join(5.0)
+                _close_result_writer(pool)
             pool.shutdown(wait=not abort, cancel_futures=abort)
         finally:
             env.__exit__(None, None, None)
