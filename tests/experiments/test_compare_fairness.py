@@ -179,3 +179,16 @@ def test_hps_knows_what_the_config_says() -> None:
         build_closed_loop(
             _ex("example1", controller={"kind": "sliding_mode"}, baseline={"model": "none"})
         )
+
+
+@pytest.mark.reliability(
+    tried='controller.kind = "sliding_mode" on Example 2\'s three-channel plant',
+    happens="ConfigError on controller.kind before any run: it synchronizes a 2-state chain",
+)
+def test_the_sliding_mode_on_a_plant_it_was_not_made_for_is_refused() -> None:
+    # Lin & Lee's sliding mode synchronizes a 2-state chain; on Example 2's three channels it
+    # used to run with one input for three and fail only when the result was labelled.
+    cfg = resolve_config({"experiment": "example2", "controller": {"kind": "sliding_mode"}})
+    with pytest.raises(ConfigError, match="2-state chain of integrators") as info:
+        build_closed_loop(cfg)
+    assert info.value.key == "controller.kind"

@@ -268,3 +268,27 @@ def test_non_finite_inputs_are_reported_with_the_partial_result() -> None:
     with pytest.raises(SimulationDiverged, match="non-finite input"):
         simulate(_linear_plant(), lambda t, x, y, dqy: (math.inf, {}), reference=ref,
                  t_final=1.0, dt=1e-2)  # fmt: skip
+
+
+@pytest.mark.reliability(
+    tried="a controller returning 1 input to a plant that takes 3",
+    happens="SimulationError at sample 0 naming both counts, not a failure after the whole run",
+)
+def test_an_input_of_another_length_than_the_plant_takes_is_refused_at_once() -> None:
+    # Before, a single-input controller on a per-channel plant ran to the end (the stepper
+    # fills every input with the one number) and failed only when the Result was labelled.
+    from fracsync import SimulationError
+    from fracsync.experiments.closedloop import build_system, example_config
+
+    cfg = example_config("example2")
+    plant = build_system(cfg["plant"], key="plant")
+    master = build_system(cfg["master"], key="master")
+    assert plant.n_inputs == 3
+    with pytest.raises(
+        SimulationError, match=r"returned 1 input\(s\) but the plant takes 3"
+    ) as info:
+        simulate(plant, lambda t, x, y, dqy: (0.0, {}), master=master, t_final=1.0, dt=1e-3)
+    assert info.value.step == 0 and info.value.part == "controller"
+    res = simulate(plant, lambda t, x, y, dqy: (np.zeros(3), {}), master=master, t_final=0.01,
+                   dt=1e-3)  # fmt: skip
+    assert res.u.shape == (11, 3)

@@ -210,6 +210,16 @@ def _build_baseline(
 ) -> Any:
     from ..control import baselines
 
+    if kind == "sliding_mode":
+        dim, structure = getattr(plant, "dim", None), getattr(plant, "structure", None)
+        if dim != 2 or structure not in (None, "chain"):
+            raise ConfigError(
+                "the sliding mode (after Lin & Lee 2011) synchronizes a 2-state chain of "
+                f"integrators (Example 1's slave); this plant has {dim} states"
+                + (f" ({structure!r})" if structure else ""),
+                source=source,
+                key="controller.kind",
+            )
     model = _baseline_model(baseline or {}, kind, plant, plant_section, source=source)
     cls_name, par_name = _BASELINES[kind]
     par_cls = getattr(baselines, par_name)

@@ -455,6 +455,13 @@ def simulate(
             t_ctrl += perf() - c0
             if U is None:
                 ua = np.atleast_1d(np.asarray(u, dtype=np.float64))
+                n_in = getattr(plant, "n_inputs", None)
+                if isinstance(n_in, int) and ua.ndim == 1 and ua.shape[0] != n_in:
+                    # (caught at sample 0: the run would end in a Result with other columns)
+                    raise ValueError(
+                        f"it returned {ua.shape[0]} input(s) but the plant takes {n_in} "
+                        "(plant.n_inputs), e.g. a single-input controller on a per-channel plant"
+                    )
                 U = np.zeros((n_steps + 1, ua.shape[0]))
                 U0 = U[:, 0]  # a scalar input's column (one index per sample, not two)
                 scalar_u = ua.shape[0] == 1
