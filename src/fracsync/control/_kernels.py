@@ -94,31 +94,33 @@ def _factor(g: Array, q: float, Qm: Array, Rm: Array, W: Array, chol: Array, G: 
 # the sizes and switches (NI_*), the offsets of the parts (part ``k`` is ``fb[ib[NI_OFF + k] :
 # ib[NI_OFF + k + 1]]``), then the buffer indices of the held inputs and the lags of psi's
 # leading inputs.
-# The blocks also serve step 1 (:func:`psi_rls_step`): psi's flat memberships and work buffers
-# are parts NB_PMF..NB_PWORK, and ``ib`` ends with psi's input indices into the buffer and its
-# ``gather``.
+# The blocks also serve step 1 (:func:`psi_rls_step`): its input, ``zeta`` and work buffer are
+# parts NB_PX..NB_PWORK, and ``ib`` ends with psi's input indices into the buffer and its
+# ``gather``. psi's memberships are stored once, in the network's flat layout (lower/upper,
+# input, MF): the rollouts read the centres as its first half, ``(n, N)``, and the negated
+# coefficients as ``(2, n, N)``.
 NP_STEP_TOL, NP_Q, NP_SCALE = range(3)  # step_tol, q (-1: the matrix Q), psi's Nie-Tan scale
 NP_N = 3
-(NB_QM, NB_RM, NB_W, NB_CHOL, NB_G, NB_DU, NB_GM, NB_HELD, NB_M, NB_NEGA, NB_OUT, NB_POS,
- NB_MU, NB_F, NB_PMF, NB_PNEGA, NB_PX, NB_PZETA, NB_PWORK) = range(19)  # fmt: skip
+(NB_QM, NB_RM, NB_W, NB_CHOL, NB_G, NB_DU, NB_GM, NB_HELD, NB_OUT, NB_POS, NB_MU, NB_F,
+ NB_MF, NB_NEGA, NB_PX, NB_PZETA, NB_PWORK) = range(17)  # fmt: skip
 NI_L, NI_LH, NI_IUC, NI_UP, NI_NP, NI_NC, NI_N, NI_NMF, NI_NE, NI_P = range(10)
 NI_OFF = 10
-NI_TAIL = NI_OFF + 20  # 19 parts: 20 offsets
+NI_TAIL = NI_OFF + 18  # 17 parts: 18 offsets
 
 
 def nmpc_layout(Np: int, Nc: int, n: int, N: int, ne: int, P: int) -> list[int]:
     """The sizes of the parts ``NB_*`` of the printed NMPC's float block (:func:`nmpc_fast_step`,
     :func:`psi_rls_step`), which follow its ``NP_N`` scalars: ``Q`` (``Np x Np``), ``R``
     (``Nc x Nc``), ``W = G^T Q``, the Cholesky factor, the step response ``g``, the increments
-    ``dU``, ``G`` (27), the held inputs of the two rollouts (``2 x nh``), psi's centres ``(n,
-    N)`` and negated coefficients ``(2, n, N)``, the rollouts ``(2, Np)`` (``E_free`` first),
-    the rollout's work buffers (memberships per position ``(P, ne, 2, N)``, ``(2, n, N)`` and
-    the firing ``(2, N^n)``), then for step 1 psi's flat centres and negated coefficients
-    (``2 n N`` each), its input (``n``), ``zeta`` (``N^n``) and its work buffer."""
+    ``dU``, ``G`` (27), the held inputs of the two rollouts (``2 x nh``), the rollouts ``(2,
+    Np)`` (``E_free`` first), the rollout's work buffers (memberships per position ``(P, ne, 2,
+    N)``, ``(2, n, N)`` and the firing ``(2, N^n)``), psi's flat centres and negated
+    coefficients (``2 n N`` each), and step 1's input (``n``), ``zeta`` (``N^n``) and work
+    buffer."""
     M, nmu = N**n, 2 * n * N
     return [
-        Np * Np, Nc * Nc, Nc * Np, Nc * Nc, Np, Nc, Np * Nc, 2 * (n - ne), n * N, 2 * n * N,
-        2 * Np, P * ne * 2 * N, 2 * n * N, 2 * M, nmu, nmu, n, M, 3 * nmu + 2 * M,
+        Np * Np, Nc * Nc, Nc * Np, Nc * Nc, Np, Nc, Np * Nc, 2 * (n - ne), 2 * Np,
+        P * ne * 2 * N, 2 * n * N, 2 * M, nmu, nmu, n, M, 3 * nmu + 2 * M,
     ]  # fmt: skip
 
 
@@ -163,7 +165,7 @@ def nmpc_fast_step(
         held[1, nh - 1] += du
     b = 2 if new_g else 1
     flag = held_rollout(
-        buf[L - Lh : L], held[:b], theta, fb[o[NB_M] : o[NB_M + 1]].reshape((n, N)),
+        buf[L - Lh : L], held[:b], theta, fb[o[NB_MF] : o[NB_MF] + n * N].reshape((n, N)),
         fb[o[NB_NEGA] : o[NB_NEGA + 1]].reshape((2, n, N)), lags, scale, out[:b],
         fb[o[NB_POS] : o[NB_POS + 1]].reshape((P, ne, 2, N)),
         fb[o[NB_MU] : o[NB_MU + 1]].reshape((2, n, N)),
@@ -239,7 +241,7 @@ def psi_rls_step(
     empty = fb[0:0]
     zeta = fb[o[NB_PZETA] : o[NB_PZETA + 1]]
     tot = zeta_one(
-        x, fb[o[NB_PMF] : o[NB_PMF + 1]], fb[o[NB_PNEGA] : o[NB_PNEGA + 1]], empty, empty, empty,
+        x, fb[o[NB_MF] : o[NB_MF + 1]], fb[o[NB_NEGA] : o[NB_NEGA + 1]], empty, empty, empty,
         0, False, False, False, gather, fb[NP_SCALE], fb[o[NB_PWORK] : o[NB_PWORK + 1]], zeta,
     )  # fmt: skip
     if not (tot > 0.0 or tot == 0.0):

@@ -443,12 +443,17 @@ class PredictiveController:
         fb[K_.NP_Q] = -1.0 if self._q is None else self._q  # -1: the matrix Q
         fb[K_.NP_SCALE] = view.scale
         net: Any = self.model  # a stateless FuzzyNetwork (the rollout's condition)
-        psi = net.kernel_view()  # step 1's arrays (the rollout's, laid out per entry)
-        if psi.scale != view.scale or psi.gather.shape != (n, 2 * N**n):  # pragma: no cover
+        psi = net.kernel_view()  # the memberships once, in the network's flat layout
+        same = (
+            psi.scale == view.scale
+            and psi.gather.shape == (n, 2 * N**n)
+            and np.array_equal(psi.m_flat[: n * N], view.m.reshape(-1))
+            and np.array_equal(psi.neg_a_flat, view.neg_a.reshape(-1))
+        )
+        if not same:  # pragma: no cover - both are built from the network's own arrays
             raise AssertionError("psi's kernel view and its rollout's disagree")
-        for k, value in ((K_.NB_QM, self._Qm), (K_.NB_RM, self._Rm), (K_.NB_M, view.m),
-                         (K_.NB_NEGA, view.neg_a), (K_.NB_PMF, psi.m_flat),
-                         (K_.NB_PNEGA, psi.neg_a_flat)):  # fmt: skip
+        for k, value in ((K_.NB_QM, self._Qm), (K_.NB_RM, self._Rm), (K_.NB_MF, psi.m_flat),
+                         (K_.NB_NEGA, psi.neg_a_flat)):  # fmt: skip
             fb[offsets[k] : offsets[k + 1]] = np.asarray(value, dtype=np.float64).reshape(-1)
         flags = [
             self._L,

@@ -398,7 +398,7 @@ class SynchronizingController:
             n_in = int(nview.gather.shape[0])
             gather = np.asarray(nview.gather, dtype=np.intp).reshape(-1)
         # placeholders of the right types for the parts a loop does not have
-        tables, flat, state = np.zeros((1, 1, 1)), np.zeros((1, 1)), np.zeros((1, 1, 1))
+        tables, flat, state = np.zeros((1, 1)), np.zeros((1, 1)), np.zeros((1, 1, 1))
         theta = self._theta if net is not None else np.zeros(1)
         self._ring = 1
         if lview is not None:

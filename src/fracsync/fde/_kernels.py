@@ -41,8 +41,9 @@ def held_fast_step(
     """``uu = c u``, ``y`` and ring slot ``slot`` of ``state``, in place; ``False`` (and ``y``
     and ``state`` untouched) if ``uu`` is not finite.
 
-    ``table`` is ``tables[n mod 2W]`` (``(2, 2J)``) of the memory's group, ``state`` its
-    state (``(2, J, d)``), ``flat`` the same as ``(2J, d)`` and ``slot = n mod 2W``.
+    ``table`` is row 1 (the corrector's weights, ``2J``) of ``tables[n mod 2W]`` of the
+    memory's group, ``state`` its state (``(2, J, d)``), ``flat`` the same as ``(2J, d)`` and
+    ``slot = n mod 2W``.
     """
     d = u.shape[0]
     tot = 0.0
@@ -53,13 +54,13 @@ def held_fast_step(
         for i in range(d):
             if not math.isfinite(uu[i]):
                 return False
-    J2 = table.shape[1]
+    J2 = table.shape[0]
     # y = table[1] @ flat, each entry summed over j in ascending order; j outside, so that the
     # d sums advance together along flat's rows (not one latency-bound sum at a time)
     for i in range(d):
         y[i] = 0.0
     for j in range(J2):
-        t = table[1, j]
+        t = table[j]
         for i in range(d):
             y[i] += t * flat[j, i]
     for i in range(d):

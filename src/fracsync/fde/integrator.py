@@ -57,7 +57,8 @@ class HeldStepView(NamedTuple):
     y0, L1, R1
         The initial value and the last interval's corrector weights (read).
     tables
-        The memory's ``ring`` weight tables stacked, shape ``(ring, 2, 2 J)`` (a read-only copy).
+        The corrector's row of the memory's ``ring`` weight tables, stacked: shape ``(ring, 2 J)``
+        (a read-only copy; the step reads no other row).
     flat, state
         The memory's state, ``(2 J, d)`` and ``(2, J, d)`` views of one array (written).
     y
@@ -196,7 +197,7 @@ class HeldInputIntegrator:
         view = self._view
         if view is None:
             return None
-        tables = np.stack(view.tables)
+        tables = np.stack([table[1] for table in view.tables])
         tables.setflags(write=False)
         return HeldStepView(
             self._u, self._y0, tables, view.flat, self._L1, self._R1, self._y, view.state,
@@ -255,7 +256,7 @@ class HeldInputIntegrator:
             assert mem is not None
             slot = n % view.ring
             ok = _kernels.held_fast_step(
-                u, c, self._u, self._y0, view.tables[slot], view.flat, self._L1,
+                u, c, self._u, self._y0, view.tables[slot][1], view.flat, self._L1,
                 self._R1, self._y, view.state, slot,
             )  # fmt: skip
             if not ok:

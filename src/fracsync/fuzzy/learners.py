@@ -326,10 +326,8 @@ class FractionalAdaptiveLaw:
 
     @property
     def t(self) -> float:
-        """Time of the current sample."""
-        if self._integrator is not None:
-            return self._integrator.t
-        return self._stepper.t if self._stepper is not None else self._steps * self._dt
+        """Time of the current sample, ``steps * dt``."""
+        return self.steps * self._dt
 
     def update(self, s: float, zeta: Any) -> Array:
         """Advance one sample with ``s = e^T P b`` and ``zeta`` held; return ``theta(t_{n+1})``."""

@@ -554,6 +554,14 @@ class FuzzyNetwork:
             raise ValueError("kernel_view describes a stateless network (no recurrence)")
         return NetworkKernelView(self._m_flat, self._neg_a_flat, self._gather, float(self._scale))
 
+    @property
+    def base_evaluation(self) -> bool:
+        """Whether a sample is evaluated by :class:`FuzzyNetwork`'s own code: ``False`` for a
+        subclass that overrides :meth:`regressor` (or its one-sample evaluation), which no
+        compiled view describes (:meth:`sample_view`, the rollouts' ``is_stateless``)."""
+        cls = type(self)
+        return cls.regressor is FuzzyNetwork.regressor and cls._zeta_one is FuzzyNetwork._zeta_one
+
     def sample_view(self) -> SampleKernelView | None:
         """The network's arrays for a compiled one-sample evaluation (:class:`SampleKernelView`).
 
@@ -562,11 +570,7 @@ class FuzzyNetwork:
         then see. ``None`` for a subclass that evaluates a sample otherwise (its own
         :meth:`regressor`): the view would not describe it.
         """
-        cls = type(self)
-        if (
-            cls.regressor is not FuzzyNetwork.regressor
-            or cls._zeta_one is not FuzzyNetwork._zeta_one
-        ):
+        if not self.base_evaluation:
             return None
         return SampleKernelView(
             self._m_flat, self._neg_a_flat, self._oml_flat, self._lam_flat, self._gather,

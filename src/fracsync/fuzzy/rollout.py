@@ -72,10 +72,7 @@ def is_stateless(network: Any) -> bool:
     (``regressor``) is not assumed to be: :class:`HeldInputRollout` reproduces the base
     class's arithmetic only.
     """
-    if not isinstance(network, FuzzyNetwork):
-        return False
-    cls = type(network)
-    if cls.regressor is not FuzzyNetwork.regressor or cls._zeta_one is not FuzzyNetwork._zeta_one:
+    if not (isinstance(network, FuzzyNetwork) and network.base_evaluation):
         return False
     if network.recurrence == "none":
         return True

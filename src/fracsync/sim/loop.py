@@ -467,7 +467,7 @@ def simulate(
                 scalar_u = ua.shape[0] == 1
                 for k, v in logged.items():
                     parts[k] = np.zeros((n_steps + 1, *np.shape(v)))
-            if scalar_u and (type(u) is float or isinstance(u, (float, int))):
+            if scalar_u and isinstance(u, (float, int)):
                 U0[n] = u
                 finite = math.isfinite(u)
             else:
