@@ -96,7 +96,7 @@ class PairedStats:
     higher_is_better: bool
 
 
-def relative_differences(a: Sequence[float], b: Sequence[float]) -> tuple[Array, Array]:
+def relative_differences(a: Sequence[float], b: Sequence[float]) -> tuple[Array, NDArray[np.bool_]]:
     """``(d, used)``: ``d_i = (b_i - a_i) / a_i`` on the pairs ``used`` (a boolean mask).
 
     A pair is used when both values are finite and ``a_i != 0``, or ``a_i = b_i = 0`` (then

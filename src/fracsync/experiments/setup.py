@@ -218,7 +218,7 @@ def plant_time_scale(t: np.ndarray, y: np.ndarray) -> float:
     """
     t = np.asarray(t, dtype=float)
     y = np.asarray(y, dtype=float).reshape(len(t), -1)
-    dy = np.gradient(y, t, axis=0)
+    dy = np.asarray(np.gradient(y, t, axis=0))
     out = math.inf
     for j in range(y.shape[1]):
         sy, sd = float(np.std(y[:, j])), float(np.std(dy[:, j]))

@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 
 from .._jit import njit
 
-__all__ = ["held_fast_step"]
+__all__ = ["held_fast_invert", "held_fast_step"]
 
 Array = NDArray[np.float64]
 
@@ -68,6 +68,53 @@ def held_fast_step(
         v = v + L1[i] * uu[i]
         y[i] = v + R1[i] * uu[i]
     for i in range(d):  # interval n: fp[n] = fm[n+1] = u (the input is held)
+        state[0, slot, i] = uu[i]
+        state[1, slot, i] = uu[i]
+    return True
+
+
+@njit(inline=True)
+def held_fast_invert(
+    target: Array,
+    uu: Array,
+    y0: Array,
+    table: Array,
+    flat: Array,
+    L1: Array,
+    R1: Array,
+    y: Array,
+    state: Array,
+    slot: int,
+) -> bool:
+    """The inverse of :func:`held_fast_step`: the held input ``uu`` that takes the integrator
+    to ``target``, then the step with it, in place; ``False`` (and ``y`` and ``state``
+    untouched) if ``target`` or the input is not finite.
+
+    ``uu = (target - (y0 + corr)) / (L1 + R1)`` with the corrector's lag sum ``corr``
+    (summed as :func:`held_fast_step` sums it), ``y = ((y0 + corr) + L1 uu) + R1 uu`` and
+    ``uu`` into ring slot ``slot`` (as ``fp`` and ``fm``).
+    """
+    d = target.shape[0]
+    J2 = table.shape[0]
+    for i in range(d):  # uu holds the lag sum first (y is kept until the check has passed)
+        uu[i] = 0.0
+    for j in range(J2):
+        t = table[j]
+        for i in range(d):
+            uu[i] += t * flat[j, i]
+    tot = 0.0
+    for i in range(d):
+        uu[i] = y0[i] + uu[i]  # the base y0 + corr
+        tot += (target[i] - uu[i]) / (L1[i] + R1[i])
+    if not math.isfinite(tot):
+        return False
+    for i in range(d):
+        base = uu[i]
+        v = (target[i] - base) / (L1[i] + R1[i])
+        uu[i] = v
+        w = base + L1[i] * v
+        y[i] = w + R1[i] * v
+    for i in range(d):  # interval n: fp[n] = fm[n+1] = uu (the input is held)
         state[0, slot, i] = uu[i]
         state[1, slot, i] = uu[i]
     return True

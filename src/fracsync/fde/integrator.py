@@ -242,6 +242,88 @@ class HeldInputIntegrator:
             raise ValueError(f"u must have shape ({self._d},), got shape {ua.shape}")
         return self.step_scaled(ua, 1.0).copy()
 
+    def step_to(self, y_next: Any) -> Array:
+        r"""The held input that takes ``y_n`` to ``y_next``; take that step and return it.
+
+        The inverse of :meth:`step`: the ``v_n`` with
+
+        .. math::  y_{n+1} = y_0 + \sum_{j=0}^{n-1} B[n+1-j] \, v_j + B[1] \, v_n
+
+        (``B[1] = L[1] + R[1]`` on the fast memory), the earlier ``v_j`` being the inputs of the
+        steps taken before. Fed the samples of a measured signal (``y0`` its first sample), the
+        returned values are its *held-equivalent* Caputo derivative: the piecewise-constant
+        ``D^q y`` that reproduces every sample exactly, one interval behind the last sample
+        (``v_n`` acts on ``[t_n, t_{n+1})``). This is the time-delay estimate of the right-hand
+        side used by the estimators of :mod:`fracsync.control`.
+
+        Parameters
+        ----------
+        y_next
+            The value ``y_{n+1}`` to reach, shape ``(d,)``, finite.
+
+        Returns
+        -------
+        numpy.ndarray
+            ``v_n``, shape ``(d,)``: an internal buffer, overwritten by the next step (copy it
+            to keep it). After the step :attr:`y` is ``y_next`` up to round-off (the forward
+            step's arithmetic on ``v_n``).
+
+        Raises
+        ------
+        ValueError
+            ``y_next`` of another shape, or not finite (the integrator is then unchanged).
+        """
+        ya = y_next if type(y_next) is np.ndarray else np.asarray(y_next, dtype=np.float64)
+        if ya.shape != (self._d,) or ya.dtype != np.float64:
+            ya = np.asarray(ya, dtype=np.float64)
+            if ya.shape != (self._d,):
+                raise ValueError(f"y_next must have shape ({self._d},), got shape {ya.shape}")
+        n = self._n
+        mem, view, v = self._fast, self._view, self._u
+        if view is not None:
+            assert mem is not None
+            slot = n % view.ring
+            ok = _kernels.held_fast_invert(
+                ya, v, self._y0, view.tables[slot][1], view.flat, self._L1, self._R1, self._y,
+                view.state, slot,
+            )  # fmt: skip
+            if not ok:
+                raise ValueError(f"y_next must be finite, got {ya!r}")
+            mem.appended()
+            self._n = n + 1
+            return v
+        if not math.isfinite(float(ya.sum())):
+            raise ValueError(f"y_next must be finite, got {ya!r}")
+        y = self._y
+        if mem is not None:
+            _, corr = mem.history(n)
+            np.add(self._y0, corr, out=y)  # the base y0 + corr (y is rewritten below)
+            np.subtract(ya, y, out=v)
+            v /= self._L1 + self._R1
+            y += self._L1 * v
+            y += self._R1 * v
+            mem.append(v, v)
+        else:
+            if n >= self._cap:
+                self._grow(2 * self._cap)
+            W = self._Brev[self._cap - n - 1 : self._cap]  # W[-1] = B[1], the new interval's
+            U = self._U
+            if self._uniform:
+                np.dot(W[:-1], U[:n], out=v)
+            else:
+                np.einsum("jd,jd->d", W[:-1], U[:n], out=v)
+            np.subtract(ya, v, out=v)
+            v -= self._y0
+            v /= W[-1]
+            U[n] = v
+            if self._uniform:
+                np.dot(W, U[: n + 1], out=y)
+            else:
+                np.einsum("jd,jd->d", W, U[: n + 1], out=y)
+            y += self._y0
+        self._n = n + 1
+        return v
+
     def step_scaled(self, u: Array, c: float) -> Array:
         """Advance with the held input ``c * u``; return ``y_{n+1}`` (an internal buffer).
 

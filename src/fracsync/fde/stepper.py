@@ -348,7 +348,7 @@ class FractionalStepper:
             self._YD = V[yd_at : yd_at + 2 * nd].reshape(2, nd, self._d)
             self._u_now = self._U[0, : self._compiled_rhs.n_inputs]
             fast = (self._tables, self._flat) if self._single_fast else ((), None)
-            self._fused_consts = (
+            self._fused_consts: tuple[Any, ...] = (
                 V,
                 self._K,
                 self._P,
