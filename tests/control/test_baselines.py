@@ -123,6 +123,54 @@ def test_lin_lee_reset_and_parts() -> None:
         LinLeeParameters(k=(900.0, -1.0))
 
 
+def _genesio_tesi_pair():
+    """A 3-state fractional Genesio-Tesi chain pair (not shipped): the slave with other
+    coefficients, a delayed term and a disturbance; the same initial state (e(0) = 0), so
+    that the steady error is the mismatch's alone, not the slow fractional transient."""
+    from fracsync.systems import ChainMaster, ChainSlave
+
+    def g(t, y, yd):
+        return -6.0 * y[0] - 2.92 * y[1] - 1.2 * y[2] + y[0] ** 2
+
+    def f(t, x, xd):
+        return -5.5 * x[0] - 3.0 * x[1] - 1.0 * x[2] + 1.1 * x[0] ** 2 + 0.1 * xd[0, 0]
+
+    x0 = (0.1, 0.2, -0.1)
+    master = ChainMaster(g, n=3, order=0.95, delays=(0.01,), x0=x0)
+    slave = ChainSlave(f, n=3, order=0.95, delays=(0.01,), x0=x0, d=lambda t: 0.3 * math.sin(3 * t))
+    return master, slave
+
+
+def test_lin_lee_synchronises_a_three_state_chain() -> None:
+    master, slave = _genesio_tesi_pair()
+    common = {"k": (1000.0, 300.0, 30.0), "order": 0.95, "centres": (-2.0, 0.0, 2.0), "width": 1.5}
+    ctrl = LinLeeFuzzySMC(LinLeeParameters(**common))
+    t, e, u = _pair_loop(master, slave, ctrl, 4.0)
+    assert ctrl.theta.shape == (27,)  # 3 MFs on each of the 3 states
+    late = t >= 1.0
+    rms = float(np.sqrt(np.mean(e[late, 0] ** 2)))
+    # the linear surface alone (no estimate, no switching) leaves the mismatch over k_1
+    linear = LinLeeFuzzySMC(LinLeeParameters(**common, gamma=0.0, eta=0.0))
+    _, e0, _ = _pair_loop(master, slave, linear, 4.0)
+    rms_linear = float(np.sqrt(np.mean(e0[late, 0] ** 2)))
+    assert rms_linear > 1e-4
+    assert rms < 1e-2 * rms_linear
+    assert np.all(np.isfinite(u))
+
+
+def test_lin_lee_refuses_an_unstable_surface_of_three_states() -> None:
+    # s^3 + s^2 + s + 1000 has roots in the right half plane although every gain is positive
+    with pytest.raises(ValueError, match="violates Matignon"):
+        LinLeeParameters(k=(1000.0, 1.0, 1.0), order=0.95)
+    LinLeeParameters(k=(1000.0, 300.0, 30.0), order=0.95)  # stable: accepted
+
+
+def test_lin_lee_refuses_a_state_shorter_than_its_surface() -> None:
+    ctrl = LinLeeFuzzySMC(LinLeeParameters(k=(1000.0, 300.0, 30.0)))
+    with pytest.raises(ValueError, match="3 states"):
+        ctrl(0.0, np.zeros(2), np.zeros(2), np.zeros(2))
+
+
 # -- Wang et al. hybrid projective synchronization, Example 2 ---------------------------------
 def test_hps_synchronises_liu_to_master() -> None:
     t, e, u = _pair_loop(WangMaster(), LiuSlave(), WangHPS(), 2.0)

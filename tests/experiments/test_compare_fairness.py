@@ -183,12 +183,39 @@ def test_hps_knows_what_the_config_says() -> None:
 
 @pytest.mark.reliability(
     tried='controller.kind = "sliding_mode" on Example 2\'s three-channel plant',
-    happens="ConfigError on controller.kind before any run: it synchronizes a 2-state chain",
+    happens="ConfigError on controller.kind before any run: it synchronizes a chain",
 )
 def test_the_sliding_mode_on_a_plant_it_was_not_made_for_is_refused() -> None:
-    # Lin & Lee's sliding mode synchronizes a 2-state chain; on Example 2's three channels it
-    # used to run with one input for three and fail only when the result was labelled.
+    # Lin & Lee's sliding mode synchronizes a chain of integrators; on Example 2's three
+    # channels it used to run with one input for three and fail only when the result was
+    # labelled.
     cfg = resolve_config({"experiment": "example2", "controller": {"kind": "sliding_mode"}})
-    with pytest.raises(ConfigError, match="2-state chain of integrators") as info:
+    with pytest.raises(ConfigError, match="synchronizes a chain of integrators") as info:
         build_closed_loop(cfg)
     assert info.value.key == "controller.kind"
+
+
+def test_the_sliding_mode_takes_its_surface_from_the_feedback_gain_on_any_chain() -> None:
+    from fracsync.experiments.closedloop import build_controller
+    from fracsync.systems import ChainMaster, ChainSlave
+
+    def g(t, y, yd):
+        return -y[0]
+
+    master = ChainMaster(g, n=3, order=0.95)
+    slave = ChainSlave(g, n=3, order=0.95)
+    section = {"kind": "sliding_mode", "dt": 0.002, "feedback": {"K": [1000.0, 300.0, 30.0]}}
+    section["feedback"]["order"] = 0.95
+    ctrl = build_controller(section, master, slave)
+    assert ctrl.params.k == (1000.0, 300.0, 30.0)
+    assert (ctrl.params.order, ctrl.params.dt) == (0.95, 0.002)
+    # [baseline.params] wins over the controller's section
+    ctrl = build_controller(
+        section, master, slave, baseline={"params": {"k": [800.0, 240.0, 24.0]}}
+    )
+    assert ctrl.params.k == (800.0, 240.0, 24.0)
+    # one gain per state, named where it came from
+    section["feedback"]["K"] = [900.0, 30.0]
+    with pytest.raises(ConfigError, match="one gain per state of the 3-state chain") as info:
+        build_controller(section, master, slave)
+    assert info.value.key == "controller.feedback.K"

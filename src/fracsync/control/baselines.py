@@ -54,6 +54,7 @@ from .._validation import (
 )
 from ..fde.integrator import HeldInputIntegrator
 from ..fuzzy import RNT1FNN
+from .design import check_matignon, companion_matrix
 
 __all__ = [
     "PID",
@@ -115,9 +116,12 @@ class LinLeeParameters:
     Attributes
     ----------
     k
-        ``(k_1, k_2)`` of the sliding surface: on ``s = 0`` the error obeys
-        ``D^q e = A e`` with ``A = [[0, 1], [-k_1, -k_2]]``. Default: the paper's ``K = [900, 30]``
-        so that both controllers impose the same linear error dynamics.
+        ``(k_1, ..., k_n)`` of the sliding surface, one per state of the ``n``-state chain: on
+        ``s = 0`` the error obeys ``D^q e = A e`` with ``A`` the companion matrix of ``k``
+        (``[[0, 1], [-k_1, -k_2]]`` for two states), which must satisfy Matignon's condition
+        for ``order``. Default: the paper's ``K = [900, 30]`` so that both controllers impose
+        the same linear error dynamics (the experiment files take it from
+        ``controller.feedback.K``).
     gamma
         Adaptation rate of the fuzzy consequents.
     eta
@@ -135,7 +139,7 @@ class LinLeeParameters:
         Sample time.
     """
 
-    k: tuple[float, float] = (900.0, 30.0)
+    k: tuple[float, ...] = (900.0, 30.0)
     gamma: float = 3.0e5
     eta: float = 400.0
     phi: float = 0.3
@@ -146,8 +150,8 @@ class LinLeeParameters:
     dt: float = 1e-3
 
     def __post_init__(self) -> None:
-        k = finite_tuple("k", self.k, 2)
-        if k[0] <= 0 or k[1] <= 0:
+        k = finite_tuple("k", self.k)
+        if not k or min(k) <= 0:
             raise ValueError(f"k must be positive (a Hurwitz surface), got {self.k!r}")
         object.__setattr__(self, "k", k)
         for name in ("gamma", "eta", "phi"):
@@ -156,6 +160,8 @@ class LinLeeParameters:
         for name in ("width", "theta_max", "dt"):
             object.__setattr__(self, name, check_positive_finite(name, getattr(self, name)))
         object.__setattr__(self, "order", check_scalar_order(self.order))
+        if len(k) > 2:  # positive gains make a stable surface only up to two states
+            check_matignon(companion_matrix(k), self.order, name="k")
 
 
 def fuzzy_basis(x: Array, centres: Array, width: float) -> Array:
@@ -181,19 +187,21 @@ def fuzzy_basis(x: Array, centres: Array, width: float) -> Array:
 
 
 class LinLeeFuzzySMC:
-    r"""Adaptive fuzzy sliding-mode synchronization (after Lin & Lee 2011), 2-state chain.
+    r"""Adaptive fuzzy sliding-mode synchronization (after Lin & Lee 2011), ``n``-state chain.
 
-    For the master/slave pair ``D^q y_1 = y_2, D^q y_2 = g`` and
-    ``D^q x_1 = x_2, D^q x_2 = f(x, x(t - tau)) + d(t) + u`` with ``f`` unknown and the error
-    ``e = x - y``:
+    For the master/slave pair ``D^q y_i = y_{i+1}`` (``i < n``), ``D^q y_n = g`` and
+    ``D^q x_i = x_{i+1}``, ``D^q x_n = f(x, x(t - tau)) + d(t) + u`` with ``f`` unknown and the
+    error ``e = x - y`` (Lin & Lee's Example 1 has ``n = 2``; ``n`` is ``len(params.k)``):
 
     * fractional sliding surface
-      ``s = D^{q-1} e_2 + int_0^t (k_2 e_2 + k_1 e_1) dt`` (``D^{q-1} = I^{1-q}``), so that
-      ``ds/dt = D^q e_2 + k_2 e_2 + k_1 e_1`` and ``s = 0`` imposes ``D^q e = A e``;
-    * fuzzy estimate ``f_hat = theta^T xi(x)`` (Gaussian grid rule base on ``x_1, x_2``: an
-      :class:`~fracsync.fuzzy.RNT1FNN` without recurrence, singleton inputs; ``xi = 0`` when no
-      rule fires, so that ``f_hat = 0`` and ``theta`` stays);
-    * control ``u = D^q y_2 - f_hat - k_1 e_1 - k_2 e_2 - eta sat(s / phi)``;
+      ``s = D^{q-1} e_n + int_0^t (k_n e_n + ... + k_1 e_1) dt`` (``D^{q-1} = I^{1-q}``), so
+      that ``ds/dt = D^q e_n + k_n e_n + ... + k_1 e_1`` and ``s = 0`` imposes ``D^q e = A e``
+      with ``A`` the companion matrix of ``k``;
+    * fuzzy estimate ``f_hat = theta^T xi(x)`` (Gaussian grid rule base on ``x_1 .. x_n``, the
+      same centres for every state: an :class:`~fracsync.fuzzy.RNT1FNN` without recurrence,
+      singleton inputs; ``xi = 0`` when no rule fires, so that ``f_hat = 0`` and ``theta``
+      stays);
+    * control ``u = D^q y_n - f_hat - k_1 e_1 - ... - k_n e_n - eta sat(s / phi)``;
     * adaptive law ``d theta/dt = gamma s xi(x)`` (from ``V = s^2/2 + |theta~|^2/(2 gamma)``),
       with projection onto ``|theta| <= theta_max``, integrated by forward Euler per sample.
 
@@ -207,9 +215,10 @@ class LinLeeFuzzySMC:
 
     Notes
     -----
-    Call signature ``u, parts = ctrl(t, x, y, dqy)`` with ``x = [x_1, x_2]`` (slave),
-    ``y = [y_1, y_2]`` (master) and ``dqy = [D^q y_1, D^q y_2]``; ``parts`` holds ``s``,
-    ``f_hat``, ``u_sw`` (the switching term) and ``theta_norm``.
+    Call signature ``u, parts = ctrl(t, x, y, dqy)`` with ``x = [x_1, ..., x_n]`` (slave),
+    ``y`` (master) alike and ``dqy = D^q y`` (its last entry is used); ``parts`` holds ``s``,
+    ``f_hat``, ``u_sw`` (the switching term) and ``theta_norm``. The rule base has
+    ``len(centres) ** n`` rules.
     """
 
     def __init__(self, params: LinLeeParameters | None = None) -> None:
@@ -217,7 +226,8 @@ class LinLeeFuzzySMC:
         p = self.params
         c = np.asarray(p.centres, dtype=np.float64)
         self._c = c
-        self._basis = RNT1FNN(np.stack([c, c]), p.width, recurrence="none")
+        self._n = len(p.k)
+        self._basis = RNT1FNN(np.stack([c] * self._n), p.width, recurrence="none")
         self._frac = FractionalIntegral(1.0 - p.order, p.dt) if p.order < 1.0 else None
         self.reset()
 
@@ -227,7 +237,7 @@ class LinLeeFuzzySMC:
         return self._theta.copy()
 
     def reset(self) -> None:
-        self._theta = np.zeros(len(self._c) ** 2)
+        self._theta = np.zeros(len(self._c) ** self._n)
         self._integral = 0.0
         if self._frac is not None:
             self._frac.reset()
@@ -236,21 +246,33 @@ class LinLeeFuzzySMC:
         self, t: float, x: Array, y: Array, dqy: Array
     ) -> tuple[float, Mapping[str, float]]:
         p = self.params
-        k1, k2 = p.k
+        k, n = p.k, self._n
         x = np.asarray(x, dtype=np.float64)
-        e1 = float(x[0] - y[0])
-        e2 = float(x[1] - y[1])
-        frac = e2 if self._frac is None else self._frac.update(e2)
+        y = np.asarray(y, dtype=np.float64)
+        if x.shape[0] < n or y.shape[0] < n:
+            raise ValueError(
+                f"x and y must have the chain's {n} states (len(k)), got shapes {x.shape} "
+                f"and {y.shape}"
+            )
+        e = [float(x[i] - y[i]) for i in range(n)]
+        frac = e[-1] if self._frac is None else self._frac.update(e[-1])
         s = frac + self._integral
-        xi = self._basis.regressor(x[:2])
+        xi = self._basis.regressor(x[:n])
         f_hat = float(self._theta @ xi)
         if p.phi > 0.0:
             sw = -p.eta * max(-1.0, min(1.0, s / p.phi))
         else:
             sw = -p.eta * float(np.sign(s))
-        u = float(np.asarray(dqy).reshape(-1)[-1]) - f_hat - k1 * e1 - k2 * e2 + sw
-        # Advance the integrals to the next sample (rectangle rule, this sample's values).
-        self._integral += p.dt * (k2 * e2 + k1 * e1)
+        u = float(np.asarray(dqy).reshape(-1)[-1]) - f_hat
+        for i in range(n):  # - k_1 e_1 - ... - k_n e_n, in this order
+            u -= k[i] * e[i]
+        u += sw
+        # Advance the integrals to the next sample (rectangle rule, this sample's values):
+        # k_n e_n + ... + k_1 e_1, summed from the last state down.
+        ke = k[-1] * e[-1]
+        for i in range(n - 2, -1, -1):
+            ke += k[i] * e[i]
+        self._integral += p.dt * ke
         theta = self._theta + p.dt * p.gamma * s * xi
         norm = float(np.linalg.norm(theta))
         if norm > p.theta_max:

@@ -199,6 +199,34 @@ def _baseline_model(
     return build_system(section, source=source, key="baseline.model_params")
 
 
+def _sliding_mode_defaults(
+    params: Mapping[str, Any], controller: Mapping[str, Any], dim: Any, *, source: str
+) -> dict[str, Any]:
+    """The sliding mode's ``k``, ``order`` and ``dt`` from the controller's section where
+    ``[baseline.params]`` does not set them: its surface imposes the error dynamics of
+    ``controller.feedback.K``, at the feedback's order and the controller's sample time, so
+    that both laws are compared at the same linear error dynamics on any chain."""
+    out = dict(params)
+    feedback = controller.get("feedback", {})
+    for name, value in (
+        ("k", feedback.get("K")),
+        ("order", feedback.get("order")),
+        ("dt", controller.get("dt")),
+    ):
+        if name not in out and value is not None:
+            out[name] = value
+    k = out.get("k", (900.0, 30.0))
+    if dim is not None and np.ndim(k) == 1 and len(k) != dim:
+        where = "baseline.params.k" if "k" in params else "controller.feedback.K"
+        raise ConfigError(
+            f"the sliding mode's surface needs one gain per state of the {dim}-state chain, "
+            f"got {len(k)} ({list(k)!r})",
+            source=source,
+            key=where,
+        )
+    return out
+
+
 def _build_baseline(
     kind: str,
     params: Mapping[str, Any],
@@ -207,19 +235,20 @@ def _build_baseline(
     source: str,
     baseline: Mapping[str, Any] | None = None,
     plant_section: Mapping[str, Any] | None = None,
+    controller: Mapping[str, Any] | None = None,
 ) -> Any:
     from ..control import baselines
 
     if kind == "sliding_mode":
         dim, structure = getattr(plant, "dim", None), getattr(plant, "structure", None)
-        if dim != 2 or structure not in (None, "chain"):
+        if structure not in (None, "chain"):
             raise ConfigError(
-                "the sliding mode (after Lin & Lee 2011) synchronizes a 2-state chain of "
-                f"integrators (Example 1's slave); this plant has {dim} states"
-                + (f" ({structure!r})" if structure else ""),
+                "the sliding mode (after Lin & Lee 2011) synchronizes a chain of integrators "
+                f"(D^q x_i = x_(i+1), the input on the last state); this plant is {structure!r}",
                 source=source,
                 key="controller.kind",
             )
+        params = _sliding_mode_defaults(params, controller or {}, dim, source=source)
     model = _baseline_model(baseline or {}, kind, plant, plant_section, source=source)
     cls_name, par_name = _BASELINES[kind]
     par_cls = getattr(baselines, par_name)
@@ -286,6 +315,7 @@ def build_controller(
             source=source,
             baseline=baseline,
             plant_section=plant_section,
+            controller=section,
         )
     try:
         cfg = ControllerConfig.from_dict(_controller_fields(fields))
