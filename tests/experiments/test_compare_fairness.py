@@ -219,3 +219,48 @@ def test_the_sliding_mode_takes_its_surface_from_the_feedback_gain_on_any_chain(
     with pytest.raises(ConfigError, match="one gain per state of the 3-state chain") as info:
         build_controller(section, master, slave)
     assert info.value.key == "controller.feedback.K"
+
+
+@pytest.mark.reliability(
+    tried='controller.kind = "hps" on a chain plant, or on a model without unknown/known',
+    happens="ConfigError before any run naming what HPS needs (controller.kind, baseline.model)",
+)
+def test_hps_says_what_it_needs_before_any_run() -> None:
+    from dataclasses import dataclass
+    from typing import ClassVar
+
+    from fracsync.experiments.closedloop import build_controller
+    from fracsync.systems import ChainMaster, ChainSlave, WangMaster
+
+    def g(t, y, yd):
+        return -y[0]
+
+    chain = ChainSlave(g, n=3, order=0.95)
+    with pytest.raises(ConfigError, match="one input per state") as info:
+        build_controller({"kind": "hps"}, ChainMaster(g, n=3, order=0.95), chain)
+    assert info.value.key == "controller.kind"
+
+    @dataclass(frozen=True)
+    class RhsOnly:  # a user's channels plant written with rhs alone
+        order: float = 0.92
+        dim: ClassVar[int] = 3
+        n_inputs: ClassVar[int] = 3
+        structure: ClassVar[str] = "channels"
+        delays: ClassVar[tuple[float, ...]] = ()
+        x0: ClassVar[tuple[float, ...]] = (0.0, 0.0, 0.0)
+
+        def rhs(self, t, x, xd, u=None):
+            return -x
+
+    with pytest.raises(ConfigError, match=r"unknown\(t, x, x_delayed\) and known") as info:
+        build_controller({"kind": "hps"}, WangMaster(), RhsOnly())
+    assert info.value.key == "baseline.model"
+    assert "RhsOnly, which has rhs only" in str(info.value)
+    with pytest.raises(ConfigError, match="one gain per state: 3") as info:
+        build_controller(
+            {"kind": "hps"},
+            WangMaster(),
+            RhsOnly(),
+            baseline={"params": {"gains": [1.0, 2.0], "alpha": [1.0, 1.0]}},
+        )
+    assert info.value.key == "baseline.params.gains"

@@ -364,8 +364,12 @@ class WangHPS:
         elif callable(slave_dynamics):
             self._F = slave_dynamics
         else:
+            has = "rhs only" if hasattr(slave_dynamics, "rhs") else "neither"
             raise ValueError(
-                f"slave_dynamics must be callable or a slave model, got {slave_dynamics!r}"
+                "HPS cancels the slave's nominal dynamics F(t, x, x_delayed) (without input and "
+                "disturbance): slave_dynamics must be a callable F or a model with the methods "
+                "unknown(t, x, x_delayed) and known(t, x, x_delayed) (their sum is F); got "
+                f"{type(slave_dynamics).__name__}, which has {has}"
             )
         p = self.params
         self._K = np.asarray(p.gains)

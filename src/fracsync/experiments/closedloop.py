@@ -249,6 +249,16 @@ def _build_baseline(
                 key="controller.kind",
             )
         params = _sliding_mode_defaults(params, controller or {}, dim, source=source)
+    if kind == "hps":
+        dim, n_in = getattr(plant, "dim", None), getattr(plant, "n_inputs", None)
+        if dim is not None and n_in is not None and n_in != dim:
+            raise ConfigError(
+                "HPS (after Wang et al. 2014) cancels the dynamics of every state and needs "
+                f"one input per state (a 'channels' plant); this plant has {n_in} input(s) for "
+                f"{dim} states",
+                source=source,
+                key="controller.kind",
+            )
     model = _baseline_model(baseline or {}, kind, plant, plant_section, source=source)
     cls_name, par_name = _BASELINES[kind]
     par_cls = getattr(baselines, par_name)
@@ -264,11 +274,22 @@ def _build_baseline(
     try:
         par = par_cls(**{k: _tupled(v) for k, v in params.items()})
         cls = getattr(baselines, cls_name)
-        if kind == "hps":
-            return cls(model, par)  # HPS cancels the slave's dynamics (as far as it knows them)
-        return cls(par)
     except (ValueError, TypeError) as exc:
         raise ConfigError(str(exc), source=source, key="baseline.params") from None
+    if kind != "hps":
+        return cls(par)
+    dim = getattr(plant, "dim", None)
+    if dim is not None and len(par.gains) != dim:
+        raise ConfigError(
+            f"HPS needs one gain per state: {dim} for this plant, got {len(par.gains)} "
+            f"({list(par.gains)!r})",
+            source=source,
+            key="baseline.params.gains",
+        )
+    try:  # HPS cancels the slave's dynamics (as far as it knows them)
+        return cls(model, par)
+    except (ValueError, TypeError) as exc:
+        raise ConfigError(str(exc), source=source, key="baseline.model") from None
 
 
 def build_controller(
