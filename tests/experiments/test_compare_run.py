@@ -153,14 +153,31 @@ def test_a_metric_pattern_matching_nothing_is_refused_after_the_runs(
     assert len(list((tmp_path / "out" / "runs").glob("*.json"))) == 12  # the runs are kept
 
 
-def test_failed_runs_are_counted_and_left_out(write_spec: Any, tmp_path: Path) -> None:
+@pytest.mark.reliability(
+    tried="a compare whose variant B fails (diverges or raises) on every draw",
+    happens="each such draw is a loss of B: n counts it, lost_b says how many, A better",
+)
+def test_failed_runs_are_losses_of_the_side_that_failed(write_spec: Any, tmp_path: Path) -> None:
     # order > 1 makes the toy raise: every run of that variant fails
     text = TOY.replace("[variants.slow_again]\nlam = 1.0", "[variants.slow_again]\norder = 1.5")
-    res = run_compare(write_spec(text), tmp_path / "out", workers=1, progress=False, figures=False)
+    res = run_compare(write_spec(text), tmp_path / "out", workers=1, progress=False)
+    assert sorted(p.name for p in (tmp_path / "out").glob("*.png"))  # the panels still draw
     row = next(r for r in res.rows if r["b"] == "slow_again")
-    assert row["failed_b"] == 6 and row["n"] == 0 and row["n_excluded"] == 6
-    assert row["verdict"] == "no difference shown" and math.isnan(row["mean_rel_diff"])
+    assert row["failed_b"] == 6 and row["lost_b"] == 6 and row["lost_a"] == 0
+    assert row["n"] == 6 and row["n_excluded"] == 0 and row["wins_a"] == 6
+    assert row["verdict"] == "A better" and row["winner"] == row["a"]
+    assert math.isnan(row["mean_rel_diff"])  # no pair where both ran: no size of the effect
     assert res.counts["failed"] == 6
+
+
+def test_losses_and_the_interval_combine_into_one_verdict() -> None:
+    from fracsync.experiments.compare.stats import _with_losses
+
+    assert _with_losses("no difference shown", 2, 0) == "B better"
+    assert _with_losses("B better", 0, 1) == "no difference shown"  # conflicting evidence
+    assert _with_losses("A better", 0, 1) == "A better"
+    assert _with_losses("A better", 1, 1) == "A better"  # both failed somewhere: the interval
+    assert _with_losses("no difference shown", 0, 0) == "no difference shown"
 
 
 CLOSED = """

@@ -59,6 +59,8 @@ CLAIMS_COLUMNS: tuple[str, ...] = (
     "window",
     "failed_a",
     "failed_b",
+    "lost_a",
+    "lost_b",
 )
 
 #: Draws per spec in a shortened reproduction (a smoke run).

@@ -64,7 +64,18 @@ def plot_compare(
         ax.set_yticklabels([r["metric"] for r in reversed(items)], fontsize=8)
         claim, a, b = c
         n = items[0]["n"] if items else 0
-        ax.set_title(f"{claim}  (B = {b} vs A = {a}, n = {n})", fontsize=9)
+        lost = [
+            f"{int(items[0].get(key, 0))} lost by {name}"
+            for key, name in (("lost_a", a), ("lost_b", b))
+            if items and int(items[0].get(key, 0) or 0)
+        ]
+        extra = "; " + ", ".join(lost) + " (failed runs)" if lost else ""
+        ax.set_title(f"{claim}  (B = {b} vs A = {a}, n = {n}{extra})", fontsize=9)
+        if items and not any(math.isfinite(float(r["mean_rel_diff"])) for r in items):
+            ax.text(
+                0.5, 0.5, "no draw on which both ran" + extra, transform=ax.transAxes,
+                ha="center", va="center", fontsize=8, color="0.3",
+            )  # fmt: skip
         ax.grid(axis="x", alpha=0.3)
     ax = axes[-1, 0]
     if lim > 100:

@@ -56,6 +56,8 @@ EXTRA_COLUMNS = (
     "n_excluded",
     "failed_a",
     "failed_b",
+    "lost_a",
+    "lost_b",
     "higher_is_better",
     "knows_a",
     "knows_b",
@@ -116,26 +118,32 @@ def statistics(
             ]
             ra = [by_id[ids[(s, comp.a, j)]] for s, j in keys]
             rb = [by_id[ids[(s, comp.b, j)]] for s, j in keys]
-            failed_a = sum(r["status"] != "ok" for r in ra)
-            failed_b = sum(r["status"] != "ok" for r in rb)
+            ok_a = [r["status"] == "ok" for r in ra]
+            ok_b = [r["status"] == "ok" for r in rb]
+            failed_a, failed_b = ok_a.count(False), ok_b.count(False)
+            # a draw on which one side failed (diverged, raised, timed out) and the other ran
+            # is a loss of the side that failed
+            lost_a = sum(b and not a for a, b in zip(ok_a, ok_b, strict=True))
+            lost_b = sum(a and not b for a, b in zip(ok_a, ok_b, strict=True))
             for m in metrics:
                 higher = any(fnmatch.fnmatchcase(m, p) for p in spec.higher_is_better)
                 va = [_metric(r, m) for r in ra]
                 vb = [_metric(r, m) for r in rb]
                 st = paired_stats(va, vb, higher_is_better=higher, level=spec.level)
-                winner = {"A better": comp.a, "B better": comp.b}.get(st.verdict, "")
+                verdict = _with_losses(st.verdict, lost_a, lost_b)
+                winner = {"A better": comp.a, "B better": comp.b}.get(verdict, "")
                 rows.append(
                     {
                         "claim": comp.claim,
                         "metric": m,
                         "population": pop,
-                        "n": st.n,
+                        "n": st.n + lost_a + lost_b,
                         "mean_rel_diff": st.mean_rel_diff,
                         "ci_low": st.ci_low,
                         "ci_high": st.ci_high,
-                        "wins_a": st.wins_a,
-                        "wins_b": st.wins_b,
-                        "verdict": st.verdict,
+                        "wins_a": st.wins_a + lost_b,
+                        "wins_b": st.wins_b + lost_a,
+                        "verdict": verdict,
                         "winner": winner,
                         "a": comp.a,
                         "b": comp.b,
@@ -146,9 +154,11 @@ def statistics(
                         "ratio": st.ratio,
                         "ties": st.ties,
                         "p_sign": st.p_sign,
-                        "n_excluded": st.n_excluded,
+                        "n_excluded": st.n_excluded - lost_a - lost_b,
                         "failed_a": failed_a,
                         "failed_b": failed_b,
+                        "lost_a": lost_a,
+                        "lost_b": lost_b,
                         "higher_is_better": higher,
                         "knows_a": spec.knows[comp.a],
                         "knows_b": spec.knows[comp.b],
@@ -258,6 +268,23 @@ def variant_rows(
                 }
             )
     return out
+
+
+def _with_losses(verdict: str, lost_a: int, lost_b: int) -> str:
+    """The verdict of the interval over the pairs where both ran, with the one-sided failures.
+
+    Failures on one side only make the other side the winner, unless the interval over the
+    pairs where both ran says the failing side is better: conflicting evidence, no winner.
+    Failures on both sides leave the interval's verdict.
+    """
+    from ..paired import VERDICTS
+
+    a_better, b_better, none = VERDICTS
+    if lost_a and not lost_b:
+        return none if verdict == a_better else b_better
+    if lost_b and not lost_a:
+        return none if verdict == b_better else a_better
+    return verdict
 
 
 def _metric(rec: Mapping[str, Any], name: str) -> float:
