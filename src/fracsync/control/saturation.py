@@ -75,6 +75,13 @@ class Saturated:
         if callable(reset):
             reset()
 
+    def check_plant(self, plant: Any, *, master: Any = None) -> None:
+        """The wrapped controller's :meth:`~fracsync.control.SynchronizingController.
+        check_plant`, if it has one."""
+        check = getattr(self.controller, "check_plant", None)
+        if callable(check):
+            check(plant, master=master)
+
     @property
     def timings(self) -> Mapping[str, float] | None:
         """The wrapped controller's timings, if it keeps any."""

@@ -462,6 +462,44 @@ class SynchronizingController:
         """The current parameters of ``f_hat`` (``None`` without an estimator)."""
         return None if self.f_network is None else self._theta.copy()
 
+    def check_plant(self, plant: Any, *, master: Any = None) -> None:
+        """Raise if this controller does not fit ``plant`` (and ``master``).
+
+        :func:`fracsync.sim.simulate` calls it before the first sample, so a script meets the
+        checks an experiment file meets: with a master, :func:`check_compatible` (dimensions,
+        structures, ``len(K)``, ``channel``, ``state_dim``, orders); tracking a reference,
+        those that concern the plant alone. A :class:`~fracsync.control.ConfigFieldError`
+        names the controller's field (``feedback.order``, ``feedback.K``, ...); a plant whose
+        own order is not in ``(0, 1]`` is a ``ValueError`` that names the plant.
+        """
+        for name, model in (("plant", plant), ("master", master)):
+            order = getattr(model, "order", None)
+            if order is None:
+                continue
+            q = np.atleast_1d(np.asarray(order, dtype=np.float64))
+            if not np.all((q > 0.0) & (q <= 1.0)):
+                raise ValueError(f"the {name}'s order must be in (0, 1], got {order!r}")
+        if master is not None:
+            check_compatible(master, plant, self.config)
+            return
+        cfg, dim = self.config, getattr(plant, "dim", None)
+        if getattr(plant, "structure", None) == "chain" and cfg.channel is None:
+            if dim is not None and cfg.n != dim:
+                raise ConfigFieldError(
+                    "feedback.K", f"has {cfg.n} gains but the plant has {dim} states"
+                )
+        if dim is not None and cfg.state_dim is not None and cfg.state_dim != dim:
+            raise ConfigFieldError(
+                "state_dim", f"({cfg.state_dim}) must equal the plant's dimension ({dim})"
+            )
+        order = getattr(plant, "order", None)
+        if order is not None and np.ndim(order) == 0:
+            if abs(float(order) - cfg.feedback.order) > 1e-12:
+                raise ConfigFieldError(
+                    "feedback.order",
+                    f"({cfg.feedback.order}) must equal the plant's order ({order})",
+                )
+
     def error(self, x: Any, y: Any) -> Array:
         """The error vector ``e = x - y`` (eq. 5) seen by this controller."""
         xa = np.asarray(x, dtype=np.float64).reshape(-1)
@@ -605,6 +643,11 @@ class ChannelBank:
             for k, v in c.timings.items():
                 out[k] = out.get(k, 0.0) + v
         return out
+
+    def check_plant(self, plant: Any, *, master: Any = None) -> None:
+        """Each channel's :meth:`SynchronizingController.check_plant`."""
+        for ctrl in self.controllers:
+            ctrl.check_plant(plant, master=master)
 
     def reset(self) -> None:
         for c in self.controllers:

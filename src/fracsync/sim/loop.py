@@ -282,6 +282,11 @@ def simulate(
 
     Raises
     ------
+    ValueError
+        Before the first sample, if the controller has a ``check_plant(plant, master=...)``
+        method (the law (6) and its channel bank, also under ``run.u_max``) and it finds that
+        the controller does not fit the plant: another order, another number of gains than
+        states, ... (a :class:`~fracsync.control.ConfigFieldError` naming the field).
     SimulationDiverged
         If the plant or master state becomes non-finite or overflows, or the controller
         returns a non-finite input or raises an ``ArithmeticError``; ``exc.partial`` is the
@@ -386,6 +391,10 @@ def simulate(
                 f"reference.tabulate must return two arrays of shape {(n_steps + 1, d)}"
             )
 
+    # the checks an experiment file meets (a controller that knows its plant's shape says so)
+    check_plant = getattr(controller, "check_plant", None)
+    if callable(check_plant):
+        check_plant(plant, master=master)
     reset = getattr(controller, "reset", None)
     if callable(reset):
         reset()
