@@ -53,3 +53,11 @@ def test_a_plant_order_outside_the_unit_interval_is_blamed_on_the_plant() -> Non
 def test_a_fitting_controller_runs() -> None:
     res = simulate(DuffingSlave(), _ctrl(), master=DuffingMaster(), t_final=0.01, dt=1e-3)
     assert np.all(np.isfinite(res.u))
+
+
+def test_a_result_prints_its_shape_not_its_arrays() -> None:
+    res = simulate(DuffingSlave(), _ctrl(), master=DuffingMaster(), t_final=0.05, dt=1e-3)
+    text = repr(res)
+    assert text.startswith("Result(51 samples, t = 0 .. 0.05, states ['x1', 'x2'], inputs ['u1']")
+    assert "u_fb" in text and len(text) < 400
+    assert "array(" not in text

@@ -24,7 +24,7 @@ def add_compare_parser(subparsers: Any) -> argparse.ArgumentParser:
         description=(
             "Run every variant of SPEC (a TOML file, see docs/compare.md) on every draw of its "
             "population and write DIR/compare.csv: per metric the mean paired relative "
-            "difference, its 95 %% t-interval, the sign counts and a verdict. Rerunning the "
+            "difference, its 95 % t-interval, the sign counts and a verdict. Rerunning the "
             "same command resumes: finished runs are skipped."
         ),
     )

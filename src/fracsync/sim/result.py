@@ -128,6 +128,17 @@ class Result:
     def __len__(self) -> int:
         return int(self.t.shape[0])
 
+    def __repr__(self) -> str:
+        # shapes and labels, not the arrays (a 10 s run holds 10^4 samples of each)
+        n = int(np.shape(self.t)[0]) if np.ndim(self.t) else 0
+        span = f"t = {float(self.t[0]):g} .. {float(self.t[-1]):g}" if n else "empty"
+        parts = ", ".join(sorted(self.parts)) or "none"
+        info = ", ".join(sorted(self.info)) or "none"
+        return (
+            f"Result({n} samples, {span}, states {list(self.state_names or ())}, inputs "
+            f"{list(self.input_names or ())}, parts: {parts}; info: {info})"
+        )
+
     def metrics(self, *, settle_time: float = 2.0) -> dict[str, float]:
         """Error metrics of every component and control energy/peak; see :mod:`.metrics`."""
         out = error_metrics(self.t, self.e, settle_time=settle_time)
