@@ -242,8 +242,13 @@ def test_a_killed_study_resumes_without_recomputing_a_finished_trial(
         os.kill(proc.pid, sig)
     finally:
         status = proc.wait()
-    # SIGTERM is handled as Ctrl-C: the command stops cleanly with status 143
+    # SIGTERM is handled as Ctrl-C: the command stops cleanly with status 143, in one line
     assert status == (143 if sig == signal.SIGTERM else -signal.SIGKILL)
+    if sig == signal.SIGTERM:
+        assert proc.stderr is not None
+        assert proc.stderr.read().decode().splitlines() == [
+            f"fracsync tune: terminated; rerun the same command to resume in {out}"
+        ]
     with sqlite3.connect(out / "study.db") as con:
         finished = con.execute("SELECT number FROM trials WHERE state = 'COMPLETE'").fetchall()
     assert 3 <= len(finished) < 40, "the study was not killed midway"
@@ -276,3 +281,93 @@ def test_a_scaled_parameter_scales_rows_of_mfs_entry_by_entry() -> None:
     p = TuneParameter("controller.estimator.network.sigma", "loguniform", (0.5, 2.0), True)
     assert p.apply(2.0, [[1.0, 2.0], [3.0, 4.0]]) == [[2.0, 4.0], [6.0, 8.0]]
     assert p.apply(0.5, [1.0, 3.0]) == [0.5, 1.5]
+
+
+# ---------------------------------------------------------------- resuming is the same search
+
+
+def _interrupt_at(monkeypatch: pytest.MonkeyPatch, call: int) -> None:
+    """Ctrl-C when the ``call``-th trial (counted from 1) starts its runs."""
+    from fracsync.experiments import compare
+
+    real, calls = compare.run_compare, [0]
+
+    def run_compare(*args: object, **kwargs: object) -> object:
+        calls[0] += 1
+        if calls[0] == call:
+            raise KeyboardInterrupt
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(compare, "run_compare", run_compare)
+
+
+def _finished(out: Path) -> list[tuple[dict, float, bool]]:
+    import optuna
+
+    study = optuna.load_study(study_name="fracsync-tune", storage=f"sqlite:///{out}/study.db")
+    return [
+        (t.params, t.value, bool(t.user_attrs.get("untuned")))
+        for t in study.get_trials(deepcopy=False)
+        if t.state.name == "COMPLETE"
+    ]
+
+
+@pytest.mark.reliability(
+    tried="fracsync tune interrupted (Ctrl-C) at its first or fourth trial, then resumed",
+    happens="the same study as without the interruption: the same trials, values and best "
+    "(each trial's sampler seeded from the seed and its place, not restarted)",
+)
+@pytest.mark.parametrize("call", [1, 4])
+def test_an_interrupted_study_resumes_into_the_uninterrupted_one(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, call: int
+) -> None:
+    cfg, space = _files(tmp_path)
+    whole = run_tune(cfg, space, tmp_path / "whole", workers=1, trials=7)
+    with monkeypatch.context() as m:
+        _interrupt_at(m, call)
+        with pytest.raises(KeyboardInterrupt):
+            run_tune(cfg, space, tmp_path / "cut", workers=1, trials=7)
+    resumed = run_tune(cfg, space, tmp_path / "cut", workers=1, trials=7)
+    assert _finished(tmp_path / "cut") == _finished(tmp_path / "whole")
+    # no proposal repeated (a restarted sampler proposes its first trials again)
+    gammas = [p["controller.estimator.gamma"] for p, _, _ in _finished(tmp_path / "whole")]
+    assert len(set(gammas)) == len(gammas) == 7
+    assert (resumed.best, resumed.best_score, resumed.untuned_score) == (
+        whole.best,
+        whole.best_score,
+        whole.untuned_score,
+    )
+
+
+@pytest.mark.reliability(
+    tried="Ctrl-C in fracsync tune during a trial, then the same command again",
+    happens="exit 130 with one line (no Optuna traceback); the rerun names the trial it "
+    "enqueues again by its number in trials.csv",
+)
+def test_an_interrupt_is_one_line_and_the_rerun_numbers_the_trial_as_trials_csv(
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    capfd: pytest.CaptureFixture[str],
+    caplog: pytest.LogCaptureFixture,
+) -> None:
+    cfg, space = _files(tmp_path)
+    out = tmp_path / "out"
+    args = ["tune", str(cfg), "--space", str(space), "--out", str(out), "--workers", "1"]
+    with monkeypatch.context() as m:
+        _interrupt_at(m, 3)
+        assert main([*args, "--quiet"]) == 130
+    err = capfd.readouterr().err
+    # Optuna's handler may hold another stream than this test's: its records are checked too
+    assert not [r.getMessage() for r in caplog.records if r.name.startswith("optuna")]
+    assert err.splitlines() == [
+        f"fracsync tune: interrupted; rerun the same command to resume in {out}"
+    ]
+    assert main(args) == 0
+    err = capfd.readouterr().err
+    failed = [
+        row.split(",")[0]
+        for row in (out / "trials.csv").read_text().splitlines()
+        if ",FAIL," in row
+    ]
+    assert failed == ["2"]
+    assert "tune: trial 2 was interrupted; enqueued again" in err, err

@@ -45,6 +45,8 @@ the tuning population.
 Resuming: the study lives in ``DIR/study.db``; each trial's runs in ``DIR/trials/<id>/`` (a
 compare folder, resumable run by run). A rerun after a kill recomputes no finished trial;
 a trial that was running is re-enqueued with its parameters, and its finished runs are reused.
+A resumed study is the study an uninterrupted run makes: the same trials, the same values (see
+:func:`_optimize`: each trial's sampler is seeded from ``sampler_seed`` and the trial's place).
 
 (Over 500 lines, kept whole: the space reader, the study, the trial objective, the held-out
 verdict and the tuned file are one job whose parts share the space's and the study's state.)
@@ -414,6 +416,47 @@ def _trial_id(overrides: Mapping[str, Any]) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
+def _trial_seed(sampler_seed: int, position: int) -> int:
+    """The sampler's seed for the study's trial at ``position`` (its finished trials before it)."""
+    import numpy as np
+
+    return int(np.random.SeedSequence((sampler_seed, position)).generate_state(1)[0])
+
+
+def _optimize(
+    optuna: Any, study: Any, objective: Callable[[Any], float], budget: int, sampler_seed: int
+) -> None:
+    """Run trials (Optuna's ask and tell) until ``budget`` of them are complete or pruned.
+
+    Each trial is proposed by a TPE sampler made for it, seeded from ``(sampler_seed,
+    position)``, where ``position`` counts the finished (complete or pruned) trials before it.
+    TPE proposes from its random generator and the study's finished trials, which the storage
+    keeps; one sampler seeded once for a whole call would restart its generator when a study
+    resumes, and propose its first trials again. Seeded by position, a trial's proposal is a
+    function of the seed, its place and the trials before it, which an interrupted study and an
+    uninterrupted one share: the trial in flight when it stopped is failed (TPE ignores failed
+    trials) and enqueued again with its values, which the sampler drew at the same place from
+    the same history; its successors are then drawn as without the interruption.
+
+    An interrupt (or any error) fails the trial in flight and goes on, with no log of Optuna's
+    (``study.optimize`` logs the interrupt's traceback).
+    """
+    states = optuna.trial.TrialState
+    done = (states.COMPLETE, states.PRUNED)
+    while (position := len(study.get_trials(deepcopy=False, states=done))) < budget:
+        study.sampler = optuna.samplers.TPESampler(seed=_trial_seed(sampler_seed, position))
+        trial = study.ask()
+        try:
+            value = objective(trial)
+        except optuna.TrialPruned:
+            study.tell(trial, state=states.PRUNED)
+            continue
+        except BaseException:
+            study.tell(trial, state=states.FAIL)
+            raise
+        study.tell(trial, value)
+
+
 @contextmanager
 def _executor(workers: int | None, scheduler: str | None) -> Iterator[Any]:
     """One executor for the whole study (a pool's workers compile their kernels once)."""
@@ -571,9 +614,11 @@ def run_tune(
         requeued = set(study.user_attrs.get("requeued", []))
         for tr in study.get_trials(deepcopy=False, states=(states.FAIL,)):
             if tr.number not in requeued and tr.params:
-                study.enqueue_trial(tr.params, skip_if_exists=False)
+                # the untuned trial stays the untuned one (the tuned file reports its score)
+                attrs = {"untuned": True} if tr.user_attrs.get("untuned") else None
+                study.enqueue_trial(tr.params, user_attrs=attrs, skip_if_exists=False)
                 requeued.add(tr.number)
-                tell(f"tune: trial {tr.number + 1} was interrupted; enqueued again")
+                tell(f"tune: trial {tr.number} was interrupted; enqueued again")
         study.set_user_attr("requeued", sorted(requeued))
         untuned = _untuned_draws(sp, resolved)
         if untuned is not None and not study.trials:
@@ -607,14 +652,12 @@ def run_tune(
                 value = score if math.isfinite(score) else PENALTY
                 best = min([value, *(t.value for t in study.best_trials)])
                 tell(
-                    f"tune: trial {trial.number + 1} ({done_count() + 1}/{budget}) score "
+                    f"tune: trial {trial.number} ({done_count() + 1}/{budget}) score "
                     f"{value:.4g} (best {best:.4g}) after {time.perf_counter() - t0:.1f} s"
                 )
                 return value
 
-            remaining = budget - done_count()
-            if remaining > 0:
-                study.optimize(objective, n_trials=remaining, catch=())
+            _optimize(optuna, study, objective, budget, sp.sampler_seed)
             complete = study.get_trials(deepcopy=False, states=(states.COMPLETE,))
             if not complete:
                 raise ConfigError(
