@@ -38,6 +38,23 @@ def test_metrics_in_result_json_use_the_settling_time(tmp_path: Path) -> None:
 
 
 @pytest.mark.reliability(
+    tried="fracsync run with run.settle_time = nan, 100 (beyond t_final) or -1",
+    happens="exit 2 naming the file, run.settle_time and the value; nothing written (it gave "
+    "null metrics, or was silently taken as 0)",
+)
+@pytest.mark.parametrize("value", ["nan", "100.0", "-1.0"])
+def test_a_settle_time_outside_the_run_is_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], value: str
+) -> None:
+    out = tmp_path / "out"
+    cfg = _write(tmp_path, f"[run]\nt_final = 0.05\nsettle_time = {value}\n")
+    assert _run(cfg, out) == 2
+    err = capsys.readouterr().err
+    assert "my.toml: key 'run.settle_time'" in err and f"got {float(value)!r}" in err, err
+    assert not out.exists()
+
+
+@pytest.mark.reliability(
     tried="fracsync run of a config with a negative run.dt",
     happens="exit 2 naming the file and run.dt; nothing written",
 )

@@ -161,8 +161,10 @@ def test_a_delay_longer_than_the_run_allocates_for_the_run() -> None:
 
 
 @reliability(
-    tried="a config with run.t_final = 1e9 given to fracsync run (or reproduce, sweep, compare)",
-    happens="refused while the config is checked (exit 2, naming run.t_final), before any run",
+    tried="run.t_final = 1e9 in a config given to fracsync run, a compare spec's base, or a "
+    "sweep spec's [base] or [grid]",
+    happens="refused while the spec is checked (exit 2, naming the file, the key and the value), "
+    "before any run",
 )
 def test_an_oversized_config_is_refused_when_checked(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
@@ -172,6 +174,22 @@ def test_an_oversized_config_is_refused_when_checked(
     err = capsys.readouterr().err
     assert "key 'run.t_final'" in err and "needs about" in err
     assert not (tmp_path / "o").exists()
+    compare = tmp_path / "compare.toml"
+    compare.write_text(
+        'base = "big.toml"\nroot_seed = 0\n[variants.a]\n[population]\nn = 2\n'
+        '[[comparisons]]\na = "a"\nb = "a"\n'
+    )
+    assert main(["compare", str(compare), "--out", str(tmp_path / "c"), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "compare.toml" in err and "run.t_final" in err and "needs about" in err
+    for table in ("[base.run]\nt_final = 1e9\n", "[grid.run]\nt_final = [1.0, 1e9]\n"):
+        sweep = tmp_path / "sweep.toml"
+        sweep.write_text(f'experiment = "example1"\nroot_seed = 0\n{table}')
+        assert main(["sweep", str(sweep), "--out", str(tmp_path / "s"), "--quiet"]) == 2
+        err = capsys.readouterr().err
+        key = "base.run.t_final" if "base" in table else "grid.run.t_final"
+        assert f"sweep.toml: key '{key}': value 1000000000.0: this request needs about" in err
+    assert not (tmp_path / "c").exists() and not (tmp_path / "s").exists()
 
 
 def test_the_memory_budget_can_be_lifted_or_lowered(monkeypatch: pytest.MonkeyPatch) -> None:

@@ -254,3 +254,25 @@ def test_the_shipped_specs_load(monkeypatch: pytest.MonkeyPatch) -> None:
         assert "fracsync compare" in text.split("\n\n")[0], f"{path}: no command in its header"
         # held-out and tuning populations are different draws of the same kind
         assert spec.root_seed == (101 if "tuning" in path.name else 2), path
+
+
+@pytest.mark.reliability(
+    tried="a compare spec whose [population.grid] has gamma = -1 as its second stratum",
+    happens="refused when the spec is read (every variant built on every stratum and draw), "
+    "naming the grid's key and the value; only the first stratum was built",
+)
+def test_every_stratum_and_draw_is_built_before_any_run() -> None:
+    spec = {
+        "base": "example1",
+        "root_seed": 0,
+        "window": [0.01, 0.05],
+        "common": {"run": {"t_final": 0.05}},
+        "variants": {"a": {}},
+        "population": {"n": 2, "grid": {"controller.estimator.gamma": [1e6, -1.0]}},
+        "comparisons": [{"a": "a", "b": "a"}],
+    }
+    with pytest.raises(ConfigError) as info:
+        load_compare_spec(spec)
+    assert "key 'population.grid.controller.estimator.gamma': value -1.0: must be" in str(
+        info.value
+    )

@@ -178,3 +178,41 @@ def test_an_unreachable_scheduler_is_a_clear_error(write_spec, tmp_path: Path) -
         SweepError, match=r"cannot reach the Dask scheduler at 'tcp://127\.0\.0\.1:9'"
     ):
         run_sweep(_spec(write_spec), tmp_path / "out", scheduler="tcp://127.0.0.1:9")
+
+
+@pytest.mark.reliability(
+    tried="a sweep of example1 with grid gamma = -1 or NaN, order = 1.5, t_final = -1, "
+    "run.settle_time = 100 in [base], or a [random] range of negative gammas",
+    happens="refused before the first run (exit 2), naming the file, the spec's key and the "
+    "value, as fracsync run and compare refuse them; no run is made",
+)
+@pytest.mark.parametrize(
+    ("table", "key", "value"),
+    [
+        (
+            "[grid.controller.estimator]\ngamma = [1e6, -1.0]",
+            "grid.controller.estimator.gamma",
+            "-1.0",
+        ),
+        ("[grid.controller.estimator]\ngamma = [nan]", "grid.controller.estimator.gamma", "nan"),
+        ("[grid.controller.feedback]\norder = [1.5]", "grid.controller.feedback.order", "1.5"),
+        ("[grid.run]\nt_final = [0.05, -1.0]", "grid.run.t_final", "-1.0"),
+        ("[base.run]\nsettle_time = 100.0", "base.run.settle_time", "100.0"),
+        (
+            "[random]\nn = 2\n[random.controller.estimator]\ngamma = { uniform = [-5.0, -1.0] }",
+            "random.controller.estimator.gamma",
+            "-",
+        ),
+    ],
+)
+def test_every_value_of_a_sweep_is_checked_before_the_first_run(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], table: str, key: str, value: str
+) -> None:
+    spec = tmp_path / "spec.toml"
+    base = "" if table.startswith("[base") else "[base.run]\nt_final = 0.05\n"
+    spec.write_text(f'experiment = "example1"\nroot_seed = 0\n{base}{table}\n')
+    out = tmp_path / "out"
+    assert sweep_main(["sweep", str(spec), "--out", str(out), "--workers", "1", "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert f"spec.toml: key '{key}': value {value}" in err, err
+    assert not out.exists()

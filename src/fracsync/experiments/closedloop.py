@@ -476,6 +476,18 @@ def _run_options(run: Mapping[str, Any], source: str) -> dict[str, Any]:
             source=source,
             key="run.noise",
         )
+    settle = run.get("settle_time", 0.0)  # the metrics' start; < t_final when a file sets it
+    if not (
+        isinstance(settle, (int, float))
+        and not isinstance(settle, bool)
+        and math.isfinite(settle)
+        and settle >= 0
+    ):
+        raise ConfigError(
+            f"expected a finite number of seconds >= 0, got {settle!r}",
+            source=source,
+            key="run.settle_time",
+        )
     return {"t_final": t_final, "dt": dt, "memory": str(memory), "noise": noise}
 
 
@@ -549,10 +561,25 @@ def run_closed_loop(
     return build_closed_loop(config, seed, source=source).run()
 
 
+def _check_run(name: str) -> Any:
+    """The check of experiment ``name``'s runs: what ``fracsync run`` checks of a file."""
+
+    def check(
+        config: Mapping[str, Any],
+        given: Mapping[str, Any],
+        seed: np.random.SeedSequence,
+        source: str,
+    ) -> None:
+        resolve_config({**given, "experiment": name}, source=source)  # the file's checks
+        build_closed_loop(config, seed, source=source)  # and the objects of the run itself
+
+    return check
+
+
 def _register(name: str) -> None:
     defaults = example_config(name)
 
-    @register_experiment(name, defaults=defaults)
+    @register_experiment(name, defaults=defaults, check=_check_run(name))
     def _run(config: dict[str, Any], seed: np.random.SeedSequence) -> RunOutput:
         res = run_closed_loop(config, seed)
         settle = float(config["run"].get("settle_time", 2.0))

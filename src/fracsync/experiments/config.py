@@ -137,6 +137,27 @@ def _refuse_moved(user: Mapping[str, Any], source: str) -> None:
         raise ConfigError(moved_to(key, "controller."), source=source, key=path)
 
 
+def _check_settle_time(checked: Mapping[str, Any], merged: Mapping[str, Any], source: str) -> None:
+    """A ``run.settle_time`` the file sets: a finite number of seconds in ``[0, t_final)``.
+
+    (A base's own value is not held to a shorter horizon the file sets: the settled metrics,
+    ``max_e*`` and ``steady_rms_e*``, are then empty.)
+    """
+    if "settle_time" not in checked.get("run", {}):
+        return
+    settle, t_final = checked["run"]["settle_time"], merged.get("run", {}).get("t_final")
+    finite_t = isinstance(t_final, (int, float)) and math.isfinite(t_final) and t_final > 0
+    ok = isinstance(settle, (int, float)) and math.isfinite(settle) and settle >= 0
+    if not ok or (finite_t and settle >= t_final):
+        horizon = f" and < t_final = {t_final!r}" if finite_t else ""
+        raise ConfigError(
+            f"expected a finite number of seconds >= 0{horizon} (the metrics after it), "
+            f"got {settle!r}",
+            source=source,
+            key="run.settle_time",
+        )
+
+
 def resolve_config(user: Mapping[str, Any], *, source: str = "<config>") -> dict[str, Any]:
     """Validate ``user`` against its base (``experiment = "..."``, default ``example1``).
 
@@ -161,6 +182,7 @@ def resolve_config(user: Mapping[str, Any], *, source: str = "<config>") -> dict
         if sys_name is not None and sys_name != base.get(table, {}).get(name_key):
             base.setdefault(table, {})["params"] = {}
     merged = merge_config(base, checked)
+    _check_settle_time(checked, merged, source)
     # The controller samples at the loop's step: follow run.dt unless both are given.
     run_dt = merged.get("run", {}).get("dt")
     ctrl = merged.get("controller", {})

@@ -22,6 +22,7 @@ from .targets import BUILTIN_EXPERIMENTS
 
 __all__ = [
     "Experiment",
+    "ExperimentCheck",
     "ExperimentFunc",
     "RunOutput",
     "check_value",
@@ -72,6 +73,11 @@ class RunOutput:
 
 ExperimentFunc = Callable[[dict[str, Any], np.random.SeedSequence], RunOutput]
 
+#: ``check(config, given, seed, source)``: see :attr:`Experiment.check`.
+ExperimentCheck = Callable[
+    [Mapping[str, Any], Mapping[str, Any], np.random.SeedSequence, str], None
+]
+
 
 @dataclass(frozen=True)
 class Experiment:
@@ -88,12 +94,18 @@ class Experiment:
         and types that configs may use.
     module
         The module that defines ``func``; worker processes import it to find the experiment.
+    check
+        ``check(config, given, seed, source)``, or ``None``: raises a
+        :class:`~fracsync.ConfigError` naming the config's key when ``func`` would refuse
+        ``config`` (the full config of a run; ``given`` the values a spec sets in it, nested;
+        ``seed`` the run's), without running it. Drivers call it on every run before the first.
     """
 
     name: str
     func: ExperimentFunc
     defaults: Mapping[str, Any]
     module: str
+    check: ExperimentCheck | None = None
 
     def config(self, overrides: Mapping[str, Any] | None = None) -> dict[str, Any]:
         """Return the defaults with ``overrides`` (nested, already validated) merged in."""
@@ -112,7 +124,7 @@ _REGISTRY: dict[str, Experiment] = {}
 
 
 def register_experiment(
-    name: str, *, defaults: Mapping[str, Any]
+    name: str, *, defaults: Mapping[str, Any], check: ExperimentCheck | None = None
 ) -> Callable[[ExperimentFunc], ExperimentFunc]:
     """Register ``run(config, seed) -> RunOutput`` under ``name`` (a decorator).
 
@@ -124,6 +136,9 @@ def register_experiment(
     defaults
         Nested dict of the experiment's parameters and their defaults. Leaves must be
         ``bool``, ``int``, ``float``, ``str`` or lists of those (``None`` accepts any value).
+    check
+        Checks a run's values before anything runs (see :attr:`Experiment.check`); without
+        it, only the values' types are checked (against ``defaults``).
 
     Returns
     -------
@@ -156,7 +171,7 @@ def register_experiment(
             raise ValueError(
                 f"experiment {name!r} is already registered by {old.module}.{_qualname(old.func)}"
             )
-        _REGISTRY[name] = Experiment(name, func, frozen_defaults, module)
+        _REGISTRY[name] = Experiment(name, func, frozen_defaults, module, check)
         return func
 
     return decorator

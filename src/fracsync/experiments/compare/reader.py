@@ -140,16 +140,21 @@ class SpecReader(PopulationReader):
         except ConfigError as exc:
             raise self.fail("base", str(exc)) from None
 
-    def rekey(self, exc: ConfigError, prefix: str) -> ConfigError:
-        """``exc`` (from a closed-loop config) re-addressed into this spec at ``prefix``."""
+    @staticmethod
+    def bare(exc: ConfigError) -> str:
+        """The message of ``exc`` without its file and key."""
         message = str(exc)
         head = ": ".join(
             [*([str(exc.source)] if exc.source else []), *([f"key {exc.key!r}"] if exc.key else [])]
         )
         if head and message.startswith(head + ": "):
             message = message[len(head) + 2 :]
+        return message
+
+    def rekey(self, exc: ConfigError, prefix: str) -> ConfigError:
+        """``exc`` (from a closed-loop config) re-addressed into this spec at ``prefix``."""
         key = f"{prefix}.{exc.key}" if exc.key else prefix
-        return self.fail(key, message)
+        return self.fail(key, self.bare(exc))
 
     def closed_loop_variants(
         self,
@@ -260,16 +265,27 @@ class SpecReader(PopulationReader):
         return knows, labels
 
     def check_buildable(self, spec: CompareSpec) -> None:
-        """Build every variant's loop on draw 0 (refused gains, bad params, before any run)."""
+        """Build every run's loop: each variant on each stratum and draw (refused gains, bad
+        params, a grid or drawn value out of range), before any run.
+
+        An error names the key that set the value: the grid's, the population's (with the
+        drawn value), or else the variant's.
+        """
         from ..closedloop import build_closed_loop
 
-        stratum = spec.strata[0]
-        for name in spec.variants:
+        grid = [path for path, _ in spec.grid]
+        drawn = [path for p in spec.population for path in (p.path, *p.also)]
+        for point in spec.points():
             try:
-                config = spec.run_config(name, 0, stratum)["config"]
-                build_closed_loop(config, spec.seed(0), source=self.source)
+                build_closed_loop(point.config["config"], point.seed, source=self.source)
             except ConfigError as exc:
-                raise self.rekey(exc, f"variants.{name}") from None
+                key = exc.key or ""
+                for prefix, paths in (("population.grid", grid), ("population", drawn)):
+                    for path in paths:
+                        if key == path or key.startswith(f"{path}.") or path.startswith(f"{key}."):
+                            message = f"value {point.params[path]!r}: {self.bare(exc)}"
+                            raise self.fail(f"{prefix}.{path}", message) from None
+                raise self.rekey(exc, f"variants.{point.params['variant']}") from None
 
     # -- window, metrics, comparisons --------------------------------------------------------
 

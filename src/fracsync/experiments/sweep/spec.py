@@ -244,7 +244,9 @@ def load_spec(spec: str | os.PathLike[str] | Mapping[str, Any]) -> SweepSpec:
             text = tomli_w.dumps(raw)
         except TypeError as exc:
             raise ConfigError(f"cannot be written as TOML: {exc}", source=source) from None
-    return SweepSpec(**parsed, source=source, raw=raw, text=text)
+    out = SweepSpec(**parsed, source=source, raw=raw, text=text)
+    _Validator(source).runs(out)
+    return out
 
 
 class _Validator:
@@ -303,6 +305,58 @@ class _Validator:
             "save_trajectories": save,
             "metric_bound": float(bound),
         }
+
+    def runs(self, spec: SweepSpec) -> None:
+        """Every run's config checked by its experiment (:attr:`Experiment.check`).
+
+        Each distinct configuration once (repeats share theirs); an error names the spec's
+        key that set the value (``grid.*``, ``random.*``, ``base.*``) and the value.
+        """
+        exp = get_experiment(spec.experiment)
+        if exp.check is None:
+            return
+        for p in spec.points():
+            if p.repeat:
+                continue
+            given = copy.deepcopy(dict(spec.base))
+            for path, value in p.params.items():
+                set_path(given, path, copy.deepcopy(value))
+            try:
+                exp.check(p.config, given, p.seed, self.source)
+            except ConfigError as exc:
+                raise self.at(spec, p, exc) from None
+
+    def at(self, spec: SweepSpec, point: RunPoint, exc: ConfigError) -> ConfigError:
+        """``exc`` (about a run's config) re-addressed to the key of the spec that set it."""
+        message = str(exc)
+        head = ": ".join(
+            [*([str(exc.source)] if exc.source else []), *([f"key {exc.key!r}"] if exc.key else [])]
+        )
+        if head and message.startswith(head + ": "):
+            message = message[len(head) + 2 :]
+        key = exc.key or ""
+
+        def sets(path: str) -> bool:  # the value at ``path`` holds or is held by ``key``
+            return bool(key) and (
+                key == path or key.startswith(f"{path}.") or path.startswith(f"{key}.")
+            )
+
+        for section, paths in (
+            ("grid", [q for q, _ in spec.grid]),
+            ("random", [q for q, _ in spec.random]),
+        ):
+            for path in paths:
+                if sets(path):
+                    value = point.params[path]
+                    return self.fail(f"{section}.{path}", f"value {value!r}: {message}")
+        for path, value in iter_leaves(spec.base):
+            if sets(path):
+                return self.fail(f"base.{path}", f"value {value!r}: {message}")
+        at = ", ".join(f"{q} = {v!r}" for q, v in point.params.items())
+        return self.fail(
+            key or None,
+            f"{message} (experiment {spec.experiment!r}'s value" + (f", at {at})" if at else ")"),
+        )
 
     def experiment(self, name: str) -> Experiment:
         try:
