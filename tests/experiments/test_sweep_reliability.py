@@ -216,3 +216,39 @@ def test_every_value_of_a_sweep_is_checked_before_the_first_run(
     err = capsys.readouterr().err
     assert f"spec.toml: key '{key}': value {value}" in err, err
     assert not out.exists()
+
+
+@pytest.mark.reliability(
+    tried="save_trajectories = true in a sweep of example1 (or of an experiment that returns "
+    "no arrays)",
+    happens="each run's t, x, y, e, u saved in its .npz (it saved none: the records said "
+    "file null); an experiment that returns none has its runs failed, saying so",
+)
+def test_every_experiment_saves_its_trajectories_or_says_it_cannot(tmp_path: Path) -> None:
+    import numpy as np
+
+    from fracsync.experiments import RunOutput, register_experiment
+
+    spec = {
+        "experiment": "example1",
+        "root_seed": 0,
+        "save_trajectories": True,
+        "base": {"run": {"t_final": 0.02, "settle_time": 0.01}},
+        "grid": {"controller": {"estimator": {"gamma": [1e6, 2e6]}}},
+    }
+    res = run_sweep(spec, tmp_path / "ex1", workers=1, progress=False)
+    assert res.counts["ok"] == 2
+    for rec in _records(tmp_path / "ex1").values():
+        with np.load(tmp_path / "ex1" / "runs" / rec["trajectories"]["file"]) as npz:
+            assert sorted(npz.files) == ["e", "t", "u", "x", "y"]
+            assert npz["t"].shape == (21,) and npz["e"].shape == (21, 2)
+
+    @register_experiment("no_arrays", defaults={"a": 1.0})
+    def no_arrays(config: dict, seed: np.random.SeedSequence) -> RunOutput:
+        return RunOutput(metrics={"a": config["a"]})
+
+    spec = {"experiment": "no_arrays", "root_seed": 0, "save_trajectories": True}
+    res = run_sweep(spec, tmp_path / "none", workers=1, progress=False)
+    assert res.counts["failed"] == 1
+    (rec,) = _records(tmp_path / "none").values()
+    assert "returned no trajectories but the spec asks for them" in rec["error"]

@@ -583,7 +583,9 @@ def _register(name: str) -> None:
     def _run(config: dict[str, Any], seed: np.random.SeedSequence) -> RunOutput:
         res = run_closed_loop(config, seed)
         settle = float(config["run"].get("settle_time", 2.0))
-        return RunOutput(metrics=res.metrics(settle_time=settle))
+        # the arrays are kept only when a sweep saves them (save_trajectories = true)
+        traj = {"t": res.t, "x": res.x, "y": res.y, "e": res.e, "u": res.u}
+        return RunOutput(metrics=res.metrics(settle_time=settle), trajectories=traj)
 
     _run.__name__ = _run.__qualname__ = f"run_{name}"
 

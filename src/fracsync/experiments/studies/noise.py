@@ -103,6 +103,7 @@ def run_noise(config: dict[str, Any], seed: np.random.SeedSequence) -> RunOutput
     }
     base = merge_config(base, {"run": run})
     metrics: dict[str, float] = {}
+    traj: dict[str, Any] = {}
     for name in config["variants"]:
         if name not in NOISE_VARIANTS:
             raise ConfigError(
@@ -111,9 +112,11 @@ def run_noise(config: dict[str, Any], seed: np.random.SeedSequence) -> RunOutput
             )
         cfg = merge_config(base, {"controller": NOISE_VARIANTS[name]})
         # The same seed for every variant: the same noise sequence, hence paired results.
-        m = run_closed_loop(cfg, seed).metrics(settle_time=run["settle_time"])
+        res = run_closed_loop(cfg, seed)
+        m = res.metrics(settle_time=run["settle_time"])
         metrics.update({f"{name}.{k}": m[k] for k in NOISE_METRICS})
-    return RunOutput(metrics=metrics)
+        traj.update({f"{name}.t": res.t, f"{name}.e": res.e, f"{name}.u": res.u})
+    return RunOutput(metrics=metrics, trajectories=traj)
 
 
 def reproduce_noise(

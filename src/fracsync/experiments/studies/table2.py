@@ -143,7 +143,7 @@ def run_table2(config: dict[str, Any], seed: np.random.SeedSequence) -> RunOutpu
     m = res.metrics(settle_time=float(cfg["run"]["settle_time"]))
     keep = ("rss_e", "mse_e", "max_e", "steady_rms_e")
     metrics = {k: v for k, v in m.items() if k.startswith(keep)}
-    traj: dict[str, Any] = {}
+    traj: dict[str, Any] = {"t": res.t, "y": res.y, "e": res.e}
     if "tau_kappa_schedule" in res.info:
         traj["kappa_schedule"] = np.asarray(res.info["tau_kappa_schedule"])
     return RunOutput(metrics=metrics, trajectories=traj)

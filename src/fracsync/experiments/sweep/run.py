@@ -115,6 +115,10 @@ def _beyond(metrics: Mapping[str, Any], bound: float) -> str:
     return ""
 
 
+class _NoTrajectories(Exception):
+    """A run asked for trajectories returned none."""
+
+
 def _run_one(task: _Task) -> _Outcome:
     point = task.point
     start = time.perf_counter()
@@ -128,9 +132,17 @@ def _run_one(task: _Task) -> _Outcome:
         metrics = dict(out.metrics)
         if task.save_trajectories:
             trajectories = dict(out.trajectories)
+            if not trajectories:  # asked for and silently absent would read as saved
+                raise _NoTrajectories(
+                    f"experiment {task.experiment!r} returned no trajectories but the spec "
+                    "asks for them (save_trajectories = true): return them as "
+                    "RunOutput(trajectories=...), or set save_trajectories = false"
+                )
         error = _beyond(metrics, task.metric_bound)
         if error:
             status = "flagged"
+    except _NoTrajectories as exc:
+        status, error, metrics = "failed", str(exc), {}
     except _RunTimedOut:
         status, error = "timed_out", f"longer than the timeout of {task.timeout:g} s"
     except SimulationDiverged as exc:
