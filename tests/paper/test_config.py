@@ -216,7 +216,8 @@ def test_user_module_next_to_the_config_is_importable(tmp_path: Path) -> None:
     sub = tmp_path / "exp"
     sub.mkdir()
     (sub / "nextdoor.py").write_text(
-        "from fracsync.systems import DuffingSlave\n"
+        "from fracsync.systems import DuffingSlave, system_factory\n"
+        "@system_factory\n"
         "def make(**kw):\n"
         "    return DuffingSlave(**kw)\n"
     )
@@ -284,3 +285,36 @@ def test_every_controller_field_is_a_key_of_the_file_with_its_type(tmp_path: Pat
         set_path(over, path, wrong)
         with pytest.raises(ConfigError, match=rf"^f\.toml: key 'controller\.{path}': expected "):
             check_file({"controller": over}, "f.toml")
+
+
+@pytest.mark.reliability(
+    tried='plant.system = "os:system" with params.command = "touch FILE" (or builtins:eval, an '
+    "unmarked function, a class that is no model) in a config",
+    happens="ConfigError on plant.system (exit 2) while the config is checked: nothing named is "
+    "called, no command runs; a model class, a model instance or a function marked "
+    "@system_factory is accepted",
+)
+@pytest.mark.parametrize("name", ["os:system", "builtins:eval", "shady:make", "shady:Touch"])
+def test_a_config_calls_only_models_and_marked_factories(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], name: str
+) -> None:
+    from fracsync.cli import main
+
+    touched = tmp_path / "touched"
+    (tmp_path / "shady.py").write_text(
+        "from pathlib import Path\n"
+        "def make(**kw):\n"
+        f"    Path({str(touched)!r}).touch()\n"
+        "class Touch:\n"
+        "    def __init__(self, **kw):\n"
+        f"        Path({str(touched)!r}).touch()\n"
+    )
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(
+        f"[run]\nt_final = 0.02\n[plant]\nsystem = {name!r}\n"
+        f"[plant.params]\ncommand = 'touch {touched}'\n"
+    )
+    assert main(["run", str(cfg), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert f"c.toml: key 'plant.system': {name!r} is a" in err and "not called" in err, err
+    assert not touched.exists() and not (tmp_path / "out").exists()

@@ -107,7 +107,7 @@ def build_system(
     section: Mapping[str, Any], *, source: str = "<config>", key: str = "plant"
 ) -> Any:
     """A system from ``{"system": name or "module:attr", "params": {...}}``."""
-    from ..systems import get_system
+    from ..systems import get_system, is_system_factory, model_problem
 
     name = section.get("system")
     params = dict(section.get("params", {}))
@@ -118,8 +118,13 @@ def build_system(
     try:
         if ":" in name:
             obj = _import_attr(name, source=source, key=f"{key}.system")
-            if isinstance(obj, type) or (callable(obj) and not hasattr(obj, "rhs")):
-                return obj(**params)  # a class or a factory
+            # checked before it is called: a model class, a marked factory, a model instance
+            factory = is_system_factory(obj)
+            why = None if factory else model_problem(obj)
+            if why is not None:
+                raise ConfigError(f"{name!r} {why}", source=source, key=f"{key}.system")
+            if factory or isinstance(obj, type):
+                return obj(**params)
             if params:
                 raise ConfigError(
                     "a system instance takes no params", source=source, key=f"{key}.params"

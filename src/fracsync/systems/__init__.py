@@ -27,6 +27,9 @@ _EXPORTS = {
     "DuffingMaster": ".duffing",
     "DuffingSlave": ".duffing",
     "eha_plant": ".eha_factory",
+    "is_system_factory": ".named",
+    "model_problem": ".named",
+    "system_factory": ".named",
     "LiuSlave": ".example2",
     "WangMaster": ".example2",
 }
@@ -44,8 +47,11 @@ __all__ = [
     "WangMaster",
     "eha_plant",
     "get_system",
+    "is_system_factory",
     "list_systems",
     "master_derivative",
+    "model_problem",
+    "system_factory",
 ]
 __getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)
 
@@ -64,3 +70,4 @@ if TYPE_CHECKING:
     from .duffing import DuffingMaster, DuffingSlave
     from .eha_factory import eha_plant
     from .example2 import LiuSlave, WangMaster
+    from .named import is_system_factory, model_problem, system_factory

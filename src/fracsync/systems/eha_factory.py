@@ -15,6 +15,7 @@ from typing import Any
 from .._validation import check_scalar_order
 from .adapters import ScaledSampledPlant
 from .eha import EHAParameters, EHAPlant
+from .named import system_factory
 
 __all__ = ["EHA_PHYSICAL_KEYS", "EHA_PLANT_KEYS", "eha_plant"]
 
@@ -31,6 +32,7 @@ _ADAPTER_KEYS = ("scale", "offset", "start", "order")
 EHA_PLANT_KEYS: tuple[str, ...] = EHA_PHYSICAL_KEYS + _PLANT_KEYS + _ADAPTER_KEYS
 
 
+@system_factory
 def eha_plant(**params: Any) -> ScaledSampledPlant:
     """The electro-hydrostatic actuator seen in the controller's units.
 
