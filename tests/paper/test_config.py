@@ -15,6 +15,7 @@ from fracsync.control import ControllerConfig
 from fracsync.control.config import MOVED
 from fracsync.experiments.closedloop import (
     _controller_fields,
+    build_closed_loop,
     build_controller,
     build_system,
     example_config,
@@ -318,3 +319,24 @@ def test_a_config_calls_only_models_and_marked_factories(
     err = capsys.readouterr().err
     assert f"c.toml: key 'plant.system': {name!r} is a" in err and "not called" in err, err
     assert not touched.exists() and not (tmp_path / "out").exists()
+
+
+def test_a_reference_function_of_a_config_must_be_marked(tmp_path: Path) -> None:
+    (tmp_path / "refs.py").write_text(
+        "import numpy as np\n"
+        "from fracsync.sim import reference_function\n"
+        "@reference_function\n"
+        "def zero(t):\n"
+        "    return np.zeros_like(t)\n"
+        "def plain(t):\n"
+        "    raise AssertionError('called')\n"
+    )
+    cfg = tmp_path / "c.toml"
+    for kind, ok in (("refs:zero", True), ("refs:plain", False), ("os:system", False)):
+        cfg.write_text(f"[run]\nt_final = 0.02\n[reference]\nkind = {kind!r}\n")
+        resolved = resolve_config(load_toml(cfg), source=str(cfg))
+        if ok:
+            assert build_closed_loop(resolved, source=str(cfg)).reference is not None
+            continue
+        with pytest.raises(ConfigError, match=r"key 'reference\.kind'.*not called"):
+            build_closed_loop(resolved, source=str(cfg))

@@ -153,7 +153,16 @@ def build_reference(section: Mapping[str, Any], *, source: str = "<config>") -> 
 
             return getattr(references, _SIGNALS[kind])(**params)
         if isinstance(kind, str) and ":" in kind:
+            from ..sim import is_reference_function
+
             func = _import_attr(kind, source=source, key="reference.kind")
+            if not is_reference_function(func):  # checked before it is called
+                raise ConfigError(
+                    f"{kind!r} is not a function marked @fracsync.sim.reference_function, and "
+                    "it is not called: mark your r(t) with it",
+                    source=source,
+                    key="reference.kind",
+                )
             return CallableReference(func, **params)
     except (TypeError, ValueError) as exc:
         raise ConfigError(str(exc), source=source, key="reference.params") from None

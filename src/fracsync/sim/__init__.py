@@ -13,6 +13,8 @@ from .references import (
     SquarePulse,
     Staircase,
     caputo_l1,
+    is_reference_function,
+    reference_function,
 )
 from .result import Result
 
@@ -30,5 +32,7 @@ __all__ = [
     "caputo_l1",
     "control_metrics",
     "error_metrics",
+    "is_reference_function",
+    "reference_function",
     "simulate",
 ]

@@ -16,11 +16,12 @@ Caputo derivatives exist: a jump has one that is singular at the edge);
 
 from __future__ import annotations
 
+import inspect
 import itertools
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Literal, Protocol
+from typing import Literal, Protocol, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -35,11 +36,41 @@ __all__ = [
     "SquarePulse",
     "Staircase",
     "caputo_l1",
+    "is_reference_function",
+    "reference_function",
 ]
 
 _DERIVATIVES = ("numeric", "setpoint")
 
 Array = NDArray[np.float64]
+
+
+_MARK = "__fracsync_reference_function__"
+
+F = TypeVar("F", bound=Callable[..., object])
+
+
+def reference_function(func: F) -> F:
+    """Mark ``func`` (a vectorised ``r(t)``) as a reference a config may name (a decorator).
+
+    ``[reference] kind = "module:func"`` then uses ``CallableReference(func, **params)``; an
+    unmarked callable (``"os:system"``, ``"numpy:sin"``) is refused before it is called.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from fracsync.sim import reference_function
+    >>> @reference_function
+    ... def ramp(t):
+    ...     return np.minimum(t, 1.0)
+    """
+    setattr(func, _MARK, True)
+    return func
+
+
+def is_reference_function(obj: object) -> bool:
+    """Whether ``obj`` is a callable marked with :func:`reference_function`."""
+    return callable(obj) and inspect.getattr_static(obj, _MARK, False) is True
 
 
 class Reference(Protocol):
