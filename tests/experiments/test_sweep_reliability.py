@@ -252,3 +252,22 @@ def test_every_experiment_saves_its_trajectories_or_says_it_cannot(tmp_path: Pat
     assert res.counts["failed"] == 1
     (rec,) = _records(tmp_path / "none").values()
     assert "returned no trajectories but the spec asks for them" in rec["error"]
+
+
+@pytest.mark.parametrize(
+    ("experiment", "table", "key", "value"),
+    [
+        ("table2", "[grid]\nkappa = [1, -3]", "grid.kappa", "-3"),
+        ("table2", "[base]\nt_final = -1.0", "base.t_final", "-1.0"),
+        ("table2_master", "[base]\nsettle_time = 50.0", "base.settle_time", "50.0"),
+        ("noise_example1", "[grid]\nnoise = [0.0, -0.1]", "grid.noise", "-0.1"),
+    ],
+)
+def test_the_studies_values_are_checked_before_the_first_run(
+    tmp_path: Path, experiment: str, table: str, key: str, value: str
+) -> None:
+    text = f'experiment = "{experiment}"\nroot_seed = 0\n{table}\n'
+    (tmp_path / "spec.toml").write_text(text)
+    with pytest.raises(ConfigError) as info:
+        load_spec(tmp_path / "spec.toml")
+    assert f"spec.toml: key '{key}': value {value}" in str(info.value)

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import math
 import os
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -88,13 +88,8 @@ _NOISE_DEFAULTS: dict[str, Any] = {
 }
 
 
-@register_experiment("noise_example1", defaults=_NOISE_DEFAULTS)
-def run_noise(config: dict[str, Any], seed: np.random.SeedSequence) -> RunOutput:
-    """Example 1 with measurement noise ``config["noise"]``, every variant on the same noise.
-
-    Returns ``<variant>.<metric>`` for each variant of ``config["variants"]`` (names of
-    :data:`NOISE_VARIANTS`) and metric of :data:`NOISE_METRICS`.
-    """
+def _noise_configs(config: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
+    """The closed-loop config of each variant of a noise run (``config`` as the experiment's)."""
     base = merge_config(example_config("example1"), PRINTED)  # the paper's method
     run = {
         "t_final": float(config["t_final"]),
@@ -102,18 +97,52 @@ def run_noise(config: dict[str, Any], seed: np.random.SeedSequence) -> RunOutput
         "noise": float(config["noise"]),
     }
     base = merge_config(base, {"run": run})
-    metrics: dict[str, float] = {}
-    traj: dict[str, Any] = {}
+    out: dict[str, dict[str, Any]] = {}
     for name in config["variants"]:
         if name not in NOISE_VARIANTS:
             raise ConfigError(
                 f"unknown variant {name!r}; expected one of: {', '.join(NOISE_VARIANTS)}",
                 key="variants",
             )
-        cfg = merge_config(base, {"controller": NOISE_VARIANTS[name]})
+        out[name] = merge_config(base, {"controller": NOISE_VARIANTS[name]})
+    return out
+
+
+def check_noise(
+    config: Mapping[str, Any], given: Mapping[str, Any], seed: Any, source: str
+) -> None:
+    """Every variant's loop of a noise run built without running it; an error names the
+    noise study's parameter (``t_final``, ``settle_time``, ``noise``, ``variants``)."""
+    from ..compare.reader import SpecReader
+
+    try:
+        for cfg in _noise_configs(config).values():
+            build_closed_loop(cfg, seed, source=source)
+        if not float(config["settle_time"]) < float(config["t_final"]):
+            raise ConfigError(
+                f"expected a settling time before t_final = {config['t_final']!r}, got "
+                f"{config['settle_time']!r}",
+                key="settle_time",
+            )
+    except ConfigError as exc:
+        key = (exc.key or "").removeprefix("run.")
+        raise ConfigError(SpecReader.bare(exc), source=source, key=key or None) from None
+
+
+@register_experiment("noise_example1", defaults=_NOISE_DEFAULTS, check=check_noise)
+def run_noise(config: dict[str, Any], seed: np.random.SeedSequence) -> RunOutput:
+    """Example 1 with measurement noise ``config["noise"]``, every variant on the same noise.
+
+    Returns ``<variant>.<metric>`` for each variant of ``config["variants"]`` (names of
+    :data:`NOISE_VARIANTS`) and metric of :data:`NOISE_METRICS`; as trajectories each
+    variant's ``t``, ``e`` and ``u`` (``<variant>.t``, ...).
+    """
+    metrics: dict[str, float] = {}
+    traj: dict[str, Any] = {}
+    for name, cfg in _noise_configs(config).items():
         # The same seed for every variant: the same noise sequence, hence paired results.
         res = run_closed_loop(cfg, seed)
-        m = res.metrics(settle_time=run["settle_time"])
+        m = res.metrics(settle_time=float(config["settle_time"]))
         metrics.update({f"{name}.{k}": m[k] for k in NOISE_METRICS})
         traj.update({f"{name}.t": res.t, f"{name}.e": res.e, f"{name}.u": res.u})
     return RunOutput(metrics=metrics, trajectories=traj)

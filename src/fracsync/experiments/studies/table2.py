@@ -108,8 +108,13 @@ def table2_config(params: Mapping[str, Any]) -> dict[str, Any]:
     name = str(params["example"])
     kappa = int(params["kappa"])
     if kappa < 0:
-        raise ConfigError(f"expected kappa >= 1, or 0 for the random delay, got {kappa}")
-    cfg = example_config(name)
+        raise ConfigError(
+            f"expected kappa >= 1, or 0 for the random delay, got {kappa}", key="kappa"
+        )
+    try:
+        cfg = example_config(name)
+    except ConfigError as exc:
+        raise ConfigError(str(exc), key="example") from None
     dt = float(cfg["run"]["dt"])
     run: dict[str, Any] = {
         "t_final": float(params["t_final"]),
@@ -130,7 +135,38 @@ def table2_config(params: Mapping[str, Any]) -> dict[str, Any]:
     return merge_config(merge_config(cfg, PRINTED), over)
 
 
-@register_experiment("table2", defaults=_TABLE2_DEFAULTS)
+#: The closed-loop config's keys that a Table 2 parameter sets.
+_TABLE2_KEYS = {
+    "run.t_final": "t_final",
+    "run.settle_time": "settle_time",
+    "run.tau_kappa": "tau_kappa",
+    "run.tau_hold": "tau_hold",
+    "master.params": "kappa",
+    "plant.params": "kappa",
+}
+
+
+def check_table2(
+    config: Mapping[str, Any], given: Mapping[str, Any], seed: Any, source: str
+) -> None:
+    """A Table 2 run's loop built without running it; an error names the Table 2 parameter."""
+    from ..compare.reader import SpecReader
+
+    try:
+        build_closed_loop(table2_config(config), seed, source=source)
+        if not float(config["settle_time"]) < float(config["t_final"]):
+            raise ConfigError(
+                f"expected a settling time before t_final = {config['t_final']!r}, got "
+                f"{config['settle_time']!r}",
+                key="settle_time",
+            )
+    except ConfigError as exc:
+        key = exc.key or ""
+        key = next((v for k, v in _TABLE2_KEYS.items() if key.startswith(k)), key)
+        raise ConfigError(SpecReader.bare(exc), source=source, key=key or None) from None
+
+
+@register_experiment("table2", defaults=_TABLE2_DEFAULTS, check=check_table2)
 def run_table2(config: dict[str, Any], seed: np.random.SeedSequence) -> RunOutput:
     """One cell row of Table 2: ``config["example"]`` with delay ``config["kappa"]``.
 
@@ -149,7 +185,7 @@ def run_table2(config: dict[str, Any], seed: np.random.SeedSequence) -> RunOutpu
     return RunOutput(metrics=metrics, trajectories=traj)
 
 
-@register_experiment("table2_master", defaults=_TABLE2_DEFAULTS)
+@register_experiment("table2_master", defaults=_TABLE2_DEFAULTS, check=check_table2)
 def run_table2_master(config: dict[str, Any], seed: np.random.SeedSequence) -> RunOutput:
     """The master of a Table 2 run alone (no controller): is it bounded, and where does it go?
 
