@@ -438,8 +438,9 @@ def _optimize(
     trials) and enqueued again with its values, which the sampler drew at the same place from
     the same history; its successors are then drawn as without the interruption.
 
-    An interrupt (or any error) fails the trial in flight and goes on, with no log of Optuna's
-    (``study.optimize`` logs the interrupt's traceback).
+    An interrupt (or any error) fails the trial in flight and is raised again, with no log of
+    Optuna's (``study.optimize`` logs the interrupt's whole traceback); a larger budget on a
+    rerun extends the same sequence of trials.
     """
     states = optuna.trial.TrialState
     done = (states.COMPLETE, states.PRUNED)
