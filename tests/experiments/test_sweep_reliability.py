@@ -178,3 +178,96 @@ def test_an_unreachable_scheduler_is_a_clear_error(write_spec, tmp_path: Path) -
         SweepError, match=r"cannot reach the Dask scheduler at 'tcp://127\.0\.0\.1:9'"
     ):
         run_sweep(_spec(write_spec), tmp_path / "out", scheduler="tcp://127.0.0.1:9")
+
+
+@pytest.mark.reliability(
+    tried="a sweep of example1 with grid gamma = -1 or NaN, order = 1.5, t_final = -1, "
+    "run.settle_time = 100 in [base], or a [random] range of negative gammas",
+    happens="refused before the first run (exit 2), naming the file, the spec's key and the "
+    "value, as fracsync run and compare refuse them; no run is made",
+)
+@pytest.mark.parametrize(
+    ("table", "key", "value"),
+    [
+        (
+            "[grid.controller.estimator]\ngamma = [1e6, -1.0]",
+            "grid.controller.estimator.gamma",
+            "-1.0",
+        ),
+        ("[grid.controller.estimator]\ngamma = [nan]", "grid.controller.estimator.gamma", "nan"),
+        ("[grid.controller.feedback]\norder = [1.5]", "grid.controller.feedback.order", "1.5"),
+        ("[grid.run]\nt_final = [0.05, -1.0]", "grid.run.t_final", "-1.0"),
+        ("[base.run]\nsettle_time = 100.0", "base.run.settle_time", "100.0"),
+        (
+            "[random]\nn = 2\n[random.controller.estimator]\ngamma = { uniform = [-5.0, -1.0] }",
+            "random.controller.estimator.gamma",
+            "-",
+        ),
+    ],
+)
+def test_every_value_of_a_sweep_is_checked_before_the_first_run(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], table: str, key: str, value: str
+) -> None:
+    spec = tmp_path / "spec.toml"
+    base = "" if table.startswith("[base") else "[base.run]\nt_final = 0.05\n"
+    spec.write_text(f'experiment = "example1"\nroot_seed = 0\n{base}{table}\n')
+    out = tmp_path / "out"
+    assert sweep_main(["sweep", str(spec), "--out", str(out), "--workers", "1", "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert f"spec.toml: key '{key}': value {value}" in err, err
+    assert not out.exists()
+
+
+@pytest.mark.reliability(
+    tried="save_trajectories = true in a sweep of example1 (or of an experiment that returns "
+    "no arrays)",
+    happens="each run's t, x, y, e, u saved in its .npz (it saved none: the records said "
+    "file null); an experiment that returns none has its runs failed, saying so",
+)
+def test_every_experiment_saves_its_trajectories_or_says_it_cannot(tmp_path: Path) -> None:
+    import numpy as np
+
+    from fracsync.experiments import RunOutput, register_experiment
+
+    spec = {
+        "experiment": "example1",
+        "root_seed": 0,
+        "save_trajectories": True,
+        "base": {"run": {"t_final": 0.02, "settle_time": 0.01}},
+        "grid": {"controller": {"estimator": {"gamma": [1e6, 2e6]}}},
+    }
+    res = run_sweep(spec, tmp_path / "ex1", workers=1, progress=False)
+    assert res.counts["ok"] == 2
+    for rec in _records(tmp_path / "ex1").values():
+        with np.load(tmp_path / "ex1" / "runs" / rec["trajectories"]["file"]) as npz:
+            assert sorted(npz.files) == ["e", "t", "u", "x", "y"]
+            assert npz["t"].shape == (21,) and npz["e"].shape == (21, 2)
+
+    @register_experiment("no_arrays", defaults={"a": 1.0})
+    def no_arrays(config: dict, seed: np.random.SeedSequence) -> RunOutput:
+        return RunOutput(metrics={"a": config["a"]})
+
+    spec = {"experiment": "no_arrays", "root_seed": 0, "save_trajectories": True}
+    res = run_sweep(spec, tmp_path / "none", workers=1, progress=False)
+    assert res.counts["failed"] == 1
+    (rec,) = _records(tmp_path / "none").values()
+    assert "returned no trajectories but the spec asks for them" in rec["error"]
+
+
+@pytest.mark.parametrize(
+    ("experiment", "table", "key", "value"),
+    [
+        ("table2", "[grid]\nkappa = [1, -3]", "grid.kappa", "-3"),
+        ("table2", "[base]\nt_final = -1.0", "base.t_final", "-1.0"),
+        ("table2_master", "[base]\nsettle_time = 50.0", "base.settle_time", "50.0"),
+        ("noise_example1", "[grid]\nnoise = [0.0, -0.1]", "grid.noise", "-0.1"),
+    ],
+)
+def test_the_studies_values_are_checked_before_the_first_run(
+    tmp_path: Path, experiment: str, table: str, key: str, value: str
+) -> None:
+    text = f'experiment = "{experiment}"\nroot_seed = 0\n{table}\n'
+    (tmp_path / "spec.toml").write_text(text)
+    with pytest.raises(ConfigError) as info:
+        load_spec(tmp_path / "spec.toml")
+    assert f"spec.toml: key '{key}': value {value}" in str(info.value)

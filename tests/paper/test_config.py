@@ -15,6 +15,7 @@ from fracsync.control import ControllerConfig
 from fracsync.control.config import MOVED
 from fracsync.experiments.closedloop import (
     _controller_fields,
+    build_closed_loop,
     build_controller,
     build_system,
     example_config,
@@ -216,7 +217,8 @@ def test_user_module_next_to_the_config_is_importable(tmp_path: Path) -> None:
     sub = tmp_path / "exp"
     sub.mkdir()
     (sub / "nextdoor.py").write_text(
-        "from fracsync.systems import DuffingSlave\n"
+        "from fracsync.systems import DuffingSlave, system_factory\n"
+        "@system_factory\n"
         "def make(**kw):\n"
         "    return DuffingSlave(**kw)\n"
     )
@@ -284,3 +286,57 @@ def test_every_controller_field_is_a_key_of_the_file_with_its_type(tmp_path: Pat
         set_path(over, path, wrong)
         with pytest.raises(ConfigError, match=rf"^f\.toml: key 'controller\.{path}': expected "):
             check_file({"controller": over}, "f.toml")
+
+
+@pytest.mark.reliability(
+    tried='plant.system = "os:system" with params.command = "touch FILE" (or builtins:eval, an '
+    "unmarked function, a class that is no model) in a config",
+    happens="ConfigError on plant.system (exit 2) while the config is checked: nothing named is "
+    "called, no command runs; a model class, a model instance or a function marked "
+    "@system_factory is accepted",
+)
+@pytest.mark.parametrize("name", ["os:system", "builtins:eval", "shady:make", "shady:Touch"])
+def test_a_config_calls_only_models_and_marked_factories(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], name: str
+) -> None:
+    from fracsync.cli import main
+
+    touched = tmp_path / "touched"
+    (tmp_path / "shady.py").write_text(
+        "from pathlib import Path\n"
+        "def make(**kw):\n"
+        f"    Path({str(touched)!r}).touch()\n"
+        "class Touch:\n"
+        "    def __init__(self, **kw):\n"
+        f"        Path({str(touched)!r}).touch()\n"
+    )
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(
+        f"[run]\nt_final = 0.02\n[plant]\nsystem = {name!r}\n"
+        f"[plant.params]\ncommand = 'touch {touched}'\n"
+    )
+    assert main(["run", str(cfg), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert f"c.toml: key 'plant.system': {name!r} is a" in err and "not called" in err, err
+    assert not touched.exists() and not (tmp_path / "out").exists()
+
+
+def test_a_reference_function_of_a_config_must_be_marked(tmp_path: Path) -> None:
+    (tmp_path / "refs.py").write_text(
+        "import numpy as np\n"
+        "from fracsync.sim import reference_function\n"
+        "@reference_function\n"
+        "def zero(t):\n"
+        "    return np.zeros_like(t)\n"
+        "def plain(t):\n"
+        "    raise AssertionError('called')\n"
+    )
+    cfg = tmp_path / "c.toml"
+    for kind, ok in (("refs:zero", True), ("refs:plain", False), ("os:system", False)):
+        cfg.write_text(f"[run]\nt_final = 0.02\n[reference]\nkind = {kind!r}\n")
+        resolved = resolve_config(load_toml(cfg), source=str(cfg))
+        if ok:
+            assert build_closed_loop(resolved, source=str(cfg)).reference is not None
+            continue
+        with pytest.raises(ConfigError, match=r"key 'reference\.kind'.*not called"):
+            build_closed_loop(resolved, source=str(cfg))

@@ -107,7 +107,7 @@ def build_system(
     section: Mapping[str, Any], *, source: str = "<config>", key: str = "plant"
 ) -> Any:
     """A system from ``{"system": name or "module:attr", "params": {...}}``."""
-    from ..systems import get_system
+    from ..systems import get_system, is_system_factory, model_problem
 
     name = section.get("system")
     params = dict(section.get("params", {}))
@@ -118,8 +118,13 @@ def build_system(
     try:
         if ":" in name:
             obj = _import_attr(name, source=source, key=f"{key}.system")
-            if isinstance(obj, type) or (callable(obj) and not hasattr(obj, "rhs")):
-                return obj(**params)  # a class or a factory
+            # checked before it is called: a model class, a marked factory, a model instance
+            factory = is_system_factory(obj)
+            why = None if factory else model_problem(obj)
+            if why is not None:
+                raise ConfigError(f"{name!r} {why}", source=source, key=f"{key}.system")
+            if factory or isinstance(obj, type):
+                return obj(**params)
             if params:
                 raise ConfigError(
                     "a system instance takes no params", source=source, key=f"{key}.params"
@@ -148,7 +153,16 @@ def build_reference(section: Mapping[str, Any], *, source: str = "<config>") -> 
 
             return getattr(references, _SIGNALS[kind])(**params)
         if isinstance(kind, str) and ":" in kind:
+            from ..sim import is_reference_function
+
             func = _import_attr(kind, source=source, key="reference.kind")
+            if not is_reference_function(func):  # checked before it is called
+                raise ConfigError(
+                    f"{kind!r} is not a function marked @fracsync.sim.reference_function, and "
+                    "it is not called: mark your r(t) with it",
+                    source=source,
+                    key="reference.kind",
+                )
             return CallableReference(func, **params)
     except (TypeError, ValueError) as exc:
         raise ConfigError(str(exc), source=source, key="reference.params") from None
@@ -527,6 +541,18 @@ def _run_options(run: Mapping[str, Any], source: str) -> dict[str, Any]:
             source=source,
             key="run.noise",
         )
+    settle = run.get("settle_time", 0.0)  # the metrics' start; < t_final when a file sets it
+    if not (
+        isinstance(settle, (int, float))
+        and not isinstance(settle, bool)
+        and math.isfinite(settle)
+        and settle >= 0
+    ):
+        raise ConfigError(
+            f"expected a finite number of seconds >= 0, got {settle!r}",
+            source=source,
+            key="run.settle_time",
+        )
     return {"t_final": t_final, "dt": dt, "memory": str(memory), "noise": noise}
 
 
@@ -600,14 +626,31 @@ def run_closed_loop(
     return build_closed_loop(config, seed, source=source).run()
 
 
+def _check_run(name: str) -> Any:
+    """The check of experiment ``name``'s runs: what ``fracsync run`` checks of a file."""
+
+    def check(
+        config: Mapping[str, Any],
+        given: Mapping[str, Any],
+        seed: np.random.SeedSequence,
+        source: str,
+    ) -> None:
+        resolve_config({**given, "experiment": name}, source=source)  # the file's checks
+        build_closed_loop(config, seed, source=source)  # and the objects of the run itself
+
+    return check
+
+
 def _register(name: str) -> None:
     defaults = example_config(name)
 
-    @register_experiment(name, defaults=defaults)
+    @register_experiment(name, defaults=defaults, check=_check_run(name))
     def _run(config: dict[str, Any], seed: np.random.SeedSequence) -> RunOutput:
         res = run_closed_loop(config, seed)
         settle = float(config["run"].get("settle_time", 2.0))
-        return RunOutput(metrics=res.metrics(settle_time=settle))
+        # the arrays are kept only when a sweep saves them (save_trajectories = true)
+        traj = {"t": res.t, "x": res.x, "y": res.y, "e": res.e, "u": res.u}
+        return RunOutput(metrics=res.metrics(settle_time=settle), trajectories=traj)
 
     _run.__name__ = _run.__qualname__ = f"run_{name}"
 
