@@ -7,8 +7,8 @@ from pathlib import Path
 
 import pytest
 
+from _holder import held_elsewhere
 from fracsync.cli import main
-from fracsync.experiments.store import directory_lock
 
 QUICK = "[run]\nt_final = 0.05\nsettle_time = 0.02\n"
 
@@ -64,34 +64,34 @@ def test_a_failed_rerun_leaves_the_previous_results(tmp_path: Path) -> None:
 
 
 @pytest.mark.reliability(
-    tried="fracsync run into a non-empty --out",
-    happens="refused unless --force, which replaces the contents (never mixes two runs)",
+    tried="fracsync run into a folder holding a previous run",
+    happens="refused unless --force, which replaces the files the manifest lists (never mixes)",
 )
 def test_a_non_empty_folder_needs_force(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "out"
-    out.mkdir()
-    (out / "old_result.npz").write_text("from another run")
     cfg = _write(tmp_path, QUICK)
+    assert _run(cfg, out) == 0
+    (out / "result.npz").write_bytes(b"stands for a previous run's result")
     assert _run(cfg, out) == 2
-    assert "is not empty (old_result.npz" in capsys.readouterr().err
+    assert "is not empty (" in capsys.readouterr().err
     assert _run(cfg, out, "--force") == 0
+    assert (out / "result.npz").read_bytes()[:2] == b"PK"  # replaced, not mixed
     names = {p.name for p in out.iterdir()}
-    assert "old_result.npz" not in names  # replaced, not mixed
     assert {"config.toml", "result.npz", "result.json", "metrics.json"} <= names
 
 
 @pytest.mark.reliability(
     tried="two fracsync runs into one --out at the same time",
-    happens="the second is refused (the folder's lock), exit 2",
+    happens="the second is refused (the folder's lock), exit 2, naming the holder's pid",
 )
 def test_two_runs_into_one_folder_at_once_are_refused(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     out = tmp_path / "out"
-    with directory_lock(out):  # as another fracsync process holding the folder
+    with held_elsewhere(out / ".lock") as holder:  # another fracsync process holds the folder
         assert _run(_write(tmp_path, QUICK), out) == 2
-    assert "another fracsync run is writing into" in capsys.readouterr().err
-    assert [p.name for p in out.iterdir()] == [".lock"]
+    assert f"is being written by fracsync sweep (pid {holder.pid} on" in capsys.readouterr().err
+    assert list(out.iterdir()) == []  # nothing written; the holder removed its lock file
 
 
 @pytest.mark.reliability(

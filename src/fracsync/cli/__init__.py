@@ -14,6 +14,7 @@ import sys
 from collections.abc import Iterator, Sequence
 
 from .._errors import ConfigError, SimulationDiverged, SimulationError
+from ._common import OS_ERROR, os_message
 from ._list import add_list_parser
 from ._reproduce import add_reproduce_parser
 from ._run import add_run_parser
@@ -69,8 +70,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit status.
 
     0 done, 1 code called by a simulation raised (a plant's rhs, a controller: the message
-    names the frame), 2 bad input, 3 a simulation diverged, 130 interrupted (Ctrl-C), 143
-    terminated (SIGTERM); ``sweep`` and ``compare`` also return 1 when their executor failed.
+    names the frame), 2 bad input, 3 a simulation diverged, 4 the operating system refused a
+    read or write (a read-only or full disk, no permission: the message names the path), 130
+    interrupted (Ctrl-C), 143 terminated (SIGTERM); ``sweep`` and ``compare`` also return 1
+    when their executor failed.
     """
     args = _build_parser().parse_args(argv)
     with _sigterm_as_interrupt():
@@ -87,15 +90,19 @@ def main(argv: Sequence[str] | None = None) -> int:
             return 1
         except KeyboardInterrupt as exc:
             what = "terminated" if isinstance(exc, Terminated) else "interrupted"
-            print(
-                f"fracsync {args.command}: {what}; what finished is kept, rerun the same "
-                "command to resume",
-                file=sys.stderr,
+            then = (
+                "what finished is kept, rerun the same command to resume"
+                if args.command == "reproduce"
+                else "nothing was written"
             )
+            print(f"fracsync {args.command}: {what}; {then}", file=sys.stderr)
             return 143 if isinstance(exc, Terminated) else 130
         except BrokenPipeError:  # e.g. `fracsync list | head`: the reader left, nothing is wrong
             sys.stderr.close()
             return 0
+        except OSError as exc:  # the disk or its permissions, not the input or a simulation
+            print(f"fracsync {args.command}: error: {os_message(exc)}", file=sys.stderr)
+            return OS_ERROR
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -11,14 +11,31 @@ from typing import Any
 from .._errors import ConfigError
 
 __all__ = [
+    "OS_ERROR",
     "add_executor_arguments",
     "add_where_arguments",
     "engine_options",
     "guarded",
+    "os_message",
     "positive_float",
     "positive_int",
     "run_counts",
 ]
+
+
+#: Exit status of an operating-system error (a read-only or full disk, no permission).
+OS_ERROR = 4
+
+
+def os_message(exc: OSError) -> str:
+    """``path: reason`` of an ``OSError`` in one line (both paths of a failed rename)."""
+    reason = exc.strerror or str(exc)
+    if exc.filename is None:
+        return reason
+    where = str(exc.filename)
+    if getattr(exc, "filename2", None) is not None:
+        where += f" -> {exc.filename2}"
+    return f"{where}: {reason}"
 
 
 def positive_int(text: str) -> int:

@@ -33,10 +33,13 @@ def add_reproduce_parser(subparsers: Any) -> argparse.ArgumentParser:
 def _cmd_reproduce(args: argparse.Namespace) -> int:
     from ..experiments.progress import make_progress
     from ..experiments.reproduce import reproduce
+    from ..experiments.store import check_force
     from ..experiments.targets import TARGETS
 
     if args.target not in TARGETS:
         raise ConfigError(f"unknown target {args.target!r}; available: {', '.join(TARGETS)}")
+    if args.force:  # refused on an older fracsync's folder, whose files are not listed
+        check_force(args.out)
     t0 = time.perf_counter()
     summary = reproduce(
         args.target,

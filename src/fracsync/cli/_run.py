@@ -52,9 +52,24 @@ def _user_traceback(exc: BaseException) -> str:
 _OURS = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
-def _cmd_run(args: argparse.Namespace) -> int:
+def _write_result(res: Any, stage: Path, settle: float, *, figures: bool) -> dict[str, Any]:
+    """Write a finished run's result, metrics and figures into ``stage``; its metrics."""
     from .._atomic import write_text_atomic
     from .._json import dumps
+
+    res.save(stage, settle_time=settle)
+    metrics = res.metrics(settle_time=settle)
+    write_text_atomic(stage / "metrics.json", dumps(metrics, indent=2, sort_keys=True))
+    if figures:
+        from ..viz import plot_control, plot_errors, plot_synchronization, save_figure
+
+        save_figure(plot_synchronization(res), stage / "states.png")
+        save_figure(plot_errors(res, zoom=(settle, float(res.t[-1]))), stage / "errors.png")
+        save_figure(plot_control(res), stage / "control.png")
+    return dict(metrics)
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
     from ..experiments._files import write_config
     from ..experiments.closedloop import build_closed_loop, load_toml, resolve_config
     from ..experiments.store import staged_output
@@ -67,6 +82,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     # Locked, and staged: the folder ends with this run's files only (or is left untouched).
     with staged_output(out, force=args.force) as stage:
         write_config(stage / "config.toml", config, f"# Resolved from {source}")
+        stopped: KeyboardInterrupt | None = None
+        metrics: dict[str, Any] = {}
         try:
             res = loop.run()
         except SimulationDiverged as exc:
@@ -81,16 +98,21 @@ def _cmd_run(args: argparse.Namespace) -> int:
             return 1
         except KeyboardInterrupt as exc:  # Ctrl-C or SIGTERM: keep what was computed
             _save_partial(exc, stage, settle)
-            raise
-        res.save(stage, settle_time=settle)
-        metrics = res.metrics(settle_time=settle)
-        write_text_atomic(stage / "metrics.json", dumps(metrics, indent=2, sort_keys=True))
-        if not args.no_figures:
-            from ..viz import plot_control, plot_errors, plot_synchronization, save_figure
-
-            save_figure(plot_synchronization(res), stage / "states.png")
-            save_figure(plot_errors(res, zoom=(settle, float(res.t[-1]))), stage / "errors.png")
-            save_figure(plot_control(res), stage / "control.png")
+            stopped = exc
+        if stopped is None:
+            metrics = _write_result(res, stage, settle, figures=not args.no_figures)
+    if stopped is not None:
+        # A simulation cannot resume mid-way (its fractional memory is not saved): say so.
+        what = "interrupted" if type(stopped) is KeyboardInterrupt else "terminated"
+        kept = (
+            f"what was computed is in {out}/partial.npz; " if (out / "partial.npz").exists() else ""
+        )
+        print(
+            f"fracsync run: {what}; {kept}a run cannot resume mid-way: rerun with --force "
+            f"to start it again into {out}",
+            file=sys.stderr,
+        )
+        return 130 if what == "interrupted" else 143
     keys = [k for k in metrics if k.startswith(("mse_", "max_"))]
     print(" ".join(f"{k}={metrics[k]:.4g}" for k in keys))
     print(f"wrote {out}")

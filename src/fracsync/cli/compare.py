@@ -44,7 +44,15 @@ def compare_command(args: argparse.Namespace) -> int:
     0 when every run is finished (failed or diverged runs are results), 2 for a malformed
     spec, 1 if the executor failed, 130 if interrupted, 143 if terminated.
     """
+    from ..experiments.store import check_force
+
+    if args.force:  # refused on an older fracsync's folder, whose files are not listed
+        check_force(args.out)
     from ..experiments.compare import run_compare
+    from ..experiments.store import check_force
+
+    if args.force:  # refused on an older fracsync's folder, whose files are not listed
+        check_force(args.out)
 
     result, status = guarded(
         "compare",

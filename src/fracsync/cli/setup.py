@@ -100,15 +100,22 @@ def _tuning_draws(path: Path) -> dict[str, Any]:
 def setup_command(args: argparse.Namespace) -> int:
     """Derive and write; 0 done, 2 bad input (file, key, expected)."""
     from .._errors import ConfigError
-    from ..experiments.setup import derive_setup, write_setup
+    from ..experiments._lock import hold
+    from ..experiments.setup import check_setup_target
 
     out = Path(args.out)
-    if out.exists() and not args.force:
-        raise ConfigError("exists; use --force to replace it", source=str(out))
+    check_setup_target(out, force=args.force)
     if out.suffix != ".toml":
         raise ConfigError("expected a file name ending in .toml", source=str(out))
-    if not out.parent.exists():
+    if not out.parent.is_dir():
         raise ConfigError("its folder does not exist", source=str(out))
+    # one setup writes a file at a time (the lock file beside it is removed when it ends)
+    with hold(out.parent / f".{out.name}.lock", "fracsync setup"):
+        return _setup(args, out)
+
+
+def _setup(args: argparse.Namespace, out: Path) -> int:
+    from ..experiments.setup import derive_setup, write_setup
 
     def say(line: str) -> None:
         if not args.quiet:

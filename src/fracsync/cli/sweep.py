@@ -38,7 +38,11 @@ def sweep_command(args: argparse.Namespace) -> int:
     errors), 2 for a malformed spec, 1 if the executor failed, 130 if interrupted, 143 if
     terminated.
     """
+    from ..experiments.store import check_force
     from ..experiments.sweep import run_sweep
+
+    if args.force:  # refused on an older fracsync's folder, whose files are not listed
+        check_force(args.out)
 
     result, status = guarded(
         "sweep", args.out, lambda: run_sweep(args.spec, args.out, **engine_options(args))

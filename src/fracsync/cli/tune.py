@@ -43,7 +43,11 @@ def add_tune_parser(subparsers: Any) -> argparse.ArgumentParser:
 def tune_command(args: argparse.Namespace) -> int:
     """Run the study; 0 done, 2 bad input, 1 Optuna missing or the executor failed, 130/143
     interrupted (finished trials are kept)."""
+    from ..experiments.store import check_force
     from ..experiments.tune import run_tune
+
+    if args.force:  # refused on an older fracsync's folder, whose files are not listed
+        check_force(args.out)
 
     def say(line: str) -> None:
         if not args.quiet:

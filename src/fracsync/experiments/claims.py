@@ -17,7 +17,6 @@ run of the machinery whose numbers say nothing.
 from __future__ import annotations
 
 import copy
-import shutil
 import tomllib
 from collections.abc import Mapping, Sequence
 from importlib import resources
@@ -120,8 +119,6 @@ def run_claims(
     by_spec: dict[str, list[dict[str, Any]]] = {}
     n_runs = n_exec = 0
     for name, spec in specs.items():
-        if force:  # compute everything again
-            shutil.rmtree(target / name, ignore_errors=True)
         on_run = run_counter(progress, "claims")
         res = run_compare(
             spec,
@@ -132,6 +129,7 @@ def run_claims(
             # what differs (the sweep engine keeps what is unchanged)
             force=True,
             on_run=on_run,
+            recompute=force,  # compute everything again (nothing is deleted first)
         )
         n_runs, n_exec = n_runs + res.n_runs, n_exec + res.n_executed
         mine = [{**row, "spec": name} for row in res.rows]

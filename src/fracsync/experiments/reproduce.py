@@ -41,6 +41,7 @@ from .example3 import plan_example3, write_example3
 from .pool import SerialExecutor, default_workers, local_pool
 from .progress import Progress
 from .runcache import RunCache
+from .store import REPRODUCE, output_folder
 from .targets import STUDY_TARGETS, TARGETS
 
 __all__ = [
@@ -187,7 +188,10 @@ def check_output_dir(out: str | os.PathLike[str]) -> Path:
     Raises
     ------
     ConfigError
-        If ``out`` is a file, or a folder that cannot be created or written to.
+        If ``out`` is a file.
+    OSError
+        If ``out`` cannot be created or written to (naming it: a read-only or full disk, no
+        permission, a file where a parent folder should be).
     """
     path = Path(out)
     if path.exists() and not path.is_dir():
@@ -198,7 +202,7 @@ def check_output_dir(out: str | os.PathLike[str]) -> Path:
         os.close(fd)
         os.unlink(probe)
     except OSError as exc:
-        raise ConfigError(f"cannot write to --out {str(path)!r}: {exc.strerror or exc}") from None
+        raise OSError(exc.errno, f"cannot write to --out: {exc.strerror}", str(path)) from None
     return path
 
 
@@ -262,63 +266,65 @@ def reproduce(
     outp = check_output_dir(out)
     _check_figures()
     progress = progress if progress is not None else Progress()
-    cache = RunCache(outp / CACHE_DIR)
-    results: dict[str, Result] = {}
-    pending: list[tuple[str, dict[str, Any]]] = []
-    for name, cfg in plan.runs.items():
-        res = None if force else cache.get(cfg)
-        if res is None:
-            pending.append((name, copy.deepcopy(cfg)))
-        else:
-            results[name] = res
-    computed = {name for name, _ in pending}
-    summaries: dict[str, Any] = {}
+    # one reproduction per folder; only fracsync's entries are written over
+    with output_folder(outp, REPRODUCE, force=force, what="fracsync reproduce"):
+        cache = RunCache(outp / CACHE_DIR)
+        results: dict[str, Result] = {}
+        pending: list[tuple[str, dict[str, Any]]] = []
+        for name, cfg in plan.runs.items():
+            res = None if force else cache.get(cfg)
+            if res is None:
+                pending.append((name, copy.deepcopy(cfg)))
+            else:
+                results[name] = res
+        computed = {name for name, _ in pending}
+        summaries: dict[str, Any] = {}
 
-    def write_ready() -> None:
-        for part in plan.parts:
-            needs = plan.part_runs[part.name]
-            if part.name not in summaries and all(r in results for r in needs):
-                summaries[part.name] = part.write(results, outp, t_final)
-                reused = not any(r in computed for r in needs)
-                progress.finish(part.name, str(outp / part.name), "reused" if reused else "")
+        def write_ready() -> None:
+            for part in plan.parts:
+                needs = plan.part_runs[part.name]
+                if part.name not in summaries and all(r in results for r in needs):
+                    summaries[part.name] = part.write(results, outp, t_final)
+                    reused = not any(r in computed for r in needs)
+                    progress.finish(part.name, str(outp / part.name), "reused" if reused else "")
 
-    try:
-        for part in plan.parts:
-            needs = plan.part_runs[part.name]
-            progress.start(part.name, len(needs))
-            progress.advance(part.name, sum(r in results for r in needs))
-        write_ready()
-        if pending:
-            with local_pool(min(n_workers, len(pending))) as ex:
-                for name, res in _results_as_done(ex, pending):
-                    cache.put(plan.runs[name], res)
-                    results[name] = res
-                    for part in plan.parts:
-                        if name in plan.part_runs[part.name]:
-                            progress.advance(part.name)
-                    write_ready()
-        n_runs, n_computed = len(plan.runs), len(computed)
-        for name in plan.studies:
-            from .claims import run_claims
-            from .studies import run_study
+        try:
+            for part in plan.parts:
+                needs = plan.part_runs[part.name]
+                progress.start(part.name, len(needs))
+                progress.advance(part.name, sum(r in results for r in needs))
+            write_ready()
+            if pending:
+                with local_pool(min(n_workers, len(pending))) as ex:
+                    for name, res in _results_as_done(ex, pending):
+                        cache.put(plan.runs[name], res)
+                        results[name] = res
+                        for part in plan.parts:
+                            if name in plan.part_runs[part.name]:
+                                progress.advance(part.name)
+                        write_ready()
+            n_runs, n_computed = len(plan.runs), len(computed)
+            for name in plan.studies:
+                from .claims import run_claims
+                from .studies import run_study
 
-            run = run_claims if name == "claims" else partial(run_study, name)
-            summaries[name] = run(
-                outp, t_final=t_final, workers=workers, progress=progress, force=force
-            )
-            n_runs += int(summaries[name].get("n_runs", 0))
-            n_computed += int(summaries[name].get("n_executed", 0))
-    finally:
-        progress.close()
-    summary: dict[str, Any] = {
-        "target": str(outp / target if len(TARGETS[target]) == 1 else outp),
-        "parts": summaries,
-        "runs": n_runs,
-        "computed": n_computed,
-        "reused": n_runs - n_computed,
-    }
-    if target == "all":
-        from .report import write_report
+                run = run_claims if name == "claims" else partial(run_study, name)
+                summaries[name] = run(
+                    outp, t_final=t_final, workers=workers, progress=progress, force=force
+                )
+                n_runs += int(summaries[name].get("n_runs", 0))
+                n_computed += int(summaries[name].get("n_executed", 0))
+        finally:
+            progress.close()
+        summary: dict[str, Any] = {
+            "target": str(outp / target if len(TARGETS[target]) == 1 else outp),
+            "parts": summaries,
+            "runs": n_runs,
+            "computed": n_computed,
+            "reused": n_runs - n_computed,
+        }
+        if target == "all":
+            from .report import write_report
 
-        summary["report"] = str(write_report(outp, summaries, t_final=t_final))
+            summary["report"] = str(write_report(outp, summaries, t_final=t_final))
     return summary

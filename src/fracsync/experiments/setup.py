@@ -723,12 +723,46 @@ def setup_text(result: SetupResult, header: Sequence[str] = ()) -> str:
     return toml_with_notes(result.user, notes, first)
 
 
+#: How a file written by :func:`write_setup` begins (:func:`setup_text`'s first line).
+SETUP_HEADER = "# Written by `fracsync setup "
+
+
+def check_setup_target(path: str | Path, *, force: bool = False) -> None:
+    """Refuse to write over ``path`` unless ``force`` and fracsync setup wrote it.
+
+    Raises
+    ------
+    ConfigError
+        ``path`` is a folder, or exists and ``force`` is off, or exists and does not begin
+        with :data:`SETUP_HEADER` (the user's file: never replaced).
+    """
+    p = Path(path)
+    if p.is_dir():
+        raise ConfigError("is a folder, not a file", source=str(p))
+    if not p.exists():
+        return
+    if not force:
+        raise ConfigError("exists; use --force to replace it", source=str(p))
+    try:
+        with p.open("rb") as fh:
+            first = fh.read(len(SETUP_HEADER.encode()))
+    except OSError:
+        first = b""
+    if first != SETUP_HEADER.encode():
+        raise ConfigError(
+            "was not written by fracsync setup (it does not begin with setup's header "
+            f"{SETUP_HEADER.strip()!r}): --force replaces only a file fracsync wrote; choose "
+            "another --out",
+            source=str(p),
+        )
+
+
 def write_setup(result: SetupResult, path: str | Path, *, force: bool = False) -> Path:
-    """Write :func:`setup_text` to ``path`` (atomically; an existing file only with ``force``)."""
+    """Write :func:`setup_text` to ``path`` atomically (an existing file only with ``force``,
+    and only one that fracsync setup wrote: :func:`check_setup_target`)."""
     from .._atomic import write_text_atomic
 
     p = Path(path)
-    if p.exists() and not force:
-        raise ConfigError("exists; use --force to replace it", source=str(p))
+    check_setup_target(p, force=force)
     write_text_atomic(p, setup_text(result))
     return p

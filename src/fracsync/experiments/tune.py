@@ -52,6 +52,7 @@ verdict and the tuned file are one job whose parts share the space's and the stu
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import hashlib
 import json
@@ -66,6 +67,7 @@ from pathlib import Path
 from typing import Any
 
 from .._errors import ConfigError
+from .store import StateDamaged
 
 __all__ = ["PENALTY", "TuneParameter", "TuneResult", "TuneSpace", "load_space", "run_tune"]
 
@@ -462,6 +464,91 @@ def _score(res: Any, variant: str) -> tuple[float, int]:
     return float(score[0]["mean"]), int(score[0]["n_failed"])
 
 
+def _check_stamp(path: Path, stamp: str, force: bool) -> None:
+    """Refuse a folder whose study is of another config or space, or whose stamp is damaged
+    (``force``: continue, the stamp rewritten)."""
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        return
+    except UnicodeDecodeError:
+        text = ""
+    if text == stamp or force:
+        return
+    try:
+        old = json.loads(text)
+        damaged = not (isinstance(old, dict) and {"config", "space"} <= set(old))
+    except ValueError:
+        damaged = True
+    if damaged:
+        raise StateDamaged(
+            f"{path} is damaged (not the JSON record of a study's config and space); "
+            "--force continues the study in its folder and rewrites it"
+        )
+    raise ConfigError(
+        "holds a study of another config or space; use another --out, or --force to "
+        "continue it (its finished trials are kept)",
+        source=str(path.parent),
+    )
+
+
+_DB_SIDES = ("", "-journal", "-wal", "-shm")
+
+
+def _check_study_db(path: Path, force: bool, tell: Callable[[str], None]) -> None:
+    """Refuse a study database that SQLite cannot read; ``force`` starts it anew (only the
+    database is removed: the trials' finished runs in ``trials/`` are reused)."""
+    import sqlite3
+
+    if not path.exists():
+        return
+    try:
+        with contextlib.closing(sqlite3.connect(f"file:{path}?mode=ro", uri=True)) as con:
+            con.execute("SELECT count(*) FROM sqlite_master").fetchone()
+            ok = con.execute("PRAGMA quick_check").fetchone()[0] == "ok"
+            why = "" if ok else "its integrity check fails"
+    except sqlite3.DatabaseError as exc:
+        why = str(exc)
+    if not why:
+        return
+    if not force:
+        raise StateDamaged(
+            f"{path} is damaged ({why}); --force starts the study anew there (the finished "
+            f"runs of its trials in {path.parent / 'trials'} are reused)"
+        )
+    for side in _DB_SIDES:
+        with contextlib.suppress(FileNotFoundError):
+            Path(f"{path}{side}").unlink()
+    tell(f"tune: {path} was damaged ({why}); a new study is started")
+
+
+def _storage_problem(exc: BaseException, db: Path) -> Exception | None:
+    """What an error of the study's storage means: a damaged database, or the disk."""
+    import errno
+    import sqlite3
+
+    chain: list[BaseException] = []
+    node: BaseException | None = exc
+    while node is not None and node not in chain:
+        chain.append(node)
+        node = node.__cause__ or node.__context__
+    for err in chain:
+        if not isinstance(err, sqlite3.Error) and "sqlalchemy" not in type(err).__module__:
+            continue
+        text = str(err).lower()
+        if "not a database" in text or "malformed" in text:
+            return StateDamaged(f"{db} is damaged ({err}); --force starts the study anew there")
+        for words, code in (
+            (("readonly", "read-only"), errno.EROFS),
+            (("disk is full", "full"), errno.ENOSPC),
+            (("unable to open", "permission"), errno.EACCES),
+            (("disk i/o",), errno.EIO),
+        ):
+            if any(w in text for w in words):
+                return OSError(code, os.strerror(code), str(db))
+    return None
+
+
 def run_tune(
     config: str | os.PathLike[str],
     space: str | os.PathLike[str] | Mapping[str, Any] | TuneSpace,
@@ -500,7 +587,44 @@ def run_tune(
         Bad input (file, key, expected), before any run.
     ImportError
         Optuna is not installed (``pip install 'fracsync[tune]'``).
+    OSError
+        The study cannot be written (a read-only or full disk, no permission), naming it.
     """
+    from .store import TUNE, output_folder
+
+    out = Path(out_dir)
+    # one study per folder: its lock for the whole search (another tune is refused, exit 2)
+    with output_folder(out, TUNE, force=force, what="fracsync tune"):
+        try:
+            return _tune(
+                config,
+                space,
+                out,
+                trials=trials,
+                workers=workers,
+                scheduler=scheduler,
+                force=force,
+                say=say,
+            )
+        except Exception as exc:
+            problem = _storage_problem(exc, out / "study.db")
+            if problem is None:
+                raise
+            raise problem from exc
+
+
+def _tune(
+    config: str | os.PathLike[str],
+    space: str | os.PathLike[str] | Mapping[str, Any] | TuneSpace,
+    out: Path,
+    *,
+    trials: int | None,
+    workers: int | None,
+    scheduler: str | None,
+    force: bool,
+    say: Callable[[str], None] | None,
+) -> TuneResult:
+    """:func:`run_tune` in its held folder ``out``."""
     from .._atomic import write_text_atomic
     from ._files import write_csv
     from .closedloop import load_toml, resolve_config
@@ -518,21 +642,13 @@ def run_tune(
     if budget < 1:
         raise ConfigError(f"expected an integer >= 1, got {trials!r}", source="--trials")
     _check_params(sp, resolved)
-    out = Path(out_dir)
-    if out.exists() and not out.is_dir():
-        raise ConfigError("is a file, not a folder", source=str(out))
-    out.mkdir(parents=True, exist_ok=True)
     # what defines the study: the config and the space; another one is refused
     stamp = json.dumps(
         {"config": cfg_path.read_text(encoding="utf-8"), "space": sp.text}, sort_keys=True
     )
     stamp_file = out / "study.json"
-    if stamp_file.exists() and stamp_file.read_text(encoding="utf-8") != stamp and not force:
-        raise ConfigError(
-            "holds a study of another config or space; use another --out, or --force to "
-            "continue it (its finished trials are kept)",
-            source=str(out),
-        )
+    _check_stamp(stamp_file, stamp, force)
+    _check_study_db(out / "study.db", force, tell)
     write_text_atomic(stamp_file, stamp)
 
     with _importable(cfg_path.parent):

@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from ..._atomic import write_text_atomic
+from ..store import COMPARE, output_folder
 from .spec import _RUN_KEYS, CompareSpec, load_compare_spec
 from .stats import CLAIM_COLUMNS, EXTRA_COLUMNS, VARIANT_COLUMNS, markdown, statistics, variant_rows
 
@@ -79,6 +80,7 @@ def run_compare(
     figures: bool = True,
     timeout: float | None = None,
     on_run: Callable[[int, int], None] | None = None,
+    recompute: bool = False,
 ) -> CompareResult:
     """Run every variant on every draw (what is not finished yet) and compare them.
 
@@ -88,7 +90,7 @@ def run_compare(
         A compare spec: a TOML file, a dict with its content, or a :class:`CompareSpec`.
     out_dir
         Output directory; rerunning into it resumes (finished runs are not recomputed).
-    executor, workers, scheduler, chunk_size, progress, retry_failed, timeout, on_run
+    executor, workers, scheduler, chunk_size, progress, retry_failed, timeout, on_run, recompute
         As for :func:`fracsync.experiments.sweep.run_sweep`.
     force
         Continue in a directory whose saved ``spec.toml`` (the part of the spec that defines
@@ -114,56 +116,57 @@ def run_compare(
     if not isinstance(spec, CompareSpec):
         spec = load_compare_spec(spec)
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    run_raw = {k: spec.raw[k] for k in _RUN_KEYS if k in spec.raw}
-    sweep_spec = SweepSpec(
-        experiment=spec.experiment,
-        root_seed=spec.root_seed,
-        base={},
-        grid=(),
-        random=(),
-        n_random=0,
-        repeats=1,
-        save_trajectories=spec.save_trajectories,
-        source=spec.source,
-        raw=run_raw,
-        text=tomli_w.dumps(run_raw),
-        # a run that bursts is a result of the comparison (it counts against its variant),
-        # not a run to set aside: no metric bound
-        metric_bound=math.inf,
-    )
-    points = spec.points()
-    res = run_sweep(
-        sweep_spec,
-        out,
-        executor=executor,
-        workers=workers,
-        scheduler=scheduler,
-        chunk_size=chunk_size,
-        progress=progress,
-        force=force,
-        retry_failed=retry_failed,
-        points=points,
-        timeout=timeout,
-        on_run=on_run,
-    )
-    write_text_atomic(out / "compare.toml", spec.text)
-    records = _records(out / "runs", spec.run_ids().values())
-    rows, pairs = statistics(spec, records)
-    per_variant = variant_rows(spec, records)
-    from .._files import md_table, write_csv
+    with output_folder(out, COMPARE, force=force):
+        run_raw = {k: spec.raw[k] for k in _RUN_KEYS if k in spec.raw}
+        sweep_spec = SweepSpec(
+            experiment=spec.experiment,
+            root_seed=spec.root_seed,
+            base={},
+            grid=(),
+            random=(),
+            n_random=0,
+            repeats=1,
+            save_trajectories=spec.save_trajectories,
+            source=spec.source,
+            raw=run_raw,
+            text=tomli_w.dumps(run_raw),
+            # a run that bursts is a result of the comparison (it counts against its variant),
+            # not a run to set aside: no metric bound
+            metric_bound=math.inf,
+        )
+        points = spec.points()
+        res = run_sweep(
+            sweep_spec,
+            out,
+            executor=executor,
+            workers=workers,
+            scheduler=scheduler,
+            chunk_size=chunk_size,
+            progress=progress,
+            force=force,
+            retry_failed=retry_failed,
+            points=points,
+            timeout=timeout,
+            on_run=on_run,
+            recompute=recompute,
+        )
+        write_text_atomic(out / "compare.toml", spec.text)
+        records = _records(out / "runs", spec.run_ids().values())
+        rows, pairs = statistics(spec, records)
+        per_variant = variant_rows(spec, records)
+        from .._files import md_table, write_csv
 
-    write_csv(out / "compare.csv", rows, [*CLAIM_COLUMNS, *EXTRA_COLUMNS])
-    pair_cols = ["claim", "a", "b", "stratum", "metric", "draw", "m_a", "m_b", "rel_diff"]
-    write_csv(out / "pairs.csv", pairs, pair_cols)
-    write_csv(out / "variants.csv", per_variant, list(VARIANT_COLUMNS))
-    write_text_atomic(out / "compare.md", markdown(spec, rows, per_variant, md_table) + "\n")
-    if figures and rows:
-        from ...viz.compare import plot_compare, plot_pareto
+        write_csv(out / "compare.csv", rows, [*CLAIM_COLUMNS, *EXTRA_COLUMNS])
+        pair_cols = ["claim", "a", "b", "stratum", "metric", "draw", "m_a", "m_b", "rel_diff"]
+        write_csv(out / "pairs.csv", pairs, pair_cols)
+        write_csv(out / "variants.csv", per_variant, list(VARIANT_COLUMNS))
+        write_text_atomic(out / "compare.md", markdown(spec, rows, per_variant, md_table) + "\n")
+        if figures and rows:
+            from ...viz.compare import plot_compare, plot_pareto
 
-        plot_compare(spec, rows, pairs, out / "fig_compare.png")
-        if spec.closed_loop:
-            plot_pareto(spec, res.rows, out / "fig_pareto.png")
+            plot_compare(spec, rows, pairs, out / "fig_compare.png")
+            if spec.closed_loop:
+                plot_pareto(spec, res.rows, out / "fig_pareto.png")
     return CompareResult(
         out, rows, pairs, per_variant, res.rows, res.n_runs, res.n_executed, res.counts
     )

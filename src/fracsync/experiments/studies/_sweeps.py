@@ -52,11 +52,10 @@ def run_sweeps(
     """Run a study's sweeps into ``target/<name>``, resuming, with one progress total.
 
     The finished runs of a folder are kept only if the same fracsync version and arithmetic
-    path computed them (a stamp records both) and ``force`` is off; otherwise they are
-    discarded first, so a study never mixes releases or paths.
+    path computed them (a stamp records both) and ``force`` is off; otherwise every run is
+    computed again (each record replaced as it is written, nothing deleted first), so a
+    study never mixes releases or paths.
     """
-    import shutil
-
     from ... import __version__
     from ..._jit import jit_default
 
@@ -67,9 +66,8 @@ def run_sweeps(
         old = json.loads(stamp_file.read_text())
     except (OSError, ValueError):
         old = None
-    if force or old != stamp:
-        for name, _, _ in specs:
-            shutil.rmtree(target / name, ignore_errors=True)
+    recompute = force or old != stamp
+    if recompute:
         write_text_atomic(stamp_file, json.dumps(stamp, indent=2) + "\n")
     loaded = [(name, load_spec(dict(spec)), chunk) for name, spec, chunk in specs]
     total = sum(len(sp.points()) for _, sp, _ in loaded)
@@ -87,6 +85,7 @@ def run_sweeps(
             force=True,
             chunk_size=chunk,
             on_run=on_run,
+            recompute=recompute,
         )
         results[name] = res
         n_runs, n_exec = n_runs + res.n_runs, n_exec + res.n_executed

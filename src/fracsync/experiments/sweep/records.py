@@ -27,6 +27,7 @@ from ..._json import dumps
 from ..registry import (
     iter_leaves,
 )
+from ..store import StateDamaged
 from .spec import RunPoint, SweepSpec
 
 __all__ = ["STATUSES", "SweepResult"]
@@ -138,7 +139,13 @@ def _check_spec_dir(out_dir: Path, spec: SweepSpec, force: bool) -> None:
     if saved.exists():
         try:
             old = tomllib.loads(saved.read_text(encoding="utf-8"))
-        except (OSError, tomllib.TOMLDecodeError):
+        except (UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+            if not force:
+                raise StateDamaged(
+                    f"{saved} is damaged ({exc}): it records the spec this folder was started "
+                    "with; --force (force=True) replaces it with this spec (runs whose "
+                    "parameters and index are unchanged are kept)"
+                ) from None
             old = {}
         diff = _spec_differences(old, spec.raw)
         if diff and not force:

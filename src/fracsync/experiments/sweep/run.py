@@ -28,7 +28,7 @@ from ..registry import (
     Experiment,
     get_experiment,
 )
-from ..store import directory_lock
+from ..store import SWEEP, output_folder
 from .records import (
     STATUSES,
     SweepResult,
@@ -196,6 +196,7 @@ def run_sweep(
     on_run: Callable[[int, int], None] | None = None,
     timeout: float | None = None,
     points: Sequence[RunPoint] | None = None,
+    recompute: bool = False,
 ) -> SweepResult:
     """Run every point of a sweep that is not finished yet, and write the summary.
 
@@ -233,6 +234,9 @@ def run_sweep(
         on this engine (:func:`fracsync.experiments.compare.run_compare`: variants paired by
         draw). Each needs a unique ``run_id``; ``spec`` then only names the experiment, is
         copied to ``spec.toml`` and is compared on resume.
+    recompute
+        Compute every run again, finished ones included (their records are replaced as the
+        new ones are written; nothing is deleted first).
 
     Returns
     -------
@@ -241,9 +245,12 @@ def run_sweep(
     Raises
     ------
     ConfigError
-        For a malformed spec, a directory started with another spec, or finished runs in it
-        computed by another fracsync version, arithmetic path or numpy (their provenance
-        differs; with ``force`` they are computed again); before any run.
+        For a malformed spec, a directory started with another spec (or whose saved spec is
+        damaged), or finished runs in it computed by another fracsync version, arithmetic
+        path or numpy (their provenance differs; with ``force`` they are computed again);
+        before any run. A folder that holds another output, or (with ``force``) anything
+        fracsync did not write, is refused (:func:`fracsync.experiments.store.output_folder`);
+        :class:`~fracsync.experiments.store.FolderBusy` if another process writes into it.
     SweepError
         If the executor itself fails (a worker process dies); what finished is kept.
     """
@@ -260,11 +267,9 @@ def run_sweep(
         raise ValueError("points must have distinct run_ids")
     exp = get_experiment(spec.experiment)
     out = Path(out_dir)
-    if out.exists() and not out.is_dir():
-        raise ConfigError(f"--out {str(out)!r} is a file, not a folder")
-    runs_dir = out / "runs"
-    runs_dir.mkdir(parents=True, exist_ok=True)
-    with directory_lock(out, "sweep"):
+    with output_folder(out, SWEEP, force=force):
+        runs_dir = out / "runs"
+        runs_dir.mkdir(exist_ok=True)
         _check_spec_dir(out, spec, force)
         for tmp in runs_dir.glob(f"{TMP_PREFIX}*"):  # left by a killed sweep
             with contextlib.suppress(OSError):
@@ -276,7 +281,7 @@ def run_sweep(
             rec = _read_record(
                 runs_dir / f"{p.run_id}.json", p.run_id, trajectories=spec.save_trajectories
             )
-            if rec is None or (retry_failed and rec["status"] != "ok"):
+            if rec is None or recompute or (retry_failed and rec["status"] != "ok"):
                 continue
             if rec.get("provenance") != here:
                 stale[p.run_id] = rec
