@@ -130,13 +130,13 @@ def test_out_that_cannot_be_written_is_refused(
         raise PermissionError(13, "Permission denied")
 
     monkeypatch.setattr(rep.tempfile, "mkstemp", denied)
-    with pytest.raises(ConfigError, match=r"cannot write to --out .*: Permission denied"):
+    with pytest.raises(OSError, match=r"cannot write to --out: Permission denied.*sub"):
         rep.check_output_dir(tmp_path / "sub")
 
 
 def test_out_that_cannot_be_created_is_refused(tmp_path: Path) -> None:
     (tmp_path / "f").write_text("")
-    with pytest.raises(ConfigError, match="cannot write to --out"):
+    with pytest.raises(OSError, match="cannot write to --out: Not a directory"):
         rep.check_output_dir(tmp_path / "f" / "sub")
 
 

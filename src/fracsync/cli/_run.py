@@ -21,7 +21,7 @@ def add_run_parser(subparsers: Any) -> argparse.ArgumentParser:
     run.add_argument("--out", type=Path, required=True, help="output directory")
     run.add_argument("--no-figures", action="store_true", help="skip the figures")
     run.add_argument(
-        "--force", action="store_true", help="replace the contents of a non-empty --out"
+        "--force", action="store_true", help="replace the files of a previous run in --out"
     )
     run.set_defaults(func=_cmd_run)
     return run

@@ -70,7 +70,7 @@ def add_setup_parser(subparsers: Any) -> argparse.ArgumentParser:
             "repeatable"
         ),
     )
-    p.add_argument("--force", action="store_true", help="replace an existing NEW.toml")
+    p.add_argument("--force", action="store_true", help="replace a NEW.toml that setup wrote")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.set_defaults(func=setup_command)
     return p
