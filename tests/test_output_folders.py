@@ -438,3 +438,49 @@ def test_run_after_ctrl_c_says_what_works(
     assert main([*argv, "--force"]) == 0
     names = {p.name for p in out.iterdir()}
     assert "result.npz" in names and "partial.npz" not in names
+
+
+def test_the_studys_storage_errors_are_the_disks_or_a_damaged_file(tmp_path: Path) -> None:
+    import sqlite3
+
+    sqlalchemy = pytest.importorskip("sqlalchemy")
+    from fracsync.experiments.store import StateDamaged
+    from fracsync.experiments.tune import _storage_problem
+
+    db = tmp_path / "study.db"
+
+    def wrapped(text: str) -> Exception:
+        return sqlalchemy.exc.OperationalError("INSERT ...", None, sqlite3.OperationalError(text))
+
+    problem = _storage_problem(wrapped("attempt to write a readonly database"), db)
+    assert isinstance(problem, OSError) and problem.errno == errno.EROFS
+    assert problem.filename == str(db)
+    problem = _storage_problem(wrapped("database or disk is full"), db)
+    assert isinstance(problem, OSError) and problem.errno == errno.ENOSPC
+    assert isinstance(_storage_problem(wrapped("file is not a database"), db), StateDamaged)
+    assert _storage_problem(ValueError("a bug"), db) is None
+
+
+@pytest.mark.reliability(
+    tried="reproduce --force over a study's sweep folder that holds a file of the user's in runs/",
+    happens="every run is computed again in place (records replaced as they are written); "
+    "nothing is deleted first (it was removed with the whole folder)",
+)
+def test_a_forced_study_recomputes_without_deleting(tmp_path: Path) -> None:
+    from fracsync.experiments.studies import run_sweeps
+
+    spec = {
+        "experiment": "toy_relaxation",
+        "root_seed": 1,
+        "base": {"t_final": 0.2},
+        "grid": {"lam": [1.0, 2.0]},
+    }
+    args: dict[str, Any] = {"workers": 1, "progress": None}
+    _, n_runs, n_exec = run_sweeps("toy", tmp_path, [("s", spec, None)], force=False, **args)
+    assert n_exec == n_runs == 2
+    mine = tmp_path / "s" / "runs" / "mine.txt"
+    mine.write_text("the user's")
+    _, _, n_exec = run_sweeps("toy", tmp_path, [("s", spec, None)], force=False, **args)
+    assert n_exec == 0
+    _, _, n_exec = run_sweeps("toy", tmp_path, [("s", spec, None)], force=True, **args)
+    assert n_exec == 2 and mine.read_text() == "the user's"
