@@ -45,6 +45,7 @@ class Holder:
     since: str
 
     def describe(self) -> str:
+        """``fracsync sweep (pid 4242 on node7, since 2026-01-02 10:00:00)``."""
         return f"{self.what} (pid {self.pid} on {self.host}, since {self.since})"
 
 
