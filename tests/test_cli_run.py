@@ -9,6 +9,7 @@ import pytest
 
 from _holder import held_elsewhere
 from fracsync.cli import main
+from fracsync.experiments.store import LOCK_NAME
 
 QUICK = "[run]\nt_final = 0.05\nsettle_time = 0.02\n"
 
@@ -88,7 +89,7 @@ def test_two_runs_into_one_folder_at_once_are_refused(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     out = tmp_path / "out"
-    with held_elsewhere(out / ".lock") as holder:  # another fracsync process holds the folder
+    with held_elsewhere(out / LOCK_NAME) as holder:  # another fracsync process holds the folder
         assert _run(_write(tmp_path, QUICK), out) == 2
     assert f"is being written by fracsync sweep (pid {holder.pid} on" in capsys.readouterr().err
     assert list(out.iterdir()) == []  # nothing written; the holder removed its lock file

@@ -24,7 +24,7 @@ import pytest
 from _holder import held_elsewhere
 from fracsync.cli import main
 from fracsync.experiments import _lock
-from fracsync.experiments.store import MANIFEST, SWEEP, FolderBusy, output_folder
+from fracsync.experiments.store import LOCK_NAME, MANIFEST, SWEEP, FolderBusy, output_folder
 
 QUICK = "[run]\nt_final = 0.05\nsettle_time = 0.02\n"
 
@@ -198,7 +198,7 @@ def test_every_command_refuses_a_busy_folder(
     inputs = _inputs(tmp_path)
     out = tmp_path / "out"
     target = out / "new.toml" if command == "setup" else out
-    lock = out / ".new.toml.lock" if command == "setup" else out / ".lock"
+    lock = out / ".new.toml.fracsync.lock" if command == "setup" else out / LOCK_NAME
     with held_elsewhere(lock) as holder:
         assert main(_argv(command, inputs, target)) == 2
     err = capsys.readouterr().err
@@ -214,19 +214,19 @@ def test_every_command_refuses_a_busy_folder(
 def test_a_stale_lock_is_taken_over(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     inputs = _inputs(tmp_path)
     out = tmp_path / "out"
-    with held_elsewhere(out / ".lock", kill=True) as holder:
+    with held_elsewhere(out / LOCK_NAME, kill=True) as holder:
         pass
-    assert (out / ".lock").exists()  # left by the killed process
+    assert (out / LOCK_NAME).exists()  # left by the killed process
     assert main(_argv("sweep", inputs, out)) == 0
     err = capsys.readouterr().err
-    assert f"took over {out / '.lock'}, left by fracsync sweep (pid {holder.pid}" in err
-    assert not (out / ".lock").exists()  # released
+    assert f"took over {out / LOCK_NAME}, left by fracsync sweep (pid {holder.pid}" in err
+    assert not (out / LOCK_NAME).exists()  # released
     # a pid that runs, but is another process than the one that wrote the lock
     reused = dict(pid=os.getpid(), host=socket.gethostname(), start="other-boot:1", what="x")
-    (out / ".lock").write_text(json.dumps({**reused, "since": "then"}))
+    (out / LOCK_NAME).write_text(json.dumps({**reused, "since": "then"}))
     assert main(_argv("sweep", inputs, out)) == 0
     assert f"left by x (pid {os.getpid()}" in capsys.readouterr().err
-    (out / ".lock").write_text('{"pid": 1')  # damaged
+    (out / LOCK_NAME).write_text('{"pid": 1')  # damaged
     assert main(_argv("sweep", inputs, out)) == 0
     assert "a damaged lock file" in capsys.readouterr().err
 
@@ -240,7 +240,7 @@ def test_without_flock_the_holders_pid_decides(
         raise OSError(errno.ENOLCK, "No locks available")
 
     monkeypatch.setattr(fcntl, "flock", no_flock)
-    lock = tmp_path / ".lock"
+    lock = tmp_path / LOCK_NAME
     sleeper = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
     try:
         alive = _lock.Holder(
@@ -484,3 +484,25 @@ def test_a_forced_study_recomputes_without_deleting(tmp_path: Path) -> None:
     assert n_exec == 0
     _, _, n_exec = run_sweeps("toy", tmp_path, [("s", spec, None)], force=True, **args)
     assert n_exec == 2 and mine.read_text() == "the user's"
+
+
+@pytest.mark.reliability(
+    tried="a user's folder holding a .lock file and a .staging/ folder of its own, as --out "
+    "of run and sweep",
+    happens="exit 2 naming them; fracsync's own lock and staging folder have names of their "
+    "own (.fracsync.lock, .fracsync-staging), so the user's are never truncated or removed",
+)
+@pytest.mark.parametrize("command", ("run", "sweep"))
+def test_the_users_lock_and_staging_names_are_not_fracsyncs(
+    command: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    inputs = _inputs(tmp_path)
+    out = tmp_path / "out"
+    (out / ".staging").mkdir(parents=True)
+    (out / ".staging" / "keep").write_text("the user's")
+    (out / ".lock").write_text("another tool's lock")
+    assert main(_argv(command, inputs, out)) == 2
+    err = capsys.readouterr().err
+    assert ".staging" in err or ".lock" in err, err
+    assert (out / ".staging" / "keep").read_text() == "the user's"
+    assert (out / ".lock").read_text() == "another tool's lock"

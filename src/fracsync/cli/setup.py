@@ -100,7 +100,7 @@ def _tuning_draws(path: Path) -> dict[str, Any]:
 def setup_command(args: argparse.Namespace) -> int:
     """Derive and write; 0 done, 2 bad input (file, key, expected)."""
     from .._errors import ConfigError
-    from ..experiments._lock import hold
+    from ..experiments._lock import FILE_LOCK_SUFFIX, hold
     from ..experiments.setup import check_setup_target
 
     out = Path(args.out)
@@ -110,7 +110,7 @@ def setup_command(args: argparse.Namespace) -> int:
     if not out.parent.is_dir():
         raise ConfigError("its folder does not exist", source=str(out))
     # one setup writes a file at a time (the lock file beside it is removed when it ends)
-    with hold(out.parent / f".{out.name}.lock", "fracsync setup"):
+    with hold(out.parent / f".{out.name}{FILE_LOCK_SUFFIX}", "fracsync setup"):
         return _setup(args, out)
 
 

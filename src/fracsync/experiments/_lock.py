@@ -24,10 +24,12 @@ from pathlib import Path
 
 from .._errors import ConfigError
 
-__all__ = ["LOCK_NAME", "FolderBusy", "Holder", "hold", "running"]
+__all__ = ["FILE_LOCK_SUFFIX", "LOCK_NAME", "FolderBusy", "Holder", "hold", "running"]
 
 #: The lock file inside a locked folder.
-LOCK_NAME = ".lock"
+LOCK_NAME = ".fracsync.lock"
+#: The suffix of a file's lock beside it (``DIR/.NAME.fracsync.lock`` for ``DIR/NAME``).
+FILE_LOCK_SUFFIX = ".fracsync.lock"
 
 
 class FolderBusy(ConfigError):
@@ -121,7 +123,8 @@ def _mine(holder: Holder) -> bool:
 
 
 def _busy(path: Path, holder: Holder | str | None, what: str) -> FolderBusy:
-    target = path.parent if path.name == LOCK_NAME else path.with_name(path.name[1:-5])
+    name = path.name
+    target = path.parent if name == LOCK_NAME else path.with_name(name[1 : -len(FILE_LOCK_SUFFIX)])
     who = holder.describe() if isinstance(holder, Holder) else "another fracsync process"
     if isinstance(holder, Holder) and running(holder) is None:
         who += f" (another host: if it no longer runs there, delete {path})"
@@ -184,7 +187,8 @@ def hold(
     Parameters
     ----------
     path
-        The lock file: ``DIR/.lock`` for a folder, ``DIR/.NAME.lock`` for the file ``DIR/NAME``.
+        The lock file: ``DIR/.fracsync.lock`` for a folder, ``DIR/.NAME.fracsync.lock`` for
+        the file ``DIR/NAME``.
     what
         The writer, as its messages name it (``"fracsync sweep"``).
     say

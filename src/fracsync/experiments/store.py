@@ -49,7 +49,9 @@ __all__ = [
 
 #: The manifest of an output folder: its kind and the names fracsync wrote there.
 MANIFEST = ".fracsync-manifest.json"
-_STAGING = ".staging"
+_STAGING = ".fracsync-staging"
+#: The lock file of fracsync before the manifest: in an older output, adopted with it.
+_OLD_LOCK = ".lock"
 
 
 class StateDamaged(ConfigError):
@@ -132,6 +134,11 @@ def _is_state(name: str) -> bool:
     return name in (LOCK_NAME, MANIFEST, _STAGING) or name.startswith(
         (TMP_PREFIX, ".fracsync-probe-")
     )
+
+
+def _writes(layout: Layout, name: str) -> bool:
+    """Whether ``name`` is one that ``layout``'s kind writes (or an older fracsync's lock)."""
+    return name in layout.names or name == _OLD_LOCK
 
 
 def _entries(folder: Path) -> list[str]:
@@ -230,7 +237,7 @@ def _open(folder: Path, layout: Layout, force: bool, say: Callable[[str], None])
                 f"{exc}: it lists what fracsync wrote in this folder; --force rebuilds it "
                 f"from the names a {layout.kind} writes (anything else there is refused)"
             ) from None
-        foreign = [e for e in entries if e not in layout.names]
+        foreign = [e for e in entries if not _writes(layout, e)]
         if foreign:
             raise _foreign(folder / foreign[0]) from None
         rebuilt = OutputFolder(folder, layout.kind, set(entries), [])
@@ -243,10 +250,10 @@ def _open(folder: Path, layout: Layout, force: bool, say: Callable[[str], None])
         old_output = (
             layout.markers
             and all(m in entries for m in layout.markers)
-            and all(e in layout.names for e in entries)
+            and all(_writes(layout, e) for e in entries)
         )
         if not old_output:
-            first = next((e for e in entries if e not in layout.names), entries[0])
+            first = next((e for e in entries if not _writes(layout, e)), entries[0])
             raise ConfigError(
                 f"{folder} is not empty and has no {MANIFEST} (it holds {first}): it was not "
                 f"written by fracsync, or by an older one, and fracsync writes only into an "
