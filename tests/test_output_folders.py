@@ -311,7 +311,8 @@ def test_a_full_disk_is_one_line_and_leaves_the_previous_run(
 
 
 @pytest.mark.reliability(
-    tried="a read-only disk under sweep, compare, tune, reproduce and run; an --out below a file",
+    tried="a read-only disk under sweep, compare, tune, reproduce and run; an --out below a "
+    "file; setup's --out in a folder that does not exist",
     happens="exit 4 with one line naming the path, before any run; no traceback",
 )
 @pytest.mark.parametrize("command", ("run", "sweep", "compare", "reproduce", "tune"))
@@ -335,6 +336,10 @@ def test_a_read_only_disk_is_one_line(
     assert err.count("\n") == 1 and "Read-only file system" in err and str(tmp_path) in err, err
     monkeypatch.undo()
     (tmp_path / "a_file").write_text("")
+    if command == "run":  # setup's --out is a file: its folder is missing, said before probing
+        assert main(_argv("setup", inputs, tmp_path / "missing" / "new.toml")) == 4
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and "missing/new.toml: its folder does not exist" in err
     assert main(_argv(command, inputs, tmp_path / "a_file" / "out")) == 4
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "Not a directory" in err and "a_file" in err, err

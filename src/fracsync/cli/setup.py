@@ -7,6 +7,7 @@ imported when it runs.
 from __future__ import annotations
 
 import argparse
+import errno
 import sys
 from pathlib import Path
 from typing import Any
@@ -98,7 +99,8 @@ def _tuning_draws(path: Path) -> dict[str, Any]:
 
 
 def setup_command(args: argparse.Namespace) -> int:
-    """Derive and write; 0 done, 2 bad input (file, key, expected)."""
+    """Derive and write; 0 done, 2 bad input (file, key, expected), 4 ``NEW.toml``'s folder
+    is missing or cannot be written."""
     from .._errors import ConfigError
     from ..experiments._lock import FILE_LOCK_SUFFIX, hold
     from ..experiments.setup import check_setup_target
@@ -107,8 +109,8 @@ def setup_command(args: argparse.Namespace) -> int:
     check_setup_target(out, force=args.force)
     if out.suffix != ".toml":
         raise ConfigError("expected a file name ending in .toml", source=str(out))
-    if not out.parent.is_dir():
-        raise ConfigError("its folder does not exist", source=str(out))
+    if not out.parent.is_dir():  # an OS error (exit 4), said before any probe
+        raise FileNotFoundError(errno.ENOENT, "its folder does not exist", str(out))
     # one setup writes a file at a time (the lock file beside it is removed when it ends)
     with hold(out.parent / f".{out.name}{FILE_LOCK_SUFFIX}", "fracsync setup"):
         return _setup(args, out)
