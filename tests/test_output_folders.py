@@ -306,7 +306,7 @@ def test_a_full_disk_is_one_line_and_leaves_the_previous_run(
     monkeypatch.setattr(np, "savez_compressed", full)
     assert main([*_argv("run", inputs, out), "--force"]) == 4
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "result.npz: No space left on device" in err, err
+    assert err.count("\n") == 1 and f"{out / 'result.npz'}: No space left on device" in err, err
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before
 
 

@@ -395,6 +395,12 @@ def staged_output(
         except KeyboardInterrupt:
             keep = True
             raise
+        except OSError as exc:  # name the file the user will look for, not its staged copy
+            name = str(exc.filename or "")
+            if exc.errno is not None and name.startswith(str(stage) + os.sep):
+                where = folder / os.path.relpath(name, stage)
+                raise OSError(exc.errno, exc.strerror, str(where)) from exc
+            raise
         finally:
             new = sorted(p.name for p in stage.iterdir()) if keep else []
             if new:
