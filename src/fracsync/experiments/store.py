@@ -42,7 +42,6 @@ __all__ = [
     "OutputFolder",
     "StateDamaged",
     "check_force",
-    "directory_lock",
     "output_folder",
     "staged_output",
 ]
@@ -320,14 +319,6 @@ def output_folder(
         out = _open(path, layout, force, say)
         out.claim(*layout.claims)
         yield out
-
-
-@contextlib.contextmanager
-def directory_lock(folder: Path, what: str = "fracsync") -> Iterator[None]:
-    """Hold ``folder``'s lock (created) for the block, without a manifest."""
-    folder.mkdir(parents=True, exist_ok=True)
-    with hold(folder / LOCK_NAME, what):
-        yield
 
 
 def check_force(folder: str | os.PathLike[str]) -> None:
