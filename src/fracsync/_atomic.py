@@ -2,8 +2,8 @@
 
 An interrupted write (Ctrl-C, a kill, a full disk) never leaves a half-written table, result
 or report: the target is either its old self or the new file. An ``OSError`` (a read-only or
-full disk, no permission) names the target, whatever call raised it. The new file gets the mode an
-ordinary ``open`` would give it (``0666`` less the umask), not ``mkstemp``'s ``0600``.
+full disk, no permission) names the target, whatever call raised it. The new file gets the
+mode an ordinary ``open`` would give it (``0666`` less the umask), not ``mkstemp``'s ``0600``.
 """
 
 from __future__ import annotations
