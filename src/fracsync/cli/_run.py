@@ -17,7 +17,12 @@ __all__ = ["add_run_parser"]
 def add_run_parser(subparsers: Any) -> argparse.ArgumentParser:
     """Add the ``run`` sub-command to ``subparsers`` and return it."""
     run = subparsers.add_parser("run", help="run one experiment described by a TOML file")
-    run.add_argument("config", type=Path, help="the experiment's TOML file")
+    run.add_argument(
+        "config",
+        type=Path,
+        help="the experiment's TOML file, or a shipped experiment's name (example1, example2, "
+        "example3; a file of that name wins)",
+    )
     run.add_argument("--out", type=Path, required=True, help="output directory")
     run.add_argument("--no-figures", action="store_true", help="skip the figures")
     run.add_argument(
@@ -72,10 +77,16 @@ def _write_result(res: Any, stage: Path, settle: float, *, figures: bool) -> dic
 def _cmd_run(args: argparse.Namespace) -> int:
     from ..experiments._files import write_config
     from ..experiments.closedloop import build_closed_loop, load_toml, resolve_config
+    from ..experiments.config import EXAMPLES
     from ..experiments.store import staged_output
 
     source = str(args.config)
-    config = resolve_config(load_toml(args.config), source=source)
+    if str(args.config) in EXAMPLES and not Path(args.config).exists():
+        tree: dict[str, Any] = {"experiment": str(args.config)}  # the shipped file as it is
+        source = f"{args.config} (shipped)"
+    else:
+        tree = load_toml(args.config)
+    config = resolve_config(tree, source=source)
     loop = build_closed_loop(config, source=source)  # everything checked before any file
     settle = float(config["run"].get("settle_time", 2.0))
     out = Path(args.out)

@@ -84,7 +84,10 @@ def load_toml(path: str | Path) -> dict[str, Any]:
     try:
         text = p.read_bytes().decode("utf-8")
     except FileNotFoundError:
-        raise ConfigError("file not found", source=str(p)) from None
+        hint = ""
+        if p.suffix == "" and p.parent == Path("."):
+            hint = f" (nor a shipped experiment: {', '.join(EXAMPLES)})"
+        raise ConfigError("file not found" + hint, source=str(p)) from None
     except OSError as exc:  # a folder, no permission, ...
         raise ConfigError(f"cannot read it: {exc.strerror or exc}", source=str(p)) from None
     except UnicodeDecodeError as exc:
