@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+import time
 import traceback
 from pathlib import Path
 from typing import Any
@@ -28,8 +29,57 @@ def add_run_parser(subparsers: Any) -> argparse.ArgumentParser:
     run.add_argument(
         "--force", action="store_true", help="replace the files of a previous run in --out"
     )
+    run.add_argument(
+        "--quiet", action="store_true", help="no progress (a bar on a terminal, else lines)"
+    )
     run.set_defaults(func=_cmd_run)
     return run
+
+
+class _RunProgress:
+    """``progress(done, total)`` of :func:`fracsync.sim.simulate` for a person to follow.
+
+    On a terminal a tqdm bar with an ETA (shown once the run has taken half a second);
+    otherwise a line on standard error at every tenth of the run, once it has taken a second
+    (a short run stays silent).
+    """
+
+    def __init__(self, dt: float, stream: Any = None) -> None:
+        self._stream = sys.stderr if stream is None else stream
+        self._dt = dt
+        self._t0 = time.perf_counter()
+        self._bar: Any = None
+        self._tty = bool(getattr(self._stream, "isatty", lambda: False)())
+        self._next = 1  # the next tenth to report off a terminal
+
+    def __call__(self, done: int, total: int) -> None:
+        if self._tty:
+            if self._bar is None:
+                from tqdm import tqdm
+
+                self._bar = tqdm(
+                    total=total, unit="sample", unit_scale=True, desc="fracsync run",
+                    file=self._stream, delay=0.5, leave=False,
+                )  # fmt: skip
+            self._bar.update(done - self._bar.n)
+            return
+        elapsed = time.perf_counter() - self._t0
+        tenth = (10 * done) // total
+        if tenth >= self._next:
+            self._next = tenth + 1
+            if elapsed >= 1.0:
+                eta = elapsed * (total - done) / done
+                print(
+                    f"fracsync run: {10 * tenth} % ({done * self._dt:.4g} of "
+                    f"{(total - 1) * self._dt:.4g} s simulated) after {elapsed:.1f} s, "
+                    f"about {eta:.0f} s to go",
+                    file=self._stream,
+                    flush=True,
+                )
+
+    def close(self) -> None:
+        if self._bar is not None:
+            self._bar.close()
 
 
 def _save_partial(exc: BaseException, stage: Path, settle: float) -> None:
@@ -95,8 +145,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
         write_config(stage / "config.toml", config, f"# Resolved from {source}")
         stopped: KeyboardInterrupt | None = None
         metrics: dict[str, Any] = {}
+        bar = None if args.quiet else _RunProgress(float(config["run"]["dt"]))
         try:
-            res = loop.run()
+            res = loop.run(progress=bar)
         except SimulationDiverged as exc:
             _save_partial(exc, stage, settle)
             print(f"fracsync: {exc}; partial result saved in {out}/partial.npz", file=sys.stderr)
@@ -110,6 +161,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
         except KeyboardInterrupt as exc:  # Ctrl-C or SIGTERM: keep what was computed
             _save_partial(exc, stage, settle)
             stopped = exc
+        finally:
+            if bar is not None:
+                bar.close()
         if stopped is None:
             metrics = _write_result(res, stage, settle, figures=not args.no_figures)
     if stopped is not None:

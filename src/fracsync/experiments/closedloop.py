@@ -34,7 +34,7 @@ import dataclasses
 import importlib
 import math
 import sys
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -486,13 +486,14 @@ class ClosedLoop:
     controller: Any
     options: Mapping[str, Any]
 
-    def run(self) -> Result:
-        """Simulate the loop (:func:`fracsync.sim.simulate`)."""
+    def run(self, *, progress: Callable[[int, int], None] | None = None) -> Result:
+        """Simulate the loop (:func:`fracsync.sim.simulate`; ``progress`` is its hook)."""
         return simulate(
             self.plant,
             self.controller,
             master=self.master,
             reference=self.reference,
+            progress=progress,
             **self.options,
         )
 

@@ -242,6 +242,7 @@ def simulate(
     tol: float | None = None,
     reference_order: float | None = None,
     info: Mapping[str, Any] | None = None,
+    progress: Callable[[int, int], None] | None = None,
 ) -> Result:
     """Run the closed loop with zero-order-hold control and return a :class:`Result`.
 
@@ -279,6 +280,10 @@ def simulate(
         plant's order; required for a sampled plant without one).
     info
         Metadata stored in ``Result.info``.
+    progress
+        ``progress(done, total)``, called with the number of samples computed out of
+        ``total = N + 1`` about every 1 % of the run and at its end (a progress bar's hook;
+        ``None``: none).
 
     Raises
     ------
@@ -437,6 +442,8 @@ def simulate(
     # A diverging loop overflows on its way to being reported as SimulationDiverged (with the
     # step and the partial result); numpy's overflow warnings would only repeat that, noisily.
     errstate = np.errstate(over="ignore", invalid="ignore")
+    every = max(1, (n_steps + 1) // 100)
+    tick = -1 if progress is None else min(every - 1, n_steps)
     errstate.__enter__()
     try:
         for n in range(n_steps + 1):
@@ -492,6 +499,10 @@ def simulate(
                     f"the controller returned a non-finite input {ua!r}", step=n, time=n * h
                 )
             done = n + 1
+            if n == tick:  # never for progress=None (tick = -1)
+                assert progress is not None
+                progress(done, n_steps + 1)
+                tick = min(tick + every, n_steps)
             if n == n_steps:
                 break
             part = "plant"
