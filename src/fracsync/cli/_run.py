@@ -127,7 +127,7 @@ def _write_result(res: Any, stage: Path, settle: float, *, figures: bool) -> dic
 def _cmd_run(args: argparse.Namespace) -> int:
     from ..experiments._files import write_config
     from ..experiments.closedloop import build_closed_loop, load_toml, resolve_config
-    from ..experiments.config import EXAMPLES
+    from ..experiments.config import EXAMPLES, with_module_dirs
     from ..experiments.store import staged_output
 
     source = str(args.config)
@@ -142,7 +142,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     # Locked, and staged: the folder ends with this run's files only (or is left untouched).
     with staged_output(out, force=args.force) as stage:
-        write_config(stage / "config.toml", config, f"# Resolved from {source}")
+        written = with_module_dirs(config, source, out / "config.toml")  # runnable from out/
+        write_config(stage / "config.toml", written, f"# Resolved from {source}")
         stopped: KeyboardInterrupt | None = None
         metrics: dict[str, Any] = {}
         bar = None if args.quiet else _RunProgress(float(config["run"]["dt"]))

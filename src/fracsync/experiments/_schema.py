@@ -152,6 +152,7 @@ def _file_model() -> type[BaseModel]:
         "ExperimentFile",
         __base__=_Table,
         experiment=(StrictStr | None, None),
+        module_dirs=(list[StrictStr] | None, None),
         run=(RunTable | None, None),
         master=(SystemTable | None, None),
         plant=(SystemTable | None, None),

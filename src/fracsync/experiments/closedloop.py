@@ -88,7 +88,9 @@ def _import_attr(spec: str, *, source: str, key: str) -> Any:
 
     The module is looked up where Python looks (installed packages, ``PYTHONPATH``), then in
     the folder of the config file ``source``: a ``chen.py`` beside ``my_chen.toml`` is found
-    whatever the working directory is. The working directory itself is not searched.
+    whatever the working directory is; then in the config's ``module_dirs`` (folders relative
+    to the file, which ``run``, ``tune`` and ``setup`` write into the configs they derive, so
+    that those run from any working directory). The working directory itself is not searched.
     """
     mod, _, attr = spec.partition(":")
     folder = str(Path(source).resolve().parent) if source[:1] != "<" else None
@@ -569,6 +571,9 @@ def build_closed_loop(
     :class:`~fracsync.ConfigError` naming ``source`` and the key: callers check a whole batch
     of configs before computing any of them.
     """
+    for folder in config.get("module_dirs", ()) or ():  # absolute, from resolve_config
+        if folder not in sys.path:
+            sys.path.append(folder)  # appended: a user's file never shadows an installed module
     run = config["run"]
     options = _run_options(run, source)
     sections = {k: dict(config.get(k, {})) for k in ("plant", "master")}

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import copy
 import math
+import os
 import tomllib
 from collections.abc import Mapping
 from importlib import resources
@@ -31,6 +32,7 @@ __all__ = [
     "example_config",
     "load_toml",
     "resolve_config",
+    "with_module_dirs",
 ]
 
 #: The paper's method as printed, as overrides of a shipped example: Section 4's psi and NMPC
@@ -184,6 +186,8 @@ def resolve_config(user: Mapping[str, Any], *, source: str = "<config>") -> dict
         sys_name = checked.get(table, {}).get(name_key)
         if sys_name is not None and sys_name != base.get(table, {}).get(name_key):
             base.setdefault(table, {})["params"] = {}
+    if "module_dirs" in checked:
+        checked["module_dirs"] = _module_dirs(checked["module_dirs"], source)
     merged = merge_config(base, checked)
     _check_settle_time(checked, merged, source)
     # The controller samples at the loop's step: follow run.dt unless both are given.
@@ -200,3 +204,62 @@ def resolve_config(user: Mapping[str, Any], *, source: str = "<config>") -> dict
                 key="controller.dt",
             )
     return merged
+
+
+#: Where a config names code of the user's: ``(table, key)`` holding ``"module:attribute"``.
+_NAMED = (("master", "system"), ("plant", "system"), ("reference", "kind"))
+
+
+def _source_folder(source: str) -> Path | None:
+    """The folder of the file ``source`` (``None`` for ``"<...>"`` and shipped names)."""
+    if source[:1] == "<" or source.endswith("(shipped)"):
+        return None
+    return Path(source).resolve().parent
+
+
+def _module_dirs(value: Any, source: str) -> list[str]:
+    """``module_dirs`` of a file as absolute folders (relative ones from the file's folder)."""
+    base = _source_folder(source) or Path.cwd()
+    if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+        raise ConfigError(
+            f"expected a list of folders (strings), got {value!r}", source=source, key="module_dirs"
+        )
+    out = []
+    for v in value:
+        folder = (base / v).resolve()
+        if not folder.is_dir():
+            raise ConfigError(
+                f"{v!r} is not a folder (looked for {folder})", source=source, key="module_dirs"
+            )
+        out.append(str(folder))
+    return out
+
+
+def with_module_dirs(tree: Mapping[str, Any], source: str, out_path: Path) -> dict[str, Any]:
+    """``tree`` to be written at ``out_path`` so that the code it names is still found.
+
+    A config finds a ``"module:attribute"`` beside the file that names it and in the folders
+    of its ``module_dirs`` (relative to that file). A config derived from ``source`` and written
+    elsewhere (``fracsync run``'s ``config.toml``, ``tune``'s ``tuned.toml``, ``setup``'s file)
+    gets ``source``'s folder and its ``module_dirs`` re-expressed from ``out_path``'s folder;
+    a tree that names no module is returned as it is.
+    """
+    out = copy.deepcopy(dict(tree))
+    named = any(
+        isinstance(out.get(table, {}).get(key), str) and ":" in out[table][key]
+        for table, key in _NAMED
+    )
+    if not named:
+        return out
+    here = _source_folder(source)
+    folders = [] if here is None else [here]
+    for d in out.get("module_dirs", []) or []:
+        folders.append(Path(d) if Path(d).is_absolute() else (here or Path.cwd()) / d)
+    target = Path(out_path).resolve().parent
+    rel: list[str] = []
+    for f in folders:
+        r = Path(os.path.relpath(f.resolve(), target)).as_posix()
+        if r not in rel:
+            rel.append(r)
+    out["module_dirs"] = rel
+    return out

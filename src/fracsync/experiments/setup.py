@@ -49,6 +49,7 @@ feeds it, and the written file's comments are generated next to the values they 
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -761,8 +762,11 @@ def write_setup(result: SetupResult, path: str | Path, *, force: bool = False) -
     """Write :func:`setup_text` to ``path`` atomically (an existing file only with ``force``,
     and only one that fracsync setup wrote: :func:`check_setup_target`)."""
     from .._atomic import write_text_atomic
+    from .config import with_module_dirs
 
     p = Path(path)
     check_setup_target(p, force=force)
-    write_text_atomic(p, setup_text(result))
+    # the code the file names is found from where it is written (module_dirs)
+    portable = dataclasses.replace(result, user=with_module_dirs(result.user, result.source, p))
+    write_text_atomic(p, setup_text(portable))
     return p

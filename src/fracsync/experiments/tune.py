@@ -850,7 +850,10 @@ def _tune(
         seconds,
         n_penalised,
     )
-    write_text_atomic(out / "tuned.toml", tuned_text(user, cfg_path, sp, result, budget))
+    from .config import with_module_dirs
+
+    portable = with_module_dirs(user, str(cfg_path), out / "tuned.toml")  # runs from anywhere
+    write_text_atomic(out / "tuned.toml", tuned_text(portable, cfg_path, sp, result, budget))
     return result
 
 
