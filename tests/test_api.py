@@ -21,6 +21,9 @@ def test_the_top_level_names_are_the_real_objects() -> None:
     assert fracsync.run_example is examples.run_example
     assert fracsync.load_example is examples.load_example
     assert fracsync.list_systems is catalogue.list_systems
+    from fracsync.experiments.deploy import load_controller
+
+    assert fracsync.load_controller is load_controller
     for name in (
         "solve",
         "FractionalStepper",
@@ -35,6 +38,7 @@ def test_the_top_level_names_are_the_real_objects() -> None:
         "run_example",
         "reproduce",
         "compare",
+        "load_controller",
     ):
         assert name in fracsync.__all__ and getattr(fracsync, name) is not None
 

@@ -10,7 +10,9 @@ The places to start, all importable from here:
   ``.to_dataframe()``, ``.plot()``, ``.save()``);
 - the paper's examples: :func:`list_examples`, :func:`load_example` (the shipped config as a
   dict), :func:`run_example` (run one, with any value changed), :func:`reproduce` (the
-  tables and figures into a folder) and :func:`compare` (variants over a paired population).
+  tables and figures into a folder) and :func:`compare` (variants over a paired population);
+- a real loop: :func:`load_controller` (an experiment's controller, ``u = ctrl.step(t, x,
+  y)`` from measurements only, with checkpoints; ``docs/deploy.md``).
 
 The layers, from the bottom up (each imports only those below it): :mod:`fracsync.fde`,
 :mod:`fracsync.systems`, :mod:`fracsync.fuzzy`, :mod:`fracsync.control`, :mod:`fracsync.viz`,
@@ -42,6 +44,7 @@ _EXPORTS = {
     "run_example": ".experiments.examples",
     "reproduce": ".experiments.reproduce",
     "compare": ".experiments.compare:run_compare",
+    "load_controller": ".experiments.deploy",
 }
 __all__ = [
     "ConfigError",
@@ -58,6 +61,7 @@ __all__ = [
     "get_system",
     "list_examples",
     "list_systems",
+    "load_controller",
     "load_example",
     "reproduce",
     "run_example",
@@ -69,6 +73,7 @@ __getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)
 if TYPE_CHECKING:
     from .control import ControllerConfig, SynchronizingController
     from .experiments.compare import run_compare as compare
+    from .experiments.deploy import load_controller
     from .experiments.examples import list_examples, load_example, run_example
     from .experiments.reproduce import reproduce
     from .fde import FractionalStepper, Solution, TimeVaryingDelay, solve
