@@ -246,3 +246,11 @@ def test_seeing_only_t_x_y_example1_stays_within_1_25_of_the_exact_dqy_run() -> 
     assert np.sqrt(np.mean(err[online.t >= settle] ** 2)) < 0.01 * scale
     # and the first entry of a chain is y_2 itself
     assert np.array_equal(online.parts["dqy_online"][:, 0], online.y[:, 1])
+
+
+def test_a_tracking_config_with_a_sampled_plant_is_deployed() -> None:
+    # Example 3: the EHA (a sampled plant) tracking a reference, one channel controller
+    ctrl = fracsync.load_controller("example3", warm=0)
+    assert ctrl.dim == 2 and ctrl.n_inputs == 1
+    u = ctrl.step(0.0, [0.06, 0.0], [0.0, 0.0])
+    assert u.shape == (1,) and np.isfinite(u).all()

@@ -82,7 +82,10 @@ def load_controller(config: Any, *, warm: int = 64) -> DeployedController:
     resolved, source = _resolve(config)
     loop = build_closed_loop(resolved, source=source)
     plant, master = loop.plant, loop.master
-    d = plant_dimension(plant)
+    x0: Any = getattr(plant, "x0", None)
+    if not hasattr(plant, "rhs") and callable(getattr(plant, "step", None)):
+        x0 = np.asarray(plant.reset(), dtype=np.float64).reshape(-1)  # a sampled plant's output
+    d = plant_dimension(plant) if x0 is None else int(np.size(x0))
     if master is not None:
         order, structure = master.order, getattr(master, "structure", None)
         y0 = np.asarray(master.x0, dtype=np.float64)
@@ -95,7 +98,6 @@ def load_controller(config: Any, *, warm: int = 64) -> DeployedController:
                 key="plant",
             )  # fmt: skip
     n_in = getattr(plant, "n_inputs", None)
-    x0 = getattr(plant, "x0", None)
     if not isinstance(n_in, int):  # a sampled plant: its controller's input count
         n_in = int(np.size(copy.deepcopy(loop.controller)(0.0, np.zeros(d), np.zeros(d),
                                                             np.zeros(d))[0]))  # fmt: skip

@@ -518,10 +518,12 @@ class LoopController:
     def reset(self) -> None:
         self.deployed.reset()
 
-    def __call__(self, t: float, x: Any, y: Any, dqy: Any) -> tuple[Array, dict[str, Array]]:
+    def __call__(self, t: float, x: Any, y: Any, dqy: Any) -> tuple[Any, dict[str, Array]]:
         d = self.deployed
         u = d.step(t, x, y, dqy=dqy if self.exact_dqy else None)
-        return u, {"dqy_online": d._state.derivative.value, "dqy_exact": dqy}
+        # one input as a number, as the law (6) gives it (a sampled plant's step takes one)
+        out = u.item(0) if u.shape[0] == 1 else u
+        return out, {"dqy_online": d._state.derivative.value, "dqy_exact": dqy}
 
 
 def _plain(config: Any) -> Any:
