@@ -37,7 +37,13 @@ EXAMPLES = ROOT / "docs" / "examples"
 PAGES = ("README.md", "docs/index.md", "docs/method.md", "docs/tutorial.md", "docs/cli.md")
 #: Pages of other parts of the guide whose examples run as written (memory.md and sweeps.md show
 #: fragments: an undefined ``rhs``, a ``study.toml`` of the reader's).
-OTHER_PAGES = ("docs/solver.md", "docs/fuzzy.md", "docs/eha.md", "docs/compare.md")
+OTHER_PAGES = (
+    "docs/solver.md",
+    "docs/fuzzy.md",
+    "docs/eha.md",
+    "docs/compare.md",
+    "docs/deploy.md",
+)
 #: Pages whose examples take minutes (10 s closed loops): run with ``-m slow``.
 SLOW_PAGES = ("docs/baselines.md",)
 
