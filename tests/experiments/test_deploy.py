@@ -104,6 +104,12 @@ def test_the_configured_actuator_limit_is_applied() -> None:
     assert np.array_equal(clipped, np.clip(raw, -5.0, 5.0))  # a clip of the same law
 
 
+@pytest.mark.reliability(
+    tried="a deployed controller's step given a state of the wrong length, a non-finite "
+    "measurement or time, or text",
+    happens="ValueError naming the argument (x, y, dqy or t) and what was expected; the "
+    "controller's state is unchanged (its next inputs are a twin's bit for bit)",
+)
 @pytest.mark.parametrize(
     ("call", "match"),
     [
@@ -133,6 +139,12 @@ def test_bad_input_is_refused_by_name_and_changes_nothing(call, match: str) -> N
     assert np.array_equal(_run(ctrl, x[60:], y[60:], 60), _run(twin, x[60:], y[60:], 60))
 
 
+@pytest.mark.reliability(
+    tried="restoring a controller checkpoint of another configuration, a file that is not "
+    "a checkpoint, a missing file",
+    happens="CheckpointError naming the file and the first config key that differs; the "
+    "controller is unchanged",
+)
 def test_restore_refuses_another_configuration_by_its_key(tmp_path: Path) -> None:
     ctrl = fracsync.load_controller("example1", warm=0)
     path = ctrl.checkpoint(tmp_path / "c.npz")
@@ -156,6 +168,11 @@ def _text(tmp_path: Path) -> Path:
     return p
 
 
+@pytest.mark.reliability(
+    tried="a controller checkpoint written over a file of the user's",
+    happens="refused (CheckpointError), the file untouched; a checkpoint replaces only a "
+    "checkpoint, atomically",
+)
 def test_checkpoint_never_replaces_a_file_that_is_not_one(tmp_path: Path) -> None:
     ctrl = fracsync.load_controller("example1", warm=0)
     user = _text(tmp_path)
