@@ -271,3 +271,30 @@ def test_a_tracking_config_with_a_sampled_plant_is_deployed() -> None:
     assert ctrl.dim == 2 and ctrl.n_inputs == 1
     u = ctrl.step(0.0, [0.06, 0.0], [0.0, 0.0])
     assert u.shape == (1,) and np.isfinite(u).all()
+
+
+@pytest.mark.parametrize("name", ["example1", "example2"])
+def test_a_step_allocates_a_bounded_transient_and_memory_does_not_grow(name: str) -> None:
+    import tracemalloc
+
+    ctrl = fracsync.load_controller(name, warm=0)
+    x, y = _inputs(ctrl.dim, 3500)
+    for n in range(500):
+        ctrl.step(n * 1e-3, x[n], y[n])
+    tracemalloc.start()
+    try:
+        start = tracemalloc.get_traced_memory()[0]
+        worst = 0
+        for n in range(500, 3500):
+            tracemalloc.reset_peak()
+            before = tracemalloc.get_traced_memory()[0]
+            ctrl.step(n * 1e-3, x[n], y[n])
+            worst = max(worst, tracemalloc.get_traced_memory()[1] - before)
+        growth = tracemalloc.get_traced_memory()[0] - start
+    finally:
+        tracemalloc.stop()
+    from fracsync._jit import jit_default
+
+    if jit_default():  # the compiled sample: Python objects only (measured 720-904 B)
+        assert worst < 1200
+    assert growth < 1024  # nothing kept per sample (3000 samples)

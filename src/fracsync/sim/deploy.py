@@ -222,10 +222,10 @@ class DeployedController:
     Notes
     -----
     ``step`` returns a read-only view of an internal float64 buffer, overwritten by the next
-    call: copy it (``u.copy()``) to keep it. Per sample the wrapper allocates no array: it copies
-    the measurements into buffers of its own, checks them and calls the controller's own
-    step (the law (6) and its channel bank allocate no array either; a baseline allocates what
-    its call does).
+    call: copy it (``u.copy()``) to keep it. Per sample the wrapper allocates no array buffer:
+    it copies the measurements into buffers of its own (views of them made once), checks them
+    and calls the controller's own step (the law (6) and its channel bank allocate none either,
+    only short-lived Python objects; a baseline allocates what its call does).
     """
 
     def __init__(
