@@ -19,6 +19,7 @@ class Part:
         self.cache = {0.98: np.ones(2), "name": "x"}
         self.last: Info | None = None
         self.pair = (1.0, np.zeros(2))
+        self.history: list[np.ndarray] = []  # grows, as a delay buffer
         self.fn = np.sum  # code: not state
         self._bind()
 
@@ -40,6 +41,7 @@ def _used() -> Part:
     p.cache[0.98][:] = [3.0, 4.0]
     p.last = Info(0.5, np.array([1.0, 2.0]), np.ones(2), np.zeros(1), 1e-3, 0.25)
     p.pair = (2.0, np.array([5.0, 6.0]))
+    p.history.extend([np.ones(2), np.full(2, 2.0)])
     return p
 
 
@@ -59,6 +61,7 @@ def test_a_state_written_into_a_fresh_object_is_the_used_one() -> None:
     assert isinstance(fresh.last, Info) and fresh.last.e_hat == 0.5
     assert fresh.last.E_free.tolist() == [1.0, 2.0] and fresh.last.u_p == 0.25
     assert fresh.pair[0] == 2.0 and fresh.pair[1].tolist() == [5.0, 6.0]
+    assert [h.tolist() for h in fresh.history] == [[1.0, 1.0], [2.0, 2.0]]  # a list that grew
     arrays, scalars, containers = read_state(fresh)
     assert "fn" not in {*arrays, *scalars, *containers} and "head" not in arrays  # code, views
 

@@ -307,9 +307,10 @@ def write_state(
     ``obj``, in place; see the module docstring.
 
     A part whose saved value is of another kind than the object's (``None`` here, a named
-    tuple saved: a log filled after construction) is rebuilt from the saved values, as is a
-    tuple any of whose scalars differ (tuples are immutable); every other array is written
-    in place and every other scalar assigned.
+    tuple saved: a log filled after construction) is rebuilt from the saved values, as are a
+    list or a dict with other items (a history that grew) and a tuple any of whose scalars
+    differ (tuples are immutable); every other array is written in place and every other
+    scalar assigned.
 
     Raises
     ------
@@ -329,6 +330,11 @@ def write_state(
     covered: set[str] = set()
     setters = {path: setter for path, _, setter, _ in fresh}
 
+    fresh_children: dict[str, set[str]] = {}
+    for path, _, _, _ in fresh:
+        if path:
+            fresh_children.setdefault(_parent(path), set()).add(path)
+
     def inside(path: str) -> bool:
         return any(path == r or path.startswith(r + SEP) for r in rebuild)
 
@@ -340,7 +346,10 @@ def write_state(
         if want is None:
             here_only.append(path)
             continue
-        if want != have:
+        grown = have in ("list", "dict") and fresh_children.get(path, set()) != set(
+            saved.children.get(path, [])
+        )  # a list or dict that grew or shrank (a bounded history): rebuilt whole
+        if want != have or grown:
             rebuild[path] = setter
             covered.update(saved.under(path))
             continue

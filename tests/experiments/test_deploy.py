@@ -17,12 +17,14 @@ from fracsync.sim import simulate
 from fracsync.sim.deploy import CheckpointError, DeployedController
 
 PRINTED = {"controller": {"predictor": {"kind": "printed"}, "compensator": {"kind": "sign"}}}
-#: Example 1 (working predictor), the printed preset, Example 2 (a channel bank), a baseline.
+#: Example 1 (working predictor), the printed preset, Example 2 (a channel bank), baselines
+#: (the HPS keeps a growing, bounded list of past states).
 CONFIGS = {
     "example1": {"experiment": "example1"},
     "printed": {"experiment": "example1", **PRINTED},
     "example2": {"experiment": "example2"},
     "sliding_mode": {"experiment": "example1", "controller": {"kind": "sliding_mode"}},
+    "hps": {"experiment": "example2", "controller": {"kind": "hps"}},
 }
 
 
