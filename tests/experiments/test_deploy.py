@@ -300,3 +300,16 @@ def test_a_step_allocates_a_bounded_transient_and_memory_does_not_grow(name: str
     if jit_default():  # the compiled sample: Python objects only (measured 720-904 B)
         assert worst < 1200
     assert growth < 1024  # nothing kept per sample (3000 samples)
+
+
+def test_a_checkpoint_after_an_exact_memory_grew_restores(tmp_path: Path) -> None:
+    # estimator.memory = "exact": the adaptive law's history outgrows its first 1024 samples
+    cfg = {"experiment": "example1", "controller": {"estimator": {"memory": "exact"}}}
+    ctrl = fracsync.load_controller(cfg, warm=0)
+    x, y = _inputs(2, 1800)
+    _run(ctrl, x[:1300], y[:1300])
+    ctrl.checkpoint(tmp_path / "c.npz")
+    after = _run(ctrl, x[1300:], y[1300:], 1300)
+    fresh = fracsync.load_controller(cfg, warm=0)
+    fresh.restore(tmp_path / "c.npz")
+    assert np.array_equal(after, _run(fresh, x[1300:], y[1300:], 1300))
