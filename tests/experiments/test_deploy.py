@@ -162,6 +162,11 @@ def test_restore_refuses_another_configuration_by_its_key(tmp_path: Path) -> Non
         ctrl.restore(_text(tmp_path))
     with pytest.raises(CheckpointError, match="file not found"):
         ctrl.restore(tmp_path / "missing.npz")
+    # the keys that shape only a simulation do not make another controller
+    longer = {"experiment": "example1", "run": {"t_final": 60.0, "seed": 3, "noise": 0.1}}
+    fracsync.load_controller(longer, warm=0).restore(path)
+    with pytest.raises(CheckpointError, match=r"run\.u_max"):
+        fracsync.load_controller({"experiment": "example1", "run": {"u_max": 9.0}}).restore(path)
 
 
 def _text(tmp_path: Path) -> Path:

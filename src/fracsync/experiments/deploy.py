@@ -27,6 +27,11 @@ from .config import EXAMPLES, load_toml, resolve_config
 
 __all__ = ["load_controller"]
 
+#: Keys of ``[run]`` that shape the simulation, not the controller: a checkpoint restores into a
+#: controller whose configuration differs only in them (``run.dt``, ``run.u_max`` and the
+#: random delay's keys do count).
+RUN_ONLY = ("t_final", "seed", "noise", "settle_time", "memory")
+
 
 def _resolve(config: Any) -> tuple[dict[str, Any], str]:
     """The resolved configuration and its source's name, from a path, a name or a mapping."""
@@ -110,6 +115,10 @@ def load_controller(config: Any, *, warm: int = 64) -> DeployedController:
             order=order,
             structure=structure,
             config=resolved,
+            identity={
+                **resolved,
+                "run": {k: v for k, v in resolved["run"].items() if k not in RUN_ONLY},
+            },
             warm=warm,
             x0=x0,
             y0=y0,

@@ -211,8 +211,10 @@ class DeployedController:
     structure
         ``"chain"`` when ``D^q y_i = y_{i+1}`` for ``i < d`` (see :class:`OnlineDerivative`).
     config
-        The configuration the controller was built from (a checkpoint records its digest and
-        refuses to load into a controller of another).
+        The configuration the controller was built from (a checkpoint records it).
+    identity
+        The part of it that makes the controller what it is (default: all of it): a checkpoint
+        records its digest and refuses to load into a controller of another.
     warm
         Run the controller on a copy first (``warm`` samples, 0 for none), so that every
         compiled kernel is loaded and the first :meth:`step` costs what the others do.
@@ -238,6 +240,7 @@ class DeployedController:
         order: Any,
         structure: str | None = None,
         config: Mapping[str, Any] | None = None,
+        identity: Mapping[str, Any] | None = None,
         warm: int = 64,
         x0: Any = None,
         y0: Any = None,
@@ -255,7 +258,8 @@ class DeployedController:
         self.dim, self.n_inputs = int(dim), int(n_inputs)
         self.dt = check_positive_finite("dt", dt)
         self.config = copy.deepcopy(dict(config)) if config is not None else None
-        self.digest = config_digest(self.config)
+        self.identity = self.config if identity is None else copy.deepcopy(dict(identity))
+        self.digest = config_digest(self.identity)
         self._jit = bool(resolve_use_jit(None))
         self._bound, self._lo = bound, None if bound is None else -bound
         self._scalar_bound = None if bound is None or n_inputs != 1 else float(bound[0])
@@ -426,7 +430,8 @@ class DeployedController:
         The archive holds every array of the state as ``<path>.npy`` and a JSON member
         ``checkpoint.json`` with the scalars (exactly: floats by ``repr``), the number of
         samples, the fracsync version, whether the compiled kernels ran, and the configuration
-        with its digest. An existing file is replaced only if it is a checkpoint itself.
+        with the digest of its :attr:`identity`. An existing file is replaced only if it is a
+        checkpoint itself.
         """
         from .. import __version__
 
@@ -443,6 +448,7 @@ class DeployedController:
             "jit": self._jit,
             "samples": self._state.samples,
             "config_sha256": self.digest,
+            "identity": _plain(self.identity),
             "config": _plain(self.config),
             "arrays": sorted(arrays),
             "scalars": {k: encode_scalar(v) for k, v in scalars.items()},
@@ -475,7 +481,7 @@ class DeployedController:
         src = Path(path)
         meta, arrays = _read_checkpoint(src)
         if meta.get("config_sha256") != self.digest:
-            key = _first_difference(meta.get("config"), _plain(self.config))
+            key = _first_difference(meta.get("identity"), _plain(self.identity))
             raise CheckpointError(
                 f"{src}: saved from another configuration (first difference: {key}); load it "
                 "into a controller built from the configuration it was saved from"
