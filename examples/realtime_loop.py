@@ -139,7 +139,12 @@ def plant_process(port: int, config: dict[str, Any], samples: int, rate: float) 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--config", default="example1", help="a shipped example (default example1)")
+    ap.add_argument(
+        "--config",
+        default="example1",
+        choices=("example1", "example2"),
+        help="a master-slave example",
+    )
     ap.add_argument("--seconds", type=float, default=2.0, help="length of the run (default 2)")
     ap.add_argument("--rate", type=float, default=1000.0, help="sample rate in Hz (default 1000)")
     args = ap.parse_args()
