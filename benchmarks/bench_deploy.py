@@ -8,8 +8,9 @@ Run: ``python benchmarks/bench_deploy.py [--config example1] [--samples 10000] [
    sees, descheduling included). Printed: the first call, the median, p99 and the maximum, the
    CPU time per step (``process_time``: without the time spent descheduled), and the same for
    the wrapped controller's own call on the same samples (with the exact D^q y), interleaved
-   in blocks of 500 so that both meet the same load. Print ``uptime`` beside it: on a shared
-   machine the load changes every number.
+   in blocks of 500 so that both meet the same load; then the best of 5 x 5000 calls of each
+   on one steady sample (``timeit``: the least a call costs here). Print ``uptime`` beside
+   it: on a shared machine the load changes every number.
 2. *Synchronisation*: the config through ``simulate`` with the controller seeing only
    ``(t, x, y)`` (D^q y estimated online) against the run that gives it the exact D^q y: the
    steady RMS of e_1 (after ``run.settle_time``) of both, their ratio (target <= 1.25), and
@@ -89,6 +90,24 @@ def main() -> None:
     print(
         f"the wrapped controller's call (exact D^q y): median {np.median(ru):.1f} us, p99 "
         f"{np.percentile(ru, 99):.1f} us; CPU {cpu_raw / n * 1e6:.1f} us per call"
+    )
+
+    # the least a call costs here: best of 5 x 5000 calls on one steady sample (copies)
+    import timeit
+
+    k = n // 2
+    probe, bare = copy.deepcopy(ctrl), copy.deepcopy(inner)
+    tk, xk, yk, dk = float(t[k]), x[k].copy(), y[k].copy(), dq[k].copy()
+    best = {
+        name: min(timeit.repeat(fn, number=5000, repeat=5)) / 5000 * 1e6
+        for name, fn in (
+            ("step", lambda: probe.step(tk, xk, yk)),
+            ("wrapped", lambda: bare(tk, xk, yk, dk)),
+        )
+    }
+    print(
+        f"best of 5 x 5000 calls: step {best['step']:.1f} us, the wrapped call "
+        f"{best['wrapped']:.1f} us (the wrapper's share {best['step'] - best['wrapped']:.1f} us)"
     )
 
     online = _loop(config, exact=False)
