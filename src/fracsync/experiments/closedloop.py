@@ -107,7 +107,7 @@ def build_system(
     section: Mapping[str, Any], *, source: str = "<config>", key: str = "plant"
 ) -> Any:
     """A system from ``{"system": name or "module:attr", "params": {...}}``."""
-    from ..systems import get_system
+    from ..systems import get_system, is_system_factory, model_problem
 
     name = section.get("system")
     params = dict(section.get("params", {}))
@@ -118,8 +118,13 @@ def build_system(
     try:
         if ":" in name:
             obj = _import_attr(name, source=source, key=f"{key}.system")
-            if isinstance(obj, type) or (callable(obj) and not hasattr(obj, "rhs")):
-                return obj(**params)  # a class or a factory
+            # checked before it is called: a model class, a marked factory, a model instance
+            factory = is_system_factory(obj)
+            why = None if factory else model_problem(obj)
+            if why is not None:
+                raise ConfigError(f"{name!r} {why}", source=source, key=f"{key}.system")
+            if factory or isinstance(obj, type):
+                return obj(**params)
             if params:
                 raise ConfigError(
                     "a system instance takes no params", source=source, key=f"{key}.params"
@@ -148,7 +153,16 @@ def build_reference(section: Mapping[str, Any], *, source: str = "<config>") -> 
 
             return getattr(references, _SIGNALS[kind])(**params)
         if isinstance(kind, str) and ":" in kind:
+            from ..sim import is_reference_function
+
             func = _import_attr(kind, source=source, key="reference.kind")
+            if not is_reference_function(func):  # checked before it is called
+                raise ConfigError(
+                    f"{kind!r} is not a function marked @fracsync.sim.reference_function, and "
+                    "it is not called: mark your r(t) with it",
+                    source=source,
+                    key="reference.kind",
+                )
             return CallableReference(func, **params)
     except (TypeError, ValueError) as exc:
         raise ConfigError(str(exc), source=source, key="reference.params") from None
@@ -199,6 +213,34 @@ def _baseline_model(
     return build_system(section, source=source, key="baseline.model_params")
 
 
+def _sliding_mode_defaults(
+    params: Mapping[str, Any], controller: Mapping[str, Any], dim: Any, *, source: str
+) -> dict[str, Any]:
+    """The sliding mode's ``k``, ``order`` and ``dt`` from the controller's section where
+    ``[baseline.params]`` does not set them: its surface imposes the error dynamics of
+    ``controller.feedback.K``, at the feedback's order and the controller's sample time, so
+    that both laws are compared at the same linear error dynamics on any chain."""
+    out = dict(params)
+    feedback = controller.get("feedback", {})
+    for name, value in (
+        ("k", feedback.get("K")),
+        ("order", feedback.get("order")),
+        ("dt", controller.get("dt")),
+    ):
+        if name not in out and value is not None:
+            out[name] = value
+    k = out.get("k", (900.0, 30.0))
+    if dim is not None and np.ndim(k) == 1 and len(k) != dim:
+        where = "baseline.params.k" if "k" in params else "controller.feedback.K"
+        raise ConfigError(
+            f"the sliding mode's surface needs one gain per state of the {dim}-state chain, "
+            f"got {len(k)} ({list(k)!r})",
+            source=source,
+            key=where,
+        )
+    return out
+
+
 def _build_baseline(
     kind: str,
     params: Mapping[str, Any],
@@ -207,16 +249,27 @@ def _build_baseline(
     source: str,
     baseline: Mapping[str, Any] | None = None,
     plant_section: Mapping[str, Any] | None = None,
+    controller: Mapping[str, Any] | None = None,
 ) -> Any:
     from ..control import baselines
 
     if kind == "sliding_mode":
         dim, structure = getattr(plant, "dim", None), getattr(plant, "structure", None)
-        if dim != 2 or structure not in (None, "chain"):
+        if structure not in (None, "chain"):
             raise ConfigError(
-                "the sliding mode (after Lin & Lee 2011) synchronizes a 2-state chain of "
-                f"integrators (Example 1's slave); this plant has {dim} states"
-                + (f" ({structure!r})" if structure else ""),
+                "the sliding mode (after Lin & Lee 2011) synchronizes a chain of integrators "
+                f"(D^q x_i = x_(i+1), the input on the last state); this plant is {structure!r}",
+                source=source,
+                key="controller.kind",
+            )
+        params = _sliding_mode_defaults(params, controller or {}, dim, source=source)
+    if kind == "hps":
+        dim, n_in = getattr(plant, "dim", None), getattr(plant, "n_inputs", None)
+        if dim is not None and n_in is not None and n_in != dim:
+            raise ConfigError(
+                "HPS (after Wang et al. 2014) cancels the dynamics of every state and needs "
+                f"one input per state (a 'channels' plant); this plant has {n_in} input(s) for "
+                f"{dim} states",
                 source=source,
                 key="controller.kind",
             )
@@ -235,11 +288,22 @@ def _build_baseline(
     try:
         par = par_cls(**{k: _tupled(v) for k, v in params.items()})
         cls = getattr(baselines, cls_name)
-        if kind == "hps":
-            return cls(model, par)  # HPS cancels the slave's dynamics (as far as it knows them)
-        return cls(par)
     except (ValueError, TypeError) as exc:
         raise ConfigError(str(exc), source=source, key="baseline.params") from None
+    if kind != "hps":
+        return cls(par)
+    dim = getattr(plant, "dim", None)
+    if dim is not None and len(par.gains) != dim:
+        raise ConfigError(
+            f"HPS needs one gain per state: {dim} for this plant, got {len(par.gains)} "
+            f"({list(par.gains)!r})",
+            source=source,
+            key="baseline.params.gains",
+        )
+    try:  # HPS cancels the slave's dynamics (as far as it knows them)
+        return cls(model, par)
+    except (ValueError, TypeError) as exc:
+        raise ConfigError(str(exc), source=source, key="baseline.model") from None
 
 
 def build_controller(
@@ -286,6 +350,7 @@ def build_controller(
             source=source,
             baseline=baseline,
             plant_section=plant_section,
+            controller=section,
         )
     try:
         cfg = ControllerConfig.from_dict(_controller_fields(fields))
@@ -476,6 +541,18 @@ def _run_options(run: Mapping[str, Any], source: str) -> dict[str, Any]:
             source=source,
             key="run.noise",
         )
+    settle = run.get("settle_time", 0.0)  # the metrics' start; < t_final when a file sets it
+    if not (
+        isinstance(settle, (int, float))
+        and not isinstance(settle, bool)
+        and math.isfinite(settle)
+        and settle >= 0
+    ):
+        raise ConfigError(
+            f"expected a finite number of seconds >= 0, got {settle!r}",
+            source=source,
+            key="run.settle_time",
+        )
     return {"t_final": t_final, "dt": dt, "memory": str(memory), "noise": noise}
 
 
@@ -549,14 +626,31 @@ def run_closed_loop(
     return build_closed_loop(config, seed, source=source).run()
 
 
+def _check_run(name: str) -> Any:
+    """The check of experiment ``name``'s runs: what ``fracsync run`` checks of a file."""
+
+    def check(
+        config: Mapping[str, Any],
+        given: Mapping[str, Any],
+        seed: np.random.SeedSequence,
+        source: str,
+    ) -> None:
+        resolve_config({**given, "experiment": name}, source=source)  # the file's checks
+        build_closed_loop(config, seed, source=source)  # and the objects of the run itself
+
+    return check
+
+
 def _register(name: str) -> None:
     defaults = example_config(name)
 
-    @register_experiment(name, defaults=defaults)
+    @register_experiment(name, defaults=defaults, check=_check_run(name))
     def _run(config: dict[str, Any], seed: np.random.SeedSequence) -> RunOutput:
         res = run_closed_loop(config, seed)
         settle = float(config["run"].get("settle_time", 2.0))
-        return RunOutput(metrics=res.metrics(settle_time=settle))
+        # the arrays are kept only when a sweep saves them (save_trajectories = true)
+        traj = {"t": res.t, "x": res.x, "y": res.y, "e": res.e, "u": res.u}
+        return RunOutput(metrics=res.metrics(settle_time=settle), trajectories=traj)
 
     _run.__name__ = _run.__qualname__ = f"run_{name}"
 
