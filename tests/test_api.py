@@ -89,6 +89,13 @@ def test_the_examples_module_docstrings_run() -> None:
     assert doctest.testmod(examples).failed == 0
 
 
+def test_the_deploy_modules_doctests_pass() -> None:
+    from fracsync.experiments import deploy
+
+    result = doctest.testmod(deploy)
+    assert result.attempted >= 3 and result.failed == 0
+
+
 def test_internals_are_out_of_the_packages_all_but_importable() -> None:
     import fracsync.control as control
     import fracsync.sim as sim
