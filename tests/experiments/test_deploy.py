@@ -143,7 +143,7 @@ def test_bad_input_is_refused_by_name_and_changes_nothing(call, match: str) -> N
 
 @pytest.mark.reliability(
     tried="restoring a controller checkpoint of another configuration, a file that is not "
-    "a checkpoint, a missing file",
+    "a checkpoint, one cut short, a missing file",
     happens="CheckpointError naming the file and the first config key that differs; the "
     "controller is unchanged",
 )
@@ -162,6 +162,10 @@ def test_restore_refuses_another_configuration_by_its_key(tmp_path: Path) -> Non
         ctrl.restore(_text(tmp_path))
     with pytest.raises(CheckpointError, match="file not found"):
         ctrl.restore(tmp_path / "missing.npz")
+    cut = tmp_path / "cut.npz"
+    cut.write_bytes(path.read_bytes()[: path.stat().st_size // 2])  # a copy cut short
+    with pytest.raises(CheckpointError, match="cut.npz: not a readable fracsync checkpoint"):
+        ctrl.restore(cut)
     # the keys that shape only a simulation do not make another controller
     longer = {"experiment": "example1", "run": {"t_final": 60.0, "seed": 3, "noise": 0.1}}
     fracsync.load_controller(longer, warm=0).restore(path)
