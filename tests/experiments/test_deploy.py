@@ -164,7 +164,7 @@ def test_restore_refuses_another_configuration_by_its_key(tmp_path: Path) -> Non
         ctrl.restore(tmp_path / "missing.npz")
     cut = tmp_path / "cut.npz"
     cut.write_bytes(path.read_bytes()[: path.stat().st_size // 2])  # a copy cut short
-    with pytest.raises(CheckpointError, match="cut.npz: not a readable fracsync checkpoint"):
+    with pytest.raises(CheckpointError, match=r"cut\.npz: not a readable fracsync checkpoint"):
         ctrl.restore(cut)
     # the keys that shape only a simulation do not make another controller
     longer = {"experiment": "example1", "run": {"t_final": 60.0, "seed": 3, "noise": 0.1}}
@@ -322,3 +322,17 @@ def test_a_checkpoint_after_an_exact_memory_grew_restores(tmp_path: Path) -> Non
     fresh = fracsync.load_controller(cfg, warm=0)
     fresh.restore(tmp_path / "c.npz")
     assert np.array_equal(after, _run(fresh, x[1300:], y[1300:], 1300))
+
+
+def test_a_file_written_by_fracsync_setup_is_deployed(tmp_path: Path) -> None:
+    from fracsync.experiments.setup import derive_setup, write_setup
+
+    res = derive_setup({"experiment": "example1"}, probe_time=0.2, max_probes=1)
+    out = tmp_path / "setup.toml"
+    write_setup(res, out)
+    ctrl = fracsync.load_controller(out, warm=0)
+    gamma = res.value("controller.estimator.gamma")  # type: ignore[attr-defined]
+    assert ctrl.config is not None
+    assert ctrl.config["controller"]["estimator"]["gamma"] == gamma
+    x, y = _inputs(2, 50)
+    assert np.isfinite(_run(ctrl, x, y)).all()
