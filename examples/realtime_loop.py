@@ -41,7 +41,8 @@ from typing import Any
 import numpy as np
 
 HOST = "127.0.0.1"
-TIMEOUT = 10.0  # seconds: any socket operation longer than this ends the run
+TIMEOUT = 10.0  # seconds: any socket operation of the run longer than this ends it
+STARTUP = 300.0  # seconds for the plant process to start (a first run compiles its kernels)
 
 
 def _recv_exact(sock: socket.socket, buf: bytearray) -> None:
@@ -69,6 +70,8 @@ def plant_process(port: int, config: dict[str, Any], samples: int, rate: float) 
     from fracsync.experiments.closedloop import build_closed_loop, resolve_config
     from fracsync.fde import FractionalStepper
 
+    sock = socket.create_connection((HOST, port), timeout=TIMEOUT)
+    sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
     cl = build_closed_loop(resolve_config(config))
     dt = 1.0 / rate
 
@@ -89,10 +92,12 @@ def plant_process(port: int, config: dict[str, Any], samples: int, rate: float) 
 
     plant, master = stepper(cl.plant), stepper(cl.master)
     d, m = plant.y.shape[0], int(getattr(cl.plant, "n_inputs", 1))
+    warm_plant, warm_master = stepper(cl.plant), stepper(cl.master)
+    for _ in range(3):  # compile (or load) the steppers' kernels before the clock starts
+        warm_plant.advance(np.zeros(m) if m > 1 else 0.0)
+        warm_master.advance(None)
     meas = struct.Struct(f"<qd{2 * d}d")
     inp = struct.Struct(f"<q{m}d")
-    sock = socket.create_connection((HOST, port), timeout=TIMEOUT)
-    sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
     ubuf = bytearray(inp.size)
     u = np.zeros(m)
     misses, overruns, late = 0, 0, np.zeros(samples)
@@ -170,10 +175,12 @@ def main() -> int:
     proc = ctx.Process(target=plant_process, args=(port, config, samples, args.rate), daemon=True)
     proc.start()
     try:
+        server.settimeout(STARTUP)
         conn, _ = server.accept()
-        conn.settimeout(TIMEOUT)
+        conn.settimeout(STARTUP)  # the plant process builds and compiles its steppers first
         conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         _recv_exact(conn, bytearray(1))  # the plant is ready
+        conn.settimeout(TIMEOUT)
         conn.sendall(b"G")
         mbuf = bytearray(meas.size)
         arrival, step_us, cycle_us = np.zeros(samples), np.zeros(samples), np.zeros(samples)
