@@ -371,3 +371,34 @@ def test_an_interrupt_is_one_line_and_the_rerun_numbers_the_trial_as_trials_csv(
     ]
     assert failed == ["2"]
     assert "tune: trial 2 was interrupted; enqueued again" in err, err
+
+
+def test_a_best_value_at_an_edge_of_its_range_is_said() -> None:
+    from fracsync.experiments.tune import TuneParameter, TuneSpace, edge_notes
+
+    gamma = TuneParameter("controller.estimator.gamma", "loguniform", (1e4, 1e8))
+    assert gamma.at_edge(1.1e4) == "lower" and gamma.at_edge(0.95e8) == "upper"
+    assert gamma.at_edge(1e6) is None  # the middle on the log scale
+    k = TuneParameter("controller.feedback.K", "uniform", (0.3, 3.0), scale=True)
+    assert k.at_edge(2.98) == "upper" and k.at_edge(1.0) is None
+    n = TuneParameter("controller.predictor.working.Nc", "integers", (1, 5))
+    assert n.at_edge(1) == "lower" and n.at_edge(3) is None and n.at_edge(5) == "upper"
+    assert TuneParameter("x", "choice", ("a", "b")).at_edge("a") is None
+    sp = TuneSpace(params=(gamma, k), population={}, source="dir/space.toml")
+    notes = edge_notes(sp, {"controller.estimator.gamma": 1.2e4, "controller.feedback.K": 2.98})
+    assert len(notes) == 2
+    assert notes[1].startswith(
+        "controller.feedback.K: the best factor 2.98 sits at the upper edge of its range [0.3, 3.0]"
+    )
+    assert "widen the range in space.toml" in notes[0]
+
+
+def test_the_tuned_file_and_the_log_say_a_value_sits_at_an_edge(tmp_path: Path) -> None:
+    # an integer range of two values: whichever is best sits at an edge
+    cfg, space = _files(tmp_path, '"controller.predictor.working.Nc" = { integers = [1, 2] }')
+    said: list[str] = []
+    res = run_tune(cfg, space, tmp_path / "out", workers=1, say=said.append)
+    assert len(res.at_edge) == 1 and res.at_edge[0].startswith("controller.predictor.working.Nc")
+    text = (tmp_path / "out/tuned.toml").read_text()
+    assert "# At an edge of the search space:" in text and res.at_edge[0][:40] in text
+    assert any(line.startswith("tune: note: controller.predictor.working.Nc") for line in said)

@@ -71,6 +71,8 @@ def tune_command(args: argparse.Namespace) -> int:
         return status
     if not args.quiet:
         print("chosen: " + ", ".join(f"{k} = {v}" for k, v in result.best.items()))
+        for line in result.at_edge:
+            print(f"  note: {line}")
         print("held-out, tuned vs untuned:")
         for line in result.verdict:
             print(f"  {line}")

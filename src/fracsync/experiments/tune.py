@@ -116,6 +116,21 @@ class TuneParameter:
             return False
         return float(self.args[0]) <= v <= float(self.args[1])
 
+    def at_edge(self, value: Any, share: float = 0.02) -> str | None:
+        """``"lower"`` or ``"upper"`` if ``value`` lies within ``share`` of the range of an
+        edge (on a log scale for ``loguniform``; the bounds themselves for ``integers``),
+        ``None`` inside (and always for ``choice``): a best value there says the range may cut
+        off a better one."""
+        if self.kind == "choice":
+            return None
+        lo, hi, v = float(self.args[0]), float(self.args[1]), float(value)
+        if self.kind == "integers":
+            return "lower" if v <= lo else "upper" if v >= hi else None
+        if self.kind == "loguniform":
+            lo, hi, v = math.log(lo), math.log(hi), math.log(v)
+        pos = (v - lo) / (hi - lo) if hi > lo else 0.5
+        return "lower" if pos <= share else "upper" if pos >= 1.0 - share else None
+
     def apply(self, draw: Any, base_value: Any) -> Any:
         """The config value for ``draw`` (a factor on every entry of a list when scaled).
 
@@ -169,6 +184,24 @@ class TuneResult:
     tuned_file: Path | None = None
     seconds: float = 0.0
     n_penalised: int = 0
+    at_edge: tuple[str, ...] = ()
+
+
+def edge_notes(sp: TuneSpace, params: Mapping[str, Any]) -> tuple[str, ...]:
+    """One line per best value that sits at an edge of its range (:meth:`TuneParameter.at_edge`)."""
+    out = []
+    for p in sp.params:
+        if p.key not in params:
+            continue
+        side = p.at_edge(params[p.key])
+        if side is not None:
+            what = "factor " if p.scale else ""
+            out.append(
+                f"{p.key}: the best {what}{params[p.key]:.4g} sits at the {side} edge of its "
+                f"range {list(p.args)}: a better value may lie beyond it (widen the range in "
+                f"{Path(sp.source).name} and run again)"
+            )
+    return tuple(out)
 
 
 def _fail(source: str, key: str, message: str) -> ConfigError:
@@ -835,6 +868,9 @@ def _tune(
     n_failed = sum(t.state == states.FAIL for t in all_trials)
     n_penalised = sum(t.state == states.COMPLETE and t.value >= PENALTY for t in all_trials)
     seconds = time.perf_counter() - t0
+    at_edge = edge_notes(sp, best_trial.params)
+    for line in at_edge:
+        tell(f"tune: note: {line}")
     result = TuneResult(
         out,
         best_ov,
@@ -849,6 +885,7 @@ def _tune(
         out / "tuned.toml",
         seconds,
         n_penalised,
+        at_edge,
     )
     from .config import with_module_dirs
 
@@ -915,5 +952,7 @@ def tuned_text(
         f"Held-out verdict (root_seed {sp.heldout_seed}, {sp.n_heldout} draws, paired, tuned "
         "vs untuned; d < 0: tuned smaller):",
         *(f"  {v}" for v in res.verdict),
+        *(["At an edge of the search space:"] if res.at_edge else []),
+        *(f"  {v}" for v in res.at_edge),
     ]
     return toml_with_notes(tuned, notes, header)
