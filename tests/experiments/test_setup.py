@@ -390,3 +390,50 @@ def test_a_kept_unset_key_stays_unset_and_a_given_compensator_gain_is_kept() -> 
     working = tomllib.loads(setup_text(res))["controller"]["predictor"]["working"]
     assert "Np" not in working
     assert res.value("controller.compensator.gain") == 30.0
+
+
+GT_TOML = """# the user's 3-state chain: only K is given, everything else is example1's
+[run]
+t_final = 0.3
+[master]
+system = "genesio_tesi:GTMaster"
+[plant]
+system = "genesio_tesi:GTSlave"
+[controller.feedback]
+K = [1000.0, 300.0, 30.0]
+order = 0.95
+"""
+
+
+def _gt_files(tmp_path: Path, extra: str = "") -> Path:
+    data = Path(__file__).parent / "data"
+    shutil.copy(data / "genesio_tesi.py", tmp_path / "genesio_tesi.py")
+    cfg = tmp_path / "gt.toml"
+    cfg.write_text(GT_TOML + extra)
+    return cfg
+
+
+@pytest.mark.reliability(
+    tried="a 3-state chain whose file leaves H to the base (example1's 2 x 2 H)",
+    happens="run: ConfigError on controller.feedback.H saying the value is the base's; "
+    "setup derives H = 1 with its reason",
+)
+def test_a_base_value_that_does_not_fit_the_plant_is_named_as_the_bases(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    cfg = _gt_files(tmp_path)
+    assert main(["run", str(cfg), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert "key 'controller.feedback.H': must have shape (3, 3)" in err
+    assert "comes from the base experiment example1: the file does not set" in err
+    res = derive_setup(cfg, probe_time=0.1, max_probes=2)
+    (h,) = [d for d in res.derived if d.key == "controller.feedback.H"]
+    assert h.value == 1.0 and "example1's H is (2, 2)" in h.rule
+    assert res.user["controller"]["feedback"]["H"] == 1.0
+
+
+def test_a_files_own_h_of_the_wrong_shape_is_the_files_fault(tmp_path: Path) -> None:
+    cfg = _gt_files(tmp_path, "H = [[1.0, 0.0], [0.0, 1.0]]\n")
+    with pytest.raises(ConfigError, match=r"key 'controller\.feedback\.H': must have shape") as e:
+        derive_setup(cfg, probe_time=0.1, max_probes=2)
+    assert "base experiment" not in str(e.value)

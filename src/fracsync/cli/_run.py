@@ -125,9 +125,10 @@ def _write_result(res: Any, stage: Path, settle: float, *, figures: bool) -> dic
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
+    from .._errors import ConfigError
     from ..experiments._files import write_config
     from ..experiments.closedloop import build_closed_loop, load_toml, resolve_config
-    from ..experiments.config import EXAMPLES, with_module_dirs
+    from ..experiments.config import EXAMPLES, explain_base_value, with_module_dirs
     from ..experiments.store import staged_output
 
     source = str(args.config)
@@ -136,8 +137,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
         source = f"{args.config} (shipped)"
     else:
         tree = load_toml(args.config)
-    config = resolve_config(tree, source=source)
-    loop = build_closed_loop(config, source=source)  # everything checked before any file
+    try:
+        config = resolve_config(tree, source=source)
+        loop = build_closed_loop(config, source=source)  # everything checked before any file
+    except ConfigError as exc:  # a base's value that does not fit the file's plant says so
+        raise explain_base_value(exc, tree) from None
     settle = float(config["run"].get("settle_time", 2.0))
     out = Path(args.out)
     # Locked, and staged: the folder ends with this run's files only (or is left untouched).

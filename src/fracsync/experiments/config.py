@@ -30,6 +30,7 @@ __all__ = [
     "PRINTED",
     "every_network",
     "example_config",
+    "explain_base_value",
     "load_toml",
     "resolve_config",
     "with_module_dirs",
@@ -263,3 +264,32 @@ def with_module_dirs(tree: Mapping[str, Any], source: str, out_path: Path) -> di
             rel.append(r)
     out["module_dirs"] = rel
     return out
+
+
+def explain_base_value(exc: ConfigError, user: Mapping[str, Any]) -> ConfigError:
+    """``exc`` saying so when the value it blames is the base experiment's, not the file's.
+
+    A config overrides its base (``experiment = "..."``): a key it does not set keeps the
+    base's value, which may not fit the file's own plant (Example 1's 2 x 2 ``H`` on a
+    3-state chain). The error then names the base and tells the user to set the key.
+    """
+    key = exc.key
+    if not key or exc.source is None:
+        return exc
+    node: Any = user
+    for part in key.split("."):
+        if not isinstance(node, Mapping) or part not in node:
+            break
+        node = node[part]
+    else:
+        return exc  # the file sets it: the file's value is blamed, rightly
+    base = user.get("experiment", "example1")
+    if not isinstance(base, str):
+        return exc
+    what = str(exc).split(f"key {key!r}: ", 1)[-1]
+    return ConfigError(
+        f"{what} (this value comes from the base experiment {base}: the file does not set "
+        f"{key}; set it there)",
+        source=exc.source,
+        key=key,
+    )

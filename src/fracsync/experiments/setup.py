@@ -375,6 +375,7 @@ def derive_setup(
         Matignon's condition, or a stabilised probe that diverges (the gain is too small).
     """
     from .closedloop import load_toml, resolve_config
+    from .config import explain_base_value
     from .registry import iter_leaves, lookup_default, merge_config, set_path
 
     if isinstance(config, (str, Path)):
@@ -383,7 +384,10 @@ def derive_setup(
     else:
         src = "<config>" if source is None else source
         user = copy.deepcopy(dict(config))
-    resolved = resolve_config(user, source=src)
+    try:
+        resolved = resolve_config(user, source=src)
+    except ConfigError as exc:
+        raise explain_base_value(exc, user) from None
     ctrl = resolved["controller"]
     say = progress or (lambda line: None)
     if partition not in ("per-input", "shared"):
@@ -420,10 +424,30 @@ def derive_setup(
     fb = ctrl["feedback"]
     q = float(fb["order"])
     K = [float(k) for k in fb["K"]]
+    n = len(K)
+    H = fb.get("H", 1.0)
+    h_note = None
+    if np.ndim(H) == 2 and np.shape(H) != (n, n):  # a matrix for another number of states
+        given_fb = dict(dict(user.get("controller", {}) or {}).get("feedback", {}) or {})
+        if "H" in given_fb:
+            raise ConfigError(
+                f"must have shape ({n}, {n}) to match the {n} gains of controller.feedback.K, "
+                f"got {np.shape(H)}",
+                source=src,
+                key="controller.feedback.H",
+            )
+        base = user.get("experiment", "example1")
+        h_note = (
+            f"the identity (H = 1; eq. 37 asks only for a positive definite H): the base "
+            f"experiment {base}'s H is {np.shape(H)}, made for {np.shape(H)[0]} states, and "
+            f"this plant has {n}"
+        )
+        H = fb["H"] = 1.0  # the probes below run with it
     try:
-        margin, Pb_n = check_gains(K, q, fb.get("H", 1.0))
-    except ValueError as exc:
-        raise ConfigError(str(exc), source=src, key="controller.feedback.K") from None
+        margin, Pb_n = check_gains(K, q, H)
+    except ValueError as exc:  # Lyapunov's H, or Matignon's K
+        key = "controller.feedback.H" if str(exc).startswith("H") else "controller.feedback.K"
+        raise ConfigError(str(exc), source=src, key=key) from None
     t_probe = float(probe_time) if probe_time is not None else min(float(run["t_final"]), 2.0)
     if not (math.isfinite(t_probe) and t_probe >= 20 * dt):
         raise ConfigError(
@@ -447,6 +471,8 @@ def derive_setup(
             value, rule = given_gain, "set in the input file (it replaces eq. 44's gain)"
         derived.append(Derived(key, value, rule))
 
+    if h_note is not None:
+        derived.append(Derived("controller.feedback.H", 1.0, h_note))
     derived.append(
         Derived(
             "controller.feedback.K",
