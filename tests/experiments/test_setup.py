@@ -394,7 +394,7 @@ def test_a_kept_unset_key_stays_unset_and_a_given_compensator_gain_is_kept() -> 
 
 GT_TOML = """# the user's 3-state chain: only K is given, everything else is example1's
 [run]
-t_final = 0.3
+t_final = 1.0
 [master]
 system = "genesio_tesi:GTMaster"
 [plant]
@@ -437,3 +437,40 @@ def test_a_files_own_h_of_the_wrong_shape_is_the_files_fault(tmp_path: Path) -> 
     with pytest.raises(ConfigError, match=r"key 'controller\.feedback\.H': must have shape") as e:
         derive_setup(cfg, probe_time=0.1, max_probes=2)
     assert "base experiment" not in str(e.value)
+
+
+def test_setup_judges_its_controller_and_exits_5_when_it_is_not_worth_using(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # On this chain the fixed network of f_hat buys nothing over K alone (issue 23's finding):
+    # setup says so, writes the file for inspection and exits 5.
+    cfg = _gt_files(tmp_path, "H = 1.0\n")
+    out = tmp_path / "gt_setup.toml"
+    status = main(["setup", str(cfg), "--out", str(out), "--probe-time", "1.0"])
+    err = capsys.readouterr().err
+    assert status == 5 and out.is_file()
+    assert "the estimator does not help: with f_hat off" in err
+    assert "is written for inspection" in err
+    # the probes went below the first rate (its best was the lowest), and stopped there
+    assert "(below the first)" in err
+
+
+def test_a_weak_gain_is_said_not_to_synchronise(tmp_path: Path) -> None:
+    text = GT_TOML.replace("K = [1000.0, 300.0, 30.0]", "K = [8.0, 12.0, 6.0]") + "H = 1.0\n"
+    (tmp_path / "weak.toml").write_text(text)
+    shutil.copy(Path(__file__).parent / "data" / "genesio_tesi.py", tmp_path)
+    res = derive_setup(tmp_path / "weak.toml", probe_time=0.3, max_probes=3)
+    assert any("does not synchronise from start 0" in p for p in res.problems)
+    judged = res.signals["judged"]
+    assert judged["starts"][0]["derived"]["steady_rms"][0] > 0.0
+
+
+def test_judge_setup_passes_a_controller_whose_estimator_helps() -> None:
+    from fracsync.experiments.closedloop import resolve_config
+    from fracsync.experiments.setup import judge_setup
+
+    cfg = resolve_config({"experiment": "example1"})
+    masters = [np.column_stack([np.sin(np.linspace(0, 20, 500)) * 2.0] * 2)]
+    judged, problems = judge_setup([cfg], {}, 1.0, 0.5, 2, masters, "<test>")
+    assert judged["mean_score"] < judged["mean_score_estimator_off"] - 0.01
+    assert problems == []

@@ -100,7 +100,9 @@ def _tuning_draws(path: Path) -> dict[str, Any]:
 
 def setup_command(args: argparse.Namespace) -> int:
     """Derive and write; 0 done, 2 bad input (file, key, expected), 4 ``NEW.toml``'s folder
-    is missing or cannot be written."""
+    is missing or cannot be written, 5 written, but the derived controller does not
+    synchronise or its estimator does not help (:func:`~fracsync.experiments.setup.
+    judge_setup`)."""
     from .._errors import ConfigError
     from ..experiments._lock import FILE_LOCK_SUFFIX, hold
     from ..experiments.setup import check_setup_target
@@ -138,4 +140,13 @@ def _setup(args: argparse.Namespace, out: Path) -> int:
         for d in result.derived:
             print(f"{d.key} = {d.value}")
         print(f"setup: wrote {out}")
+    if result.problems:  # written for inspection, but not a controller to use as it is
+        for line in result.problems:
+            print(f"fracsync setup: {line}", file=sys.stderr)
+        print(
+            f"fracsync setup: {out} is written for inspection; its controller is not worth "
+            "using as it is (exit status 5)",
+            file=sys.stderr,
+        )
+        return 5
     return 0

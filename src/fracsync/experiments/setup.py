@@ -13,7 +13,13 @@ The probes
        the slave follows the master), its master trajectory gives the plant's time scale.
     2. *Adaptation-rate probes*: the full loop with the derived partitions on a geometric grid
        of ``gamma`` (ratio ``sqrt(10)``), from a rate whose one-sample loop gain is small
-       upwards, until a probe diverges or its score stops improving.
+       upwards, until a probe diverges or its score stops improving; if the best is the first
+       (lowest) rate, the grid goes on downwards until the score stops improving (by more
+       than :data:`SCORE_TOL`), and the rule says so if the probes ran out first.
+    3. *The judgement* (:func:`judge_setup`): the derived controller, and the same with its
+       estimator off, from every start; the problems found (it does not synchronise, its
+       estimator does not help) are :attr:`SetupResult.problems`, and ``fracsync setup``
+       writes the file for inspection and exits with status 5.
 
 The rules (each one is a function here, with its test)
     * Matignon: ``K`` must satisfy ``|arg(eig(A))| > q pi / 2`` and make ``A`` Hurwitz
@@ -107,12 +113,16 @@ class SetupResult:
         adaptation probes ``(gamma, score)``.
     source
         The file it came from.
+    problems
+        Why the derived controller is not worth using, if it is not (:func:`judge_setup`):
+        it does not synchronise, or its estimator does not help. Empty when it passes.
     """
 
     user: dict[str, Any]
     derived: tuple[Derived, ...]
     signals: Mapping[str, Any] = field(default_factory=dict)
     source: str = "<config>"
+    problems: tuple[str, ...] = ()
 
     def value(self, key: str) -> Any:
         """The derived value of ``key`` (``KeyError`` if it was not derived)."""
@@ -637,6 +647,32 @@ def derive_setup(
                 break
         else:
             worse = 0
+    # the best at the lowest rate tried: a smaller one may be better still, so go on down
+    edge = ""
+    if math.isfinite(probes[0][1]) and probes[0][1] <= min(sc for _, sc in probes):
+        worse, stopped = 0, False
+        for j in range(1, max_probes + 1):
+            g = float(f"{g0 * 10.0 ** (-j / 2.0):.3g}")
+            try:
+                rate = {"estimator": {"gamma": g}}
+                res = _probe(resolved, merge_config(derived_ctrl, rate), t_probe, src)
+                score, rms = _score(res, settle, n_err)
+            except SimulationDiverged:
+                score, rms = math.inf, []
+            say(f"setup: adaptation probe gamma = {g:.3g} (below the first): score {score:.3f}")
+            best_before = min(sc for _, sc in probes)
+            probes.insert(0, (g, score))
+            best_rms[g] = rms
+            if not (score < best_before - SCORE_TOL):  # no better by more than round-off
+                worse += 1
+                if worse >= 2:
+                    stopped = True
+                    break
+            else:
+                worse = 0
+        if not stopped:
+            edge = f" (the lowest rate probed: smaller ones were not tried, {max_probes} probes)"
+            say(f"setup: note: the best adaptation rate is the lowest probed{edge}")
     try:
         gamma, best = gamma_rule(probes)
     except ValueError:
@@ -651,8 +687,8 @@ def derive_setup(
     put(
         "controller.estimator.gamma",
         float(f"{gamma:.3g}"),
-        f"half of the best rate {best:.3g} of the probes (gamma: sum_i log10 steady RMS e_i "
-        f"over [{settle:g}, {t_probe:g}] s) {grid}",
+        f"half of the best rate {best:.3g}{edge} of the probes (gamma: sum_i log10 steady "
+        f"RMS e_i over [{settle:g}, {t_probe:g}] s) {grid}",
     )
     e_scale = max(3.0 * max(best_rms[best]), 1e-6)
     put(
@@ -665,7 +701,14 @@ def derive_setup(
     table = out_user.setdefault("controller", {})
     for d in derived:
         set_path(table, d.key.split(".", 1)[1], d.value)
+    chosen = merge_config(derived_ctrl, {"estimator": {"gamma": float(f"{gamma:.3g}")}})
+    judged, problems = judge_setup(
+        [cfg for _, cfg in starts], chosen, t_probe, settle, n_err, [r[2] for r in runs], src
+    )
+    for line in problems:
+        say(f"setup: {line}")
     signals = {
+        "judged": judged,
         "input_ranges": list(zip(lows, highs, strict=True)),
         "envelope": (lo, hi),
         "t_plant": t_plant,
@@ -676,7 +719,87 @@ def derive_setup(
         "starts": n_starts,
         "partition": partition,
     }
-    return SetupResult(out_user, tuple(derived), signals, src)
+    return SetupResult(out_user, tuple(derived), signals, src, tuple(problems))
+
+
+#: Scores (sums of log10 RMS errors) closer than this are no improvement (about 2 %).
+SCORE_TOL = 0.01
+
+#: A derived controller synchronises when every steady RMS error is below this share of the
+#: spread (standard deviation) of the master's component it tracks.
+SYNC_SHARE = 0.1
+
+
+def judge_setup(
+    starts: Sequence[Mapping[str, Any]],
+    controller: Mapping[str, Any],
+    t_probe: float,
+    settle: float,
+    n_err: int,
+    masters: Sequence[Any],
+    source: str,
+) -> tuple[dict[str, Any], list[str]]:
+    """Score the derived controller, and the same with its estimator off, from every start.
+
+    Returns what was measured (per start the score ``sum_i log10 steady RMS e_i`` of both and
+    the steady RMS errors) and the problems found: the derived controller does not synchronise
+    (a steady RMS ``e_i`` of :data:`SYNC_SHARE` or more of the larger of the spread of the
+    master's component and the initial error, or a diverged run) or its estimator does not
+    help (the estimator off scores
+    lower, mean over the starts). ``masters`` are the master's trajectories of the stabilised
+    probe, one per start.
+    """
+    from .registry import merge_config
+
+    off = merge_config(controller, {"estimator": {"enabled": False}})
+    rows: list[dict[str, Any]] = []
+    problems: list[str] = []
+    e0: Any = None
+    for k, cfg in enumerate(starts):
+        row: dict[str, Any] = {}
+        for name, ctrl in (("derived", controller), ("estimator_off", off)):
+            try:
+                res = _probe(cfg, ctrl, t_probe, source)
+                score, rms = _score(res, settle, n_err)
+                e0 = np.abs(np.asarray(res.e[0], dtype=float))
+            except SimulationDiverged:
+                score, rms = math.inf, []
+            row[name] = {"score": score, "steady_rms": rms}
+        rows.append(row)
+        spread = np.std(np.asarray(masters[k], dtype=float), axis=0)
+        rms = row["derived"]["steady_rms"]
+        if not rms or not math.isfinite(row["derived"]["score"]) or e0 is None:
+            problems.append(f"the derived controller diverged or did not settle from start {k}")
+            continue
+        # the error must fall below a tenth of the master's spread or of where it started
+        scale = np.maximum(spread[: len(e0)], e0)
+        bad = [
+            f"e{i + 1}: {rms[i]:.3g} >= {SYNC_SHARE:g} x {scale[i]:.3g}"
+            for i in range(min(n_err, len(rms), scale.shape[0]))
+            if rms[i] >= SYNC_SHARE * scale[i]
+        ]
+        if bad:
+            problems.append(
+                f"the derived controller does not synchronise from start {k}: steady RMS "
+                + ", ".join(bad)
+                + f" (the larger of the master's spread and the initial error) over "
+                f"[{settle:g}, {t_probe:g}] s; a larger K, or a longer probe (--probe-time), "
+                "may be needed"
+            )
+    on = [r["derived"]["score"] for r in rows]
+    off_scores = [r["estimator_off"]["score"] for r in rows]
+    mean_on = float(np.mean(on)) if all(map(math.isfinite, on)) else math.inf
+    mean_off = float(np.mean(off_scores)) if all(map(math.isfinite, off_scores)) else math.inf
+    if not mean_on < mean_off - SCORE_TOL:
+        wins = sum(b <= a for a, b in zip(on, off_scores, strict=True))
+        problems.append(
+            "the estimator does not help: with f_hat off the steady errors are as small or "
+            f"smaller (score {mean_off:.3f} vs {mean_on:.3f} with it, sum of log10 steady RMS "
+            f"e_i; not larger on {wins} of {len(rows)} starts); set "
+            "controller.estimator.enabled = false, or probe from more initial states "
+            "(--population)"
+        )
+    return {"starts": rows, "mean_score": mean_on, "mean_score_estimator_off": mean_off}, problems
 
 
 # --------------------------------------------------------------------------------------------
