@@ -627,15 +627,19 @@ def derive_setup(
     g0 = 10.0 ** (math.floor(2.0 * math.log10(g0)) / 2.0)  # on the grid 10^(j/2)
     probes: list[tuple[float, float]] = []
     best_rms: dict[float, list[float]] = {}
-    worse = 0
-    for j in range(max_probes):
-        g = float(f"{g0 * 10.0 ** (j / 2.0):.3g}")
+
+    def probe_rate(g: float) -> tuple[float, list[float]]:
         try:
             rate = {"estimator": {"gamma": g}}
             res = _probe(resolved, merge_config(derived_ctrl, rate), t_probe, src)
-            score, rms = _score(res, settle, n_err)
+            return _score(res, settle, n_err)
         except SimulationDiverged:
-            score, rms = math.inf, []
+            return math.inf, []
+
+    worse = 0
+    for j in range(max_probes):
+        g = float(f"{g0 * 10.0 ** (j / 2.0):.3g}")
+        score, rms = probe_rate(g)
         probes.append((g, score))
         best_rms[g] = rms
         say(f"setup: adaptation probe gamma = {g:.3g}: score {score:.3f}")
@@ -653,12 +657,7 @@ def derive_setup(
         worse, stopped = 0, False
         for j in range(1, max_probes + 1):
             g = float(f"{g0 * 10.0 ** (-j / 2.0):.3g}")
-            try:
-                rate = {"estimator": {"gamma": g}}
-                res = _probe(resolved, merge_config(derived_ctrl, rate), t_probe, src)
-                score, rms = _score(res, settle, n_err)
-            except SimulationDiverged:
-                score, rms = math.inf, []
+            score, rms = probe_rate(g)
             say(f"setup: adaptation probe gamma = {g:.3g} (below the first): score {score:.3f}")
             best_before = min(sc for _, sc in probes)
             probes.insert(0, (g, score))

@@ -24,6 +24,19 @@ __all__ = ["held_fast_invert", "held_fast_step"]
 Array = NDArray[np.float64]
 
 
+@njit(inline=True)
+def _lag_sum(table: Array, flat: Array, out: Array) -> None:
+    """``out = table @ flat``, each entry summed over ``j`` in ascending order; ``j`` outside,
+    so that the ``d`` sums advance together along ``flat``'s rows (not one latency-bound sum
+    at a time)."""
+    for i in range(out.shape[0]):
+        out[i] = 0.0
+    for j in range(table.shape[0]):
+        t = table[j]
+        for i in range(out.shape[0]):
+            out[i] += t * flat[j, i]
+
+
 @njit(inline=True)  # compiled into each caller: once, not once more when linked
 def held_fast_step(
     u: Array,
@@ -54,15 +67,7 @@ def held_fast_step(
         for i in range(d):
             if not math.isfinite(uu[i]):
                 return False
-    J2 = table.shape[0]
-    # y = table[1] @ flat, each entry summed over j in ascending order; j outside, so that the
-    # d sums advance together along flat's rows (not one latency-bound sum at a time)
-    for i in range(d):
-        y[i] = 0.0
-    for j in range(J2):
-        t = table[j]
-        for i in range(d):
-            y[i] += t * flat[j, i]
+    _lag_sum(table, flat, y)
     for i in range(d):
         v = y0[i] + y[i]
         v = v + L1[i] * uu[i]
@@ -95,13 +100,7 @@ def held_fast_invert(
     ``uu`` into ring slot ``slot`` (as ``fp`` and ``fm``).
     """
     d = target.shape[0]
-    J2 = table.shape[0]
-    for i in range(d):  # uu holds the lag sum first (y is kept until the check has passed)
-        uu[i] = 0.0
-    for j in range(J2):
-        t = table[j]
-        for i in range(d):
-            uu[i] += t * flat[j, i]
+    _lag_sum(table, flat, uu)  # into uu first: y is kept until the check has passed
     tot = 0.0
     for i in range(d):
         uu[i] = y0[i] + uu[i]  # the base y0 + corr

@@ -11,10 +11,21 @@ from typing import Any
 import numpy as np
 
 from ..._atomic import write_text_atomic
+from ..._errors import ConfigError
 from ..progress import Progress, run_counter
 from ..sweep import SweepResult, load_spec, run_sweep
 
 __all__ = ["mean_ci", "run_sweeps"]
+
+
+def check_settle_before_end(config: Mapping[str, Any]) -> None:
+    """A study's ``settle_time`` must lie before its ``t_final`` (ConfigError on the key)."""
+    if not float(config["settle_time"]) < float(config["t_final"]):
+        raise ConfigError(
+            f"expected a settling time before t_final = {config['t_final']!r}, got "
+            f"{config['settle_time']!r}",
+            key="settle_time",
+        )
 
 
 def mean_ci(values: Sequence[float], level: float = 0.95) -> tuple[float, float, float]:

@@ -114,16 +114,12 @@ def check_noise(
     """Every variant's loop of a noise run built without running it; an error names the
     noise study's parameter (``t_final``, ``settle_time``, ``noise``, ``variants``)."""
     from ..compare.reader import SpecReader
+    from ._sweeps import check_settle_before_end
 
     try:
         for cfg in _noise_configs(config).values():
             build_closed_loop(cfg, seed, source=source)
-        if not float(config["settle_time"]) < float(config["t_final"]):
-            raise ConfigError(
-                f"expected a settling time before t_final = {config['t_final']!r}, got "
-                f"{config['settle_time']!r}",
-                key="settle_time",
-            )
+        check_settle_before_end(config)
     except ConfigError as exc:
         key = (exc.key or "").removeprefix("run.")
         raise ConfigError(SpecReader.bare(exc), source=source, key=key or None) from None

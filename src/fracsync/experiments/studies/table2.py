@@ -151,15 +151,11 @@ def check_table2(
 ) -> None:
     """A Table 2 run's loop built without running it; an error names the Table 2 parameter."""
     from ..compare.reader import SpecReader
+    from ._sweeps import check_settle_before_end
 
     try:
         build_closed_loop(table2_config(config), seed, source=source)
-        if not float(config["settle_time"]) < float(config["t_final"]):
-            raise ConfigError(
-                f"expected a settling time before t_final = {config['t_final']!r}, got "
-                f"{config['settle_time']!r}",
-                key="settle_time",
-            )
+        check_settle_before_end(config)
     except ConfigError as exc:
         key = exc.key or ""
         key = next((v for k, v in _TABLE2_KEYS.items() if key.startswith(k)), key)
