@@ -21,6 +21,7 @@ internals.
 from .compensators import SignCompensator, SmoothCompensator, boundary_layer
 from .config import (
     CompensatorConfig,
+    CompositeConfig,
     ConfigFieldError,
     ControllerConfig,
     EstimatorConfig,
@@ -28,6 +29,7 @@ from .config import (
     NetworkSpec,
     PredictorConfig,
     PrintedPredictorConfig,
+    TDEConfig,
     WorkingPredictorConfig,
 )
 from .design import check_matignon, companion_matrix, input_vector, lyapunov_P, matignon_margin
@@ -48,12 +50,14 @@ from .synchronizing import (
 from .synchronizing import channel_bank as channel_bank  # the factory's former name
 from .synchronizing import channel_bank as make_channel_bank
 from .synchronizing import check_compatible as check_compatible
+from .estimators import TimeDelayEstimator
 from .working import CompensatorModel, WorkingInfo, WorkingPredictiveController
 
 __all__ = [
     "ChannelBank",
     "CompensatorConfig",
     "CompensatorModel",
+    "CompositeConfig",
     "ConfigFieldError",
     "ControlOutput",
     "ControllerConfig",
@@ -70,6 +74,8 @@ __all__ = [
     "SignCompensator",
     "SmoothCompensator",
     "SynchronizingController",
+    "TDEConfig",
+    "TimeDelayEstimator",
     "WorkingInfo",
     "WorkingPredictiveController",
     "WorkingPredictorConfig",

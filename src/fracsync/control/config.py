@@ -59,6 +59,7 @@ from .predictive import PsiInputs, _weight
 __all__ = [
     "MOVED",
     "CompensatorConfig",
+    "CompositeConfig",
     "ConfigFieldError",
     "ControllerConfig",
     "EstimatorConfig",
@@ -66,6 +67,7 @@ __all__ = [
     "NetworkSpec",
     "PredictorConfig",
     "PrintedPredictorConfig",
+    "TDEConfig",
     "WorkingPredictorConfig",
 ]
 
@@ -381,6 +383,65 @@ class FeedbackConfig:
 
 
 @dataclass(frozen=True)
+class TDEConfig:
+    r"""The time-delay estimate (TDE) of the unknown part from what the plant did.
+
+    For the controlled state ``x_c`` (the last state of a chain, or the channel's),
+    ``D^q x_c = f + d + b u``. The held input ``v_{k-1}`` that takes the order-``q`` integral
+    from the measured ``x_c(t_{k-1})`` to ``x_c(t_k)`` (the inverse of the ABM step,
+    :meth:`fracsync.fde.integrator.HeldInputIntegrator.step_to`) minus ``b0 u_{k-1}`` (the
+    input the plant was given) estimates ``f + d`` one sample late (docs/method.md, "Learning
+    from what the plant did").
+
+    Parameters
+    ----------
+    input_gain
+        The nominal input gain ``b0`` (> 0). With ``b0 != 1`` the law (6) is divided by it
+        (time-delay control's ``1 / b0``; the TDE kinds only); the loop then needs
+        ``|1 - b / b0| < 1`` for the plant's true gain ``b``. 1: the unit gain of eq. (6).
+    time_constant
+        ``T_f`` >= 0 of a first-order low-pass filter on the estimate (seconds; 0: none):
+        ``F_k = F_{k-1} + a (TDE_k - F_{k-1})``, ``a = dt / (T_f + dt)``. Against measurement
+        noise, which the inversion amplifies by about ``Gamma(1 + q) / dt^q``.
+    """
+
+    input_gain: float = 1.0
+    time_constant: float = 0.0
+
+    def __post_init__(self) -> None:
+        _set(self, "input_gain", _pos("input_gain", self.input_gain))
+        _set(self, "time_constant", _pos("time_constant", self.time_constant, allow_zero=True))
+
+
+@dataclass(frozen=True)
+class CompositeConfig:
+    r"""The prediction-error term of the composite law (``estimator.kind = "composite"``).
+
+    .. math::  D^q \theta = \gamma s \zeta_k + g_k \varepsilon_k \zeta_{k-1},
+               \qquad \varepsilon_k = \mathrm{TDE}_k - \theta_k^T \zeta_{k-1}
+
+    with ``g_k = gamma_p`` (``normalized = false``) or ``gamma_p / (1 + B_1 gamma_p
+    |zeta_{k-1}|^2)`` (``normalized = true``; ``B_1 = dt^q / Gamma(1 + q)``, the weight of the
+    newest held input), which shrinks the one-sample prediction error by the factor
+    ``1 / (1 + B_1 gamma_p |zeta|^2)``: never past zero, for any ``gamma_p``.
+
+    Parameters
+    ----------
+    gamma_p
+        The prediction-error gain, ``>= 0``; 0 is the law (40).
+    normalized
+        Whether the gain is normalised as above.
+    """
+
+    gamma_p: float = 3000.0
+    normalized: bool = True
+
+    def __post_init__(self) -> None:
+        _set(self, "gamma_p", _pos("gamma_p", self.gamma_p, allow_zero=True))
+        _flag("normalized", self.normalized)
+
+
+@dataclass(frozen=True)
 class EstimatorConfig:
     r"""The estimate ``f_hat = theta^T zeta(x)`` of the slave's unknown dynamics (eqs. 10-17, 40).
 
@@ -388,6 +449,11 @@ class EstimatorConfig:
     ----------
     enabled
         ``False``: ``f_hat = 0`` (an ablation).
+    kind
+        ``"network"`` (the network and law (40), learning from ``s`` alone), ``"composite"``
+        (the network, learning from ``s`` and from the prediction error against the
+        time-delay estimate: :class:`CompositeConfig`) or ``"tde"`` (the time-delay estimate
+        itself as ``f_hat``, no network: a reference; :class:`TDEConfig`).
     network
         The network fed the slave state (:class:`NetworkSpec`; centres and widths in the
         state's units).
@@ -400,18 +466,28 @@ class EstimatorConfig:
         Projection of ``theta`` onto the ball ``|theta| <= theta_radius`` (not in the paper;
         ``None``: none).
     memory
-        The law's integrator memory: ``"exact"`` (O(N)) or ``"fast"`` (sum of exponentials).
+        The memory of the law's integrator and of the TDE's: ``"exact"`` (O(N)) or
+        ``"fast"`` (sum of exponentials).
+    tde, composite
+        The settings of the time-delay estimate (kinds ``"composite"`` and ``"tde"``) and of
+        the composite law's prediction-error term.
     """
 
     enabled: bool = True
+    kind: Literal["network", "composite", "tde"] = "network"
     network: NetworkSpec = field(default_factory=NetworkSpec)
     gamma: float = 1000.0
     adaptive_order: float | None = None
     theta_radius: float | None = None
     memory: str = "exact"
+    tde: TDEConfig = field(default_factory=TDEConfig)
+    composite: CompositeConfig = field(default_factory=CompositeConfig)
 
     def __post_init__(self) -> None:
         _flag("enabled", self.enabled)
+        _choice("kind", self.kind, ("network", "composite", "tde"))
+        _set(self, "tde", _part("tde", TDEConfig, self.tde))
+        _set(self, "composite", _part("composite", CompositeConfig, self.composite))
         _set(self, "network", _network_part(self.network, F_NETWORK, rows=True))
         _set(self, "gamma", _pos("gamma", self.gamma, allow_zero=True))
         if self.adaptive_order is not None:

@@ -4,8 +4,11 @@ A comparison of controllers means something only at an equal control budget: a l
 use ten times the input of another can make any error smaller. :class:`Saturated` clips the
 input a controller asks for to ``[-u_max, u_max]`` (per channel) before it is held over the
 sample, whatever the controller is (the law (6), its ideal-estimator reference or a baseline),
-and logs what was asked for. The controller itself is not told (no anti-windup): the limit
-belongs to the actuator, and every method meets it the same way.
+and logs what was asked for. The limit belongs to the actuator, and every method meets it the
+same way; no controller's law is changed by it (no anti-windup). A controller that estimates
+from the applied input (the time-delay estimate of ``estimator.kind = "composite"`` or
+``"tde"``) is told what the plant got: if it has a method ``applied(u)``, it is called with the
+clipped input after every sample.
 """
 
 from __future__ import annotations
@@ -66,6 +69,8 @@ class Saturated:
         if not callable(controller):
             raise ValueError(f"controller must be callable, got {controller!r}")
         self.controller = controller
+        hook = getattr(controller, "applied", None)
+        self._applied = hook if callable(hook) else None  # told the clipped input, if it asks
         self.u_max = check_u_max(u_max)
         self._bound = np.asarray(self.u_max, dtype=np.float64)
 
@@ -84,14 +89,21 @@ class Saturated:
     def __call__(self, t: float, x: Any, y: Any, dqy: Any) -> tuple[Any, dict[str, Any]]:
         u, parts = self.controller(t, x, y, dqy)
         out = dict(parts)
+        applied = self._applied
         if np.ndim(u) == 0:
             if self._bound.ndim:
                 raise ValueError(f"u_max has {self._bound.size} entries but u is a scalar")
             raw = float(u)
             out["u_unsat"] = raw
-            return min(max(raw, -float(self._bound)), float(self._bound)), out
+            clipped = min(max(raw, -float(self._bound)), float(self._bound))
+            if applied is not None:
+                applied(clipped)
+            return clipped, out
         ua = np.asarray(u, dtype=np.float64)
         if self._bound.ndim and self._bound.shape != ua.shape:
             raise ValueError(f"u_max has {self._bound.size} entries but u has shape {ua.shape}")
         out["u_unsat"] = ua.copy()
-        return np.clip(ua, -self._bound, self._bound), out
+        uc = np.clip(ua, -self._bound, self._bound)
+        if applied is not None:
+            applied(uc)
+        return uc, out

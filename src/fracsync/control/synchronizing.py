@@ -34,6 +34,7 @@ from . import _kernels
 from .compensators import SignCompensator, SmoothCompensator
 from .config import ConfigFieldError, ControllerConfig, NetworkSpec
 from .design import check_matignon, companion_matrix, input_vector, lyapunov_P
+from .estimators import TimeDelayEstimator, newest_weight
 from .predictive import PredictiveController, RegressorModel
 from .working import CompensatorModel, WorkingPredictiveController
 
@@ -253,7 +254,21 @@ class SynchronizingController:
         self.f_network: Any = None
         self._law: Any = None
         self._law_step: Any = None  # the law's step method, bound at reset
-        if cfg.estimator.enabled:
+        est = cfg.estimator
+        # the time-delay estimate of f + d (kinds "composite" and "tde"), on the controlled state
+        self._tde: TimeDelayEstimator | None = None
+        self._inv_b0 = 1.0
+        if est.enabled and est.kind != "network":
+            self._tde = TimeDelayEstimator(
+                fb.order,
+                cfg.dt,
+                input_gain=est.tde.input_gain,
+                time_constant=est.tde.time_constant,
+                memory=est.memory,
+            )
+            self._inv_b0 = 1.0 / est.tde.input_gain
+        self._xc = self._d - 1 if self._ch is None else self._ch  # the state u acts on
+        if est.enabled and est.kind != "tde":
             net = build_f_network(cfg) if f_network is None else f_network
             n_in = getattr(net, "n_inputs", cfg.state_dim)
             if n_in != cfg.state_dim:
@@ -262,6 +277,10 @@ class SynchronizingController:
                 )
             self.f_network = net
             self._theta0 = np.array(net.theta, dtype=np.float64)
+            m = self._theta0.shape[0]
+            self._u_law = np.empty(m)  # the composite law's held input
+            self._zprev = np.empty(m)  # zeta_{k-1}, the regressor the newest TDE belongs to
+            self._zprev_ok = False
         self.nmpc: PredictiveController | WorkingPredictiveController | None = None
         self._working = cfg.predictor.enabled and cfg.predictor.kind == "working"
         if self._working:
@@ -300,7 +319,8 @@ class SynchronizingController:
             self._theta0.shape[0],
             order=cfg.feedback.order if est.adaptive_order is None else est.adaptive_order,
             dt=cfg.dt,
-            gamma=est.gamma,
+            # the composite law forms its whole input (advance_input): the rate is unused there
+            gamma=est.gamma if est.gamma > 0.0 else 1.0,
             theta0=self._theta0,
             radius=est.theta_radius,
             memory=est.memory,
@@ -312,10 +332,18 @@ class SynchronizingController:
             self.f_network.reset()
             self.f_network.theta = self._theta0.copy()
             self._theta = self._theta0.copy()
-            self._law = self._new_law() if self.config.estimator.gamma > 0.0 else None
+            est = self.config.estimator
+            learns = est.gamma > 0.0 or (est.kind == "composite" and est.composite.gamma_p > 0.0)
+            self._law = self._new_law() if learns else None
+            self._zprev_ok = False
+            if self._law is not None:
+                q = self._law.order
+                self._b1 = newest_weight(q, self.config.dt)  # the newest input's weight
             # the law's step: advance (no copy) where the law has it, else the protocol's update
             law = self._law
             self._law_step = None if law is None else getattr(law, "advance", law.update)
+        if self._tde is not None:
+            self._tde.reset()
         if self.nmpc is not None:
             self.nmpc.reset()
         self._timings = {"fhat_s": 0.0, "adaptive_law_s": 0.0, "nmpc_s": 0.0, "compiled_s": 0.0}
@@ -338,7 +366,7 @@ class SynchronizingController:
         hold state are the parts' own (the network's recurrent state and ``theta``, the law's
         memory and ``theta``, the predictor's blocks), so the parts read what the kernel wrote.
         """
-        if not resolve_use_jit(None):
+        if not resolve_use_jit(None) or self._tde is not None:  # the TDE kinds: parts path
             return None
         net, law, nm, uc = self.f_network, self._law, self.nmpc, self._uc
         nview = lview = None
@@ -516,6 +544,9 @@ class SynchronizingController:
         c0 = time.perf_counter()
         f_hat = 0.0
         zeta = None
+        tde = self._tde
+        if tde is not None:
+            f_hat = tde.update(xa[self._xc])  # kind "tde": f_hat is the estimate itself
         if self.f_network is not None:
             zeta = self.f_network.regressor(xa)
             f_hat = float(zeta.dot(self._theta))
@@ -533,7 +564,10 @@ class SynchronizingController:
         if self._law_step is not None and zeta is not None:
             s = float(self._Pb.dot(e))
             # the law's own array (read here and copied into the network, never written)
-            self._theta = self._law_step(s, zeta)
+            if tde is None:
+                self._theta = self._law_step(s, zeta)
+            else:
+                self._theta = self._composite_step(s, zeta, tde)
             self.f_network.theta = self._theta
         c3 = time.perf_counter()
         tm = self._timings
@@ -541,7 +575,42 @@ class SynchronizingController:
         tm["nmpc_s"] += c2 - c1
         tm["adaptive_law_s"] += c3 - c2
         u = -f_hat + u_fb + dqy_n + u_c + u_p - float(f_known)
+        if tde is not None:
+            u *= self._inv_b0  # time-delay control's 1 / b0 (exactly u for b0 = 1)
+            tde.applied(u)  # what the plant gets, unless an actuator limit says otherwise
         return ControlOutput(u, -f_hat, u_fb, u_c, u_p, dqy_n)
+
+    def _composite_step(self, s: float, zeta: Array, tde: TimeDelayEstimator) -> Array:
+        r"""One step of the composite law: the held input ``gamma s zeta_k + g eps zeta_{k-1}``.
+
+        ``eps = TDE_k - theta_k^T zeta_{k-1}`` is the prediction error of the newest data pair
+        (the TDE at ``t_k`` belongs to the interval ``[t_{k-1}, t_k)``, so to ``zeta_{k-1}``);
+        ``g`` is ``gamma_p``, normalised by ``1 + B_1 gamma_p |zeta_{k-1}|^2`` if asked
+        (:class:`~fracsync.control.config.CompositeConfig`).
+        """
+        est = self.config.estimator
+        u = self._u_law
+        np.multiply(zeta, est.gamma * s, out=u)  # eq. (40)'s input, as the law forms it
+        gp = est.composite.gamma_p
+        zp = self._zprev
+        if gp > 0.0 and self._zprev_ok and tde.ready:
+            eps = tde.estimate - float(self._theta.dot(zp))
+            if est.composite.normalized:
+                gp = gp / (1.0 + self._b1 * gp * float(zp.dot(zp)))
+            u += (gp * eps) * zp
+        zp[:] = zeta
+        self._zprev_ok = True
+        return self._law.advance_input(u)  # type: ignore[no-any-return]
+
+    def applied(self, u: Any) -> None:
+        """The input the plant was given for the last sample (e.g. after an actuator limit).
+
+        :class:`~fracsync.control.saturation.Saturated` calls it with the clipped input; the
+        time-delay estimate (``estimator.kind = "composite"`` or ``"tde"``) subtracts it from
+        the measured ``D^q x_c``. Without a call, the input is the one :meth:`step` returned.
+        """
+        if self._tde is not None:
+            self._tde.applied(float(u))
 
     def _step_compiled(self, xa: Array, ya: Array, dqy_n: float, f_known: float) -> ControlOutput:
         """:meth:`step` in three compiled calls, the same operations in the same order: the
@@ -609,6 +678,13 @@ class ChannelBank:
     def reset(self) -> None:
         for c in self.controllers:
             c.reset()
+
+    def applied(self, u: Any) -> None:
+        """The inputs the plant was given, one per channel (:meth:`SynchronizingController.
+        applied`)."""
+        ua = np.asarray(u, dtype=np.float64).reshape(-1)
+        for c, ui in zip(self.controllers, ua, strict=True):
+            c.applied(float(ui))
 
     def step(self, t: float, x: Any, y: Any, dqy: Any) -> list[ControlOutput]:
         return [c.step(t, x, y, dqy) for c in self.controllers]

@@ -364,6 +364,32 @@ class FractionalAdaptiveLaw:
             self._theta = self._clip(th) if self._radius is not None else th
         return self._theta
 
+    def advance_input(self, u: Array) -> Array:
+        """Advance one sample with the whole held right-hand side ``u`` (shape ``(n_params,)``);
+        return ``theta(t_{n+1})`` as :meth:`advance` does (the law's own array).
+
+        For a law whose input is not ``gamma s zeta`` alone (the composite law,
+        :class:`fracsync.control.SynchronizingController`); ``gamma`` is not applied.
+        ``advance(s, zeta)`` is ``advance_input(gamma * s * zeta)`` to the last bit (the held
+        input is the same product; ``u`` is used as given, not copied beyond the step).
+        """
+        if u.shape != (self._n,):
+            raise ValueError(f"u must have shape ({self._n},), got shape {u.shape}")
+        if self._integrator is not None:
+            self._theta = self._integrator.step_scaled(u, 1.0)
+            return self._theta
+        if not math.isfinite(float(u.sum())) and not np.all(np.isfinite(u)):
+            raise ValueError(f"the held input must be finite, got {u!r}")
+        if self._stepper is None:
+            th = self._theta + self._dt * u
+            self._theta = self._clip(th) if self._radius is not None else th
+            self._steps += 1
+        else:
+            self._stepper.advance(u)
+            th = self._stepper.current()[0]
+            self._theta = self._clip(th) if self._radius is not None else th
+        return self._theta
+
     def kernel_view(self) -> HeldStepView | None:
         """The integrator's :class:`~fracsync.fde.integrator.HeldStepView`, for a compiled
         caller that takes the step itself (the held input is ``gamma s zeta``).
