@@ -33,6 +33,7 @@ from .config import (
     WorkingPredictorConfig,
 )
 from .design import check_matignon, companion_matrix, input_vector, lyapunov_P, matignon_margin
+from .estimators import TimeDelayEstimator
 from .predictive import Learner, PredictiveController, RegressorModel
 from .predictive import PredictionInfo as PredictionInfo
 from .predictive import PsiInputs as PsiInputs
@@ -50,7 +51,6 @@ from .synchronizing import (
 from .synchronizing import channel_bank as channel_bank  # the factory's former name
 from .synchronizing import channel_bank as make_channel_bank
 from .synchronizing import check_compatible as check_compatible
-from .estimators import TimeDelayEstimator
 from .working import CompensatorModel, WorkingInfo, WorkingPredictiveController
 
 __all__ = [

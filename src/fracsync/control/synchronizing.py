@@ -336,9 +336,8 @@ class SynchronizingController:
             learns = est.gamma > 0.0 or (est.kind == "composite" and est.composite.gamma_p > 0.0)
             self._law = self._new_law() if learns else None
             self._zprev_ok = False
-            if self._law is not None:
-                q = self._law.order
-                self._b1 = newest_weight(q, self.config.dt)  # the newest input's weight
+            q = self.config.feedback.order if est.adaptive_order is None else est.adaptive_order
+            self._b1 = newest_weight(q, self.config.dt)  # the law's newest input's weight
             # the law's step: advance (no copy) where the law has it, else the protocol's update
             law = self._law
             self._law_step = None if law is None else getattr(law, "advance", law.update)
@@ -600,7 +599,7 @@ class SynchronizingController:
             u += (gp * eps) * zp
         zp[:] = zeta
         self._zprev_ok = True
-        return self._law.advance_input(u)  # type: ignore[no-any-return]
+        return self._law.advance_input(u)
 
     def applied(self, u: Any) -> None:
         """The input the plant was given for the last sample (e.g. after an actuator limit).
