@@ -1,7 +1,8 @@
 """Example 1's closed loop against its floor, compiled and numpy, and against a baseline (issue 14).
 
 Run: ``python benchmarks/bench_closed_loop.py [--repeats 3] [--t-final 10] [--baseline SRC]
-[--predictors working printed] [--no-numpy] [--reproduce-all] [--reproduce-all-only]``.
+[--predictors working printed] [--estimators network composite tde] [--no-numpy] [--reproduce-all]
+[--reproduce-all-only]``.
 
 Cells, each run in a fresh interpreter (imports and kernels loaded from numba's cache are not
 counted: every worker first runs its task for 50 samples), alternating between cells and
@@ -20,7 +21,9 @@ descheduled is not the code's), per step, and the ratios of those medians:
     paper's tables), split into the plant (the loop's ``plant_s``), ``f_hat``, the adaptive
     law, ``u_p`` (the whole predictive term), ``compiled`` (the controller's samples taken in
     one compiled call, all its parts at once: the three before are then 0) and the rest (the
-    loop, ``u_c``, the glue).
+    loop, ``u_c``, the glue). ``example1/<predictor>/<kind>`` (``--estimators``, beside
+    ``network``, the shipped one) sets ``controller.estimator.kind``: ``composite`` and ``tde``
+    estimate ``f + d`` from the measured last state (the TDE) and run the parts path.
 
 Each for the compiled path and the numpy path (``FRACSYNC_JIT=0``; ``--no-numpy`` skips it:
 the working predictor's numpy path takes about 10 s CPU per 10 s run), for the working tree and,
@@ -89,12 +92,14 @@ def _floor(steps: int) -> dict[str, Any]:
     return {"cpu": time.process_time() - c0}
 
 
-def _example1(predictor: str, steps: int) -> dict[str, Any]:
+def _example1(predictor: str, steps: int, estimator: str = "network") -> dict[str, Any]:
     import fracsync.sim.loop as loop
     from fracsync.experiments.closedloop import example_config, run_closed_loop
 
     cfg = example_config("example1")
     cfg["controller"]["predictor"]["kind"] = predictor
+    if estimator != "network":
+        cfg["controller"]["estimator"]["kind"] = estimator
     cfg["run"]["t_final"] = steps * float(cfg["run"].get("dt", 1e-3))
     # the loop's and the controller's timers read CPU time during the benchmark
     clock = type("clock", (), {"perf_counter": staticmethod(time.process_time)})
@@ -125,7 +130,8 @@ def _example1(predictor: str, steps: int) -> dict[str, Any]:
 def _task(cell: str, steps: int) -> dict[str, Any]:
     if cell == "floor":
         return _floor(steps)
-    return _example1(cell.split("/", 1)[1], steps)
+    _, predictor, *kind = cell.split("/")
+    return _example1(predictor, steps, *kind)
 
 
 def _worker(cell: str, steps: int) -> None:
@@ -185,6 +191,7 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--t-final", type=float, default=10.0, help="seconds simulated (dt = 1e-3)")
     ap.add_argument("--predictors", nargs="+", default=["working", "printed"])
+    ap.add_argument("--estimators", nargs="+", default=["network"], help="estimator kinds")
     ap.add_argument("--baseline", type=Path, default=None, help="another checkout's src/")
     ap.add_argument("--no-numpy", action="store_true", help="skip the numpy path")
     ap.add_argument("--reproduce-all", action="store_true", help="also time reproduce all")
@@ -205,7 +212,11 @@ def main() -> None:
     if args.baseline is not None:
         trees = {"baseline": args.baseline.resolve(), **trees}
     modes = (True,) if args.no_numpy else (True, False)
-    cells = [f"example1/{p}" for p in args.predictors]
+    cells = [
+        f"example1/{p}" + ("" if k == "network" else f"/{k}")
+        for p in args.predictors
+        for k in args.estimators
+    ]
     runs: dict[tuple[str, str, bool], list[dict[str, Any]]] = {}
     for _ in range(args.repeats):
         # the floor is the solver's Python-rhs path: one tree, compiled kernels

@@ -277,3 +277,16 @@ def test_a_diverging_composite_law_exits_3_with_its_partial_result(
     assert main(["run", str(cfg), "--out", str(out), "--no-figures"]) == 3
     assert "partial result saved in" in capsys.readouterr().err
     assert {"config.toml", "partial.npz"} <= {p.name for p in out.iterdir()}
+
+
+def test_a_comparison_says_what_each_estimator_kind_knows() -> None:
+    from fracsync.experiments.compare import describe_knowledge
+
+    def knows(**estimator: Any) -> str:
+        return describe_knowledge({"controller": {"estimator": estimator}})
+
+    assert knows().endswith("f learned online (fuzzy network)")
+    assert "the applied u and the nominal input gain 1.0" in knows(kind="composite")
+    assert "time-delay estimation" in knows(kind="tde", tde={"input_gain": 2.0})
+    assert "input gain 2.0" in knows(kind="tde", tde={"input_gain": 2.0})
+    assert knows(kind="tde", enabled=False).endswith("f not estimated")

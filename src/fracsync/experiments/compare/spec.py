@@ -340,12 +340,16 @@ def describe_knowledge(config: Mapping[str, Any]) -> str:
     kind = ctrl.get("kind", "synchronizing")
     base = "measured states and D^q y"
     if kind in ("synchronizing", "channels", "channel"):
-        what = (
-            "f learned online (fuzzy network)"
-            if ctrl.get("estimator", {}).get("enabled", True)
-            else "f not estimated"
-        )
-        text = f"{base}; {what}"
+        est = ctrl.get("estimator", {})
+        tde = est.get("tde", {})
+        b0 = tde.get("input_gain", 1.0) if isinstance(tde, Mapping) else 1.0
+        applied = f"the applied u and the nominal input gain {b0}"
+        what = {
+            "network": "f learned online (fuzzy network)",
+            "composite": f"f learned online (fuzzy network) from s and from the TDE ({applied})",
+            "tde": f"f + d by time-delay estimation ({applied})",
+        }.get(est.get("kind", "network"), "f learned online")
+        text = f"{base}; {what if est.get('enabled', True) else 'f not estimated'}"
     elif kind == "ideal_estimator":
         text = f"{base}; the slave's exact f (not d)"
     elif kind == "sliding_mode":
