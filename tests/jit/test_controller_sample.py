@@ -99,6 +99,9 @@ VARIANTS = {
     "frozen estimator": _set("estimator.gamma", 0.0),
     "type-1 estimator": _set("estimator.network.kind", "type1"),
     "printed predictor": _set("predictor.kind", "printed"),  # eq. 51: its own step, 2 kernels
+    # the time-delay estimate before the kernel; the composite law's step after it, in Python
+    "composite estimator": _set("estimator.kind", "composite"),
+    "tde estimator": _set("estimator.kind", "tde"),
 }
 
 

@@ -719,7 +719,8 @@ def working_sample(ev: Array, u_c: float, u_rest: float, fb: Array, ib: IntArray
 # + 1]]``), then the estimator's ``gather`` (``n_in`` rows of ``2 M``).
 CO_U, CO_FHAT, CO_FB, CO_UC, CO_UP, CO_UREST = range(6)  # u, -f_hat, u_fb, u_c, u_p, u_rest
 CS_GAMMA, CS_GAIN, CS_SCALE, CS_NSCALE = range(6, 10)  # gamma, u_c gain, 1 / width, Nie-Tan
-CS_N = 10
+CS_FHAT0 = 10  # the part of f_hat given from outside (the time-delay estimate; else 0)
+CS_N = 11
 (CB_K, CB_PB, CB_E, CB_MF, CB_NEGA, CB_OML, CB_LAM, CB_WORK, CB_ZETA, CB_UU, CB_Y0, CB_L1,
  CB_R1) = range(13)  # fmt: skip
 CI_N, CI_CH, CI_UC, CI_NET, CI_LAW, CI_NIN, CI_M, CI_REC, CI_SORT = range(9)
@@ -752,8 +753,9 @@ def controller_terms(
     """The terms of eq. (6) before ``u_p`` (:meth:`SynchronizingController.step`), in place.
 
     In the order of the numpy path: ``e = x - y`` (eq. 5; or its entry ``ci[CI_CH] >= 0``),
-    ``u_fb = -K^T e``, ``f_hat = theta^T zeta(x)`` (eq. 17, the estimator's recurrent state
-    advanced: :func:`~fracsync.fuzzy._kernels.zeta_one` on the network's
+    ``u_fb = -K^T e``, ``f_hat = cf[CS_FHAT0] + theta^T zeta(x)`` (``cf[CS_FHAT0]``: the
+    time-delay estimate of ``estimator.kind = "tde"``, else 0; eq. 17, the estimator's
+    recurrent state advanced: :func:`~fracsync.fuzzy._kernels.zeta_one` on the network's
     :class:`~fracsync.fuzzy.network.SampleKernelView`), ``u_c`` (eq. 44) and ``u_rest``, the
     input without ``u_p``, into ``cf[CO_*]``. Returns 0, or 3 if ``zeta`` is not finite (``x``
     is not; nothing moved).
@@ -777,7 +779,7 @@ def controller_terms(
     for i in range(n):
         acc += K[i] * e[i]
     u_fb = -acc
-    f_hat = 0.0
+    f_hat = cf[CS_FHAT0]
     if ci[CI_NET] != 0:
         M = ci[CI_M]
         gather = ci[CI_GATHER : CI_GATHER + ci[CI_NIN] * 2 * M].reshape((ci[CI_NIN], 2 * M))

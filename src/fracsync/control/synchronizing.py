@@ -365,8 +365,11 @@ class SynchronizingController:
         hold state are the parts' own (the network's recurrent state and ``theta``, the law's
         memory and ``theta``, the predictor's blocks), so the parts read what the kernel wrote.
         """
-        if not resolve_use_jit(None) or self._tde is not None:  # the TDE kinds: parts path
+        if not resolve_use_jit(None):
             return None
+        # the composite law: the network and the predictor compiled, the law's step from Python
+        # (its held input is not gamma s zeta alone) on the law's compiled integrator
+        composite = self._tde is not None and self.f_network is not None
         net, law, nm, uc = self.f_network, self._law, self.nmpc, self._uc
         nview = lview = None
         if net is not None:
@@ -441,7 +444,7 @@ class SynchronizingController:
             -1 if self._ch is None else self._ch,  # e is x - y, or its entry of this channel
             code,
             nview is not None,
-            lview is not None,
+            lview is not None and not composite,
             n_in,
             M,
             0 if nview is None else nview.recurrence,
@@ -450,6 +453,7 @@ class SynchronizingController:
         ci = np.concatenate((flags, offsets, gather)).astype(np.intp)
         self._cf = cf
         self._e = part(K_.CB_E)  # the error, written by the kernel
+        self._zeta_cf = part(K_.CB_ZETA)  # zeta, written by the kernel
         z_flat, started, theta_net = (
             (np.zeros(1), np.zeros(1), np.zeros(1))
             if nview is None
@@ -459,7 +463,7 @@ class SynchronizingController:
             (cf, ci, z_flat, started, theta),
             predict,
             (cf, ci, theta_net, tables, flat, theta, state),
-            None if lview is None else law,
+            None if lview is None or composite else law,
         )
 
     def __getstate__(self) -> dict[str, Any]:
@@ -622,6 +626,11 @@ class SynchronizingController:
         assert args is not None
         terms, predict, law_args, law = args
         K_ = _kernels
+        tde = self._tde
+        if tde is not None:
+            f_tde = tde.update(xa[self._xc])
+            if self.f_network is None:  # kind "tde": f_hat is the estimate itself
+                self._cf[K_.CS_FHAT0] = f_tde
         flag = K_.controller_terms(xa, ya, dqy_n, f_known, *terms)
         if flag:
             self._compiled_error(flag, xa)
@@ -634,8 +643,15 @@ class SynchronizingController:
             self._compiled_error(flag, xa)
         if law is not None:
             self._theta = law.count_step()  # the count and the folds of the law's memory
-        self._timings["compiled_s"] += time.perf_counter() - c0
         u, u_fhat, u_fb, u_c, u_p = cf[: K_.CO_UREST].tolist()
+        if tde is not None:
+            if self._law is not None:  # the composite law's step, as the parts path takes it
+                s = float(self._Pb.dot(self._e))
+                self._theta = self._composite_step(s, self._zeta_cf, tde)
+                self.f_network.theta = self._theta
+            u *= self._inv_b0
+            tde.applied(u)
+        self._timings["compiled_s"] += time.perf_counter() - c0
         return ControlOutput(u, u_fhat, u_fb, u_c, u_p, dqy_n)
 
     def _compiled_error(self, flag: int, xa: Array) -> None:
