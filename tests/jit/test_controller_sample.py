@@ -190,10 +190,12 @@ def test_a_network_with_its_own_regressor_is_called_as_written() -> None:
     assert calls == [1]
 
 
-def test_a_copy_mid_run_continues_as_the_original() -> None:
+@pytest.mark.parametrize("kind", ["network", "composite", "tde"])
+def test_a_copy_mid_run_continues_as_the_original(kind: str) -> None:
     """Pickling or copying drops the kernel's arguments; the copy rebuilds them from its own
-    parts (the arrays must be the copy's, not the original's)."""
-    _, _, _, ctrl = _build("example1", None)
+    parts (the arrays must be the copy's, not the original's; the composite law's
+    ``zeta_{k-1}`` and the time-delay estimate's memory carried over)."""
+    _, _, _, ctrl = _build("example1", _set("estimator.kind", kind))
     rng = np.random.default_rng(3)
     x = rng.normal(size=(400, 2))
     y = rng.normal(size=(400, 2))
@@ -208,7 +210,8 @@ def test_a_copy_mid_run_continues_as_the_original() -> None:
         for twin in twins:
             assert twin(n * 1e-3, x[n], y[n], dq[n]) == (u, parts)
     for twin in twins:
-        np.testing.assert_array_equal(twin.theta, ctrl.theta)
+        if kind != "tde":
+            np.testing.assert_array_equal(twin.theta, ctrl.theta)
 
 
 def test_a_copied_working_predictor_continues_as_the_original() -> None:

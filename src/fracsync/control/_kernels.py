@@ -720,12 +720,14 @@ def working_sample(ev: Array, u_c: float, u_rest: float, fb: Array, ib: IntArray
 CO_U, CO_FHAT, CO_FB, CO_UC, CO_UP, CO_UREST = range(6)  # u, -f_hat, u_fb, u_c, u_p, u_rest
 CS_GAMMA, CS_GAIN, CS_SCALE, CS_NSCALE = range(6, 10)  # gamma, u_c gain, 1 / width, Nie-Tan
 CS_FHAT0 = 10  # the part of f_hat given from outside (the time-delay estimate; else 0)
-CS_N = 11
+# the composite law: gamma_p, B_1, normalised (1/0), the TDE, whether eps acts this sample (1/0)
+CS_GP, CS_B1, CS_NORM, CS_TDE, CS_READY = range(11, 16)
+CS_N = 16
 (CB_K, CB_PB, CB_E, CB_MF, CB_NEGA, CB_OML, CB_LAM, CB_WORK, CB_ZETA, CB_UU, CB_Y0, CB_L1,
- CB_R1) = range(13)  # fmt: skip
-CI_N, CI_CH, CI_UC, CI_NET, CI_LAW, CI_NIN, CI_M, CI_REC, CI_SORT = range(9)
-CI_OFF = 9
-CI_GATHER = CI_OFF + 14  # 13 parts: 14 offsets
+ CB_R1, CB_ZPREV, CB_UIN) = range(15)  # fmt: skip
+CI_N, CI_CH, CI_UC, CI_NET, CI_LAW, CI_NIN, CI_M, CI_REC, CI_SORT, CI_COMP = range(10)
+CI_OFF = 10
+CI_GATHER = CI_OFF + 16  # 15 parts: 16 offsets
 
 
 def controller_layout(n: int, n_mu: int, M: int) -> list[int]:
@@ -733,9 +735,9 @@ def controller_layout(n: int, n_mu: int, M: int) -> list[int]:
     :func:`controller_law`), which follow its ``CS_N`` outputs and scalars: ``K``, ``P b``
     (the surface of the compensator and of the law) and ``e`` (``n`` each), the estimator's
     ``m``, ``-a``, ``1 - lambda``, ``lambda`` (``n_mu`` flat memberships each), its work buffer
-    and ``zeta`` (``M`` rules), and the law's held input, ``theta(0)``, ``L1`` and ``R1`` (``M``
-    each)."""
-    return [n, n, n, n_mu, n_mu, n_mu, n_mu, 3 * n_mu + 2 * M, M, M, M, M, M]
+    and ``zeta`` (``M`` rules), the law's held input, ``theta(0)``, ``L1`` and ``R1``, and the
+    composite law's ``zeta_{k-1}`` and input (``M`` each)."""
+    return [n, n, n, n_mu, n_mu, n_mu, n_mu, 3 * n_mu + 2 * M, M, M, M, M, M, M, M]
 
 
 @njit
@@ -827,6 +829,11 @@ def controller_law(
     :class:`~fracsync.fde.integrator.HeldStepView`, ring slot ``slot``; the new ``theta`` also
     copied into the network's ``theta_net``), and ``u`` (eq. 6) into ``cf[CO_U]``.
 
+    With ``ci[CI_COMP]`` the composite law's step instead
+    (:meth:`~fracsync.control.SynchronizingController._composite_step`, the same operations):
+    the held input ``gamma s zeta_k + g eps zeta_{k-1}``, ``eps = TDE - theta^T zeta_{k-1}``, the
+    prediction term only where ``cf[CS_READY]`` is set, then ``zeta_{k-1} = zeta_k``.
+
     Returns 0; 4 if ``s`` is not finite or 5 if the law's input is not (the law did not move).
     """
     o = ci[CI_OFF:CI_GATHER]
@@ -834,8 +841,32 @@ def controller_law(
         s = _surface(cf[o[CB_PB] : o[CB_PB + 1]], cf[o[CB_E] : o[CB_E + 1]])
         if not math.isfinite(s):
             return 4
+        zeta = cf[o[CB_ZETA] : o[CB_ZETA + 1]]
+        held, c = zeta, cf[CS_GAMMA] * s
+        if ci[CI_COMP] != 0:
+            held = cf[o[CB_UIN] : o[CB_UIN + 1]]
+            zp = cf[o[CB_ZPREV] : o[CB_ZPREV + 1]]
+            for r in range(held.shape[0]):
+                held[r] = zeta[r] * c
+            if cf[CS_READY] != 0.0:
+                acc = 0.0
+                for r in range(zp.shape[0]):
+                    acc += theta[r] * zp[r]
+                eps = cf[CS_TDE] - acc
+                gp = cf[CS_GP]
+                if cf[CS_NORM] != 0.0:
+                    zz = 0.0
+                    for r in range(zp.shape[0]):
+                        zz += zp[r] * zp[r]
+                    gp = gp / (1.0 + cf[CS_B1] * gp * zz)
+                k = gp * eps
+                for r in range(held.shape[0]):
+                    held[r] += k * zp[r]
+            for r in range(zp.shape[0]):
+                zp[r] = zeta[r]
+            c = 1.0
         ok = held_fast_step(
-            cf[o[CB_ZETA] : o[CB_ZETA + 1]], cf[CS_GAMMA] * s, cf[o[CB_UU] : o[CB_UU + 1]],
+            held, c, cf[o[CB_UU] : o[CB_UU + 1]],
             cf[o[CB_Y0] : o[CB_Y0 + 1]], tables[slot], flat, cf[o[CB_L1] : o[CB_L1 + 1]],
             cf[o[CB_R1] : o[CB_R1 + 1]], theta, state, slot,
         )  # fmt: skip

@@ -439,21 +439,29 @@ class SynchronizingController:
             part(K_.CB_R1)[:] = lview.R1
             tables, flat, state, theta = lview.tables, lview.flat, lview.state, lview.y
             self._ring = lview.ring
+            if composite:
+                cmp = self.config.estimator.composite
+                cf[K_.CS_GP], cf[K_.CS_B1] = cmp.gamma_p, self._b1
+                cf[K_.CS_NORM] = 1.0 if cmp.normalized else 0.0
+                cf[K_.CS_GAMMA] = self.config.estimator.gamma  # the law's own is 1 for gamma 0
+                blk = part(K_.CB_ZPREV)  # zeta_{k-1}, from now on the kernel's
+                blk[:] = self._zprev  # (a copy continues where the original was)
+                self._zprev = blk
         flags = [
             n,
             -1 if self._ch is None else self._ch,  # e is x - y, or its entry of this channel
             code,
             nview is not None,
-            lview is not None and not composite,
+            lview is not None,
             n_in,
             M,
             0 if nview is None else nview.recurrence,
             0 if nview is None else nview.sort,
+            composite and lview is not None,  # the composite law's step in controller_law
         ]
         ci = np.concatenate((flags, offsets, gather)).astype(np.intp)
         self._cf = cf
         self._e = part(K_.CB_E)  # the error, written by the kernel
-        self._zeta_cf = part(K_.CB_ZETA)  # zeta, written by the kernel
         z_flat, started, theta_net = (
             (np.zeros(1), np.zeros(1), np.zeros(1))
             if nview is None
@@ -463,7 +471,7 @@ class SynchronizingController:
             (cf, ci, z_flat, started, theta),
             predict,
             (cf, ci, theta_net, tables, flat, theta, state),
-            None if lview is None or composite else law,
+            None if lview is None else law,
         )
 
     def __getstate__(self) -> dict[str, Any]:
@@ -638,17 +646,19 @@ class SynchronizingController:
         # the predictor's own step (it raises as its step does)
         u_p = 0.0 if predict is None else predict(self._e, cf[K_.CO_UC], cf[K_.CO_UREST])
         slot = 0 if law is None else law.steps % self._ring  # the law's memory's ring slot
+        if tde is not None and law is not None:  # the composite law's prediction error
+            gp = self.config.estimator.composite.gamma_p
+            cf[K_.CS_TDE] = tde.estimate
+            cf[K_.CS_READY] = 1.0 if (gp > 0.0 and self._zprev_ok and tde.ready) else 0.0
         flag = K_.controller_law(u_p, dqy_n, f_known, slot, *law_args)
         if flag:
             self._compiled_error(flag, xa)
         if law is not None:
             self._theta = law.count_step()  # the count and the folds of the law's memory
+            if tde is not None:
+                self._zprev_ok = True  # the kernel kept zeta as zeta_{k-1}
         u, u_fhat, u_fb, u_c, u_p = cf[: K_.CO_UREST].tolist()
         if tde is not None:
-            if self._law is not None:  # the composite law's step, as the parts path takes it
-                s = float(self._Pb.dot(self._e))
-                self._theta = self._composite_step(s, self._zeta_cf, tde)
-                self.f_network.theta = self._theta
             u *= self._inv_b0
             tde.applied(u)
         self._timings["compiled_s"] += time.perf_counter() - c0
