@@ -118,6 +118,10 @@ def test_the_tde_refuses_bad_settings_and_states() -> None:
 # -- the applied input -------------------------------------------------------------------------
 
 
+@pytest.mark.reliability(
+    tried="the time-delay estimate under an actuator limit (run.u_max clips u)",
+    happens="the estimate subtracts the clipped input the plant got, not the one asked for",
+)
 def test_an_actuator_limit_tells_the_tde_what_the_plant_got() -> None:
     master, slave = _pair()
     F = None
@@ -224,6 +228,10 @@ def test_the_normalised_gain_never_overshoots_the_one_sample_error() -> None:
 # -- configuration -------------------------------------------------------------------------------
 
 
+@pytest.mark.reliability(
+    tried="an unknown estimator.kind, a negative gamma_p, an unknown key in estimator.composite",
+    happens="ConfigFieldError / ConfigError naming controller.estimator.<key>, before any run",
+)
 @pytest.mark.parametrize(
     ("estimator", "path"),
     [
@@ -264,6 +272,10 @@ def test_a_file_sets_the_estimator_kind_and_its_tables(tmp_path: Path) -> None:
         resolve_config(load_toml(bad), source=str(bad))
 
 
+@pytest.mark.reliability(
+    tried="fracsync run of a diverging composite law (unnormalised gamma_p = 1e12)",
+    happens="exit 3, config.toml and partial.npz saved, as any diverging run",
+)
 def test_a_diverging_composite_law_exits_3_with_its_partial_result(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
