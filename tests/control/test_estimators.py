@@ -302,3 +302,17 @@ def test_a_comparison_says_what_each_estimator_kind_knows() -> None:
     assert "time-delay estimation" in knows(kind="tde", tde={"input_gain": 2.0})
     assert "input gain 2.0" in knows(kind="tde", tde={"input_gain": 2.0})
     assert knows(kind="tde", enabled=False).endswith("f not estimated")
+
+
+def test_the_oracle_reference_tells_its_tde_the_whole_input() -> None:
+    from fracsync.control import OracleResidual
+
+    _, slave = _pair()
+    cfg = ControllerConfig(feedback=FeedbackConfig(H=H)).replace(estimator={"kind": "composite"})
+    oracle = OracleResidual(cfg, slave)
+    tde = oracle.inner._tde
+    assert tde is not None
+    u, parts = oracle(0.0, [1.0, -1.0], [0.0, 0.0], [0.0, 0.0])
+    assert parts["u_p"] != 0.0 and tde._u == u  # the oracle's u_p included
+    Saturated(oracle, 50.0)(0.001, [1.0, -1.0], [0.0, 0.0], [0.0, 0.0])
+    assert tde._u == 50.0 or tde._u == -50.0  # and the clipped input, through Saturated

@@ -856,6 +856,10 @@ class IdealEstimator:
     def timings(self) -> dict[str, float]:
         return self.inner.timings
 
+    def applied(self, u: Any) -> None:
+        """The input the plant was given (:meth:`SynchronizingController.applied`)."""
+        self.inner.applied(u)
+
     def _true_f(self, t: float, xa: Array) -> float:
         """The plant's ``f`` at the measured sample (advances the buffer of delayed states)."""
         return float(self._unknown(t, xa)[0])
@@ -908,4 +912,6 @@ class OracleResidual(IdealEstimator):
         d = 0.0 if self._dist is None else float(np.asarray(self._dist(t)).reshape(-1)[0])
         out = self.inner.step(t, xa, y, dqy)  # u_fhat = -f_hat
         u_p = -min(self.max_up, max(-self.max_up, f + d + out.u_fhat))
-        return out._replace(u=out.u + u_p, u_p=u_p)
+        u = out.u + u_p
+        self.inner.applied(u)  # a time-delay estimate must subtract the whole input
+        return out._replace(u=u, u_p=u_p)
