@@ -63,7 +63,8 @@ def _vector(x: Any) -> Array:
 
 
 class ControlOutput(NamedTuple):
-    """The input and its parts (eq. 6): ``u = u_fhat + u_fb + dqy_n + u_c + u_p - known``."""
+    """The input and its parts (eq. 6): ``u = u_fhat + u_fb + dqy_n + u_c + u_p - known``
+    (divided by the nominal input gain ``estimator.tde.input_gain`` of the TDE kinds)."""
 
     u: float
     u_fhat: float
@@ -193,10 +194,14 @@ class SynchronizingController:
 
     Notes
     -----
-    Order of operations at sample ``t``: ``f_hat = theta(t)^T zeta(x(t))``, ``u_c(e(t))``,
-    ``u_p(t)`` from the NMPC (which first learns from ``e_1(t)``), then
-    ``theta(t+1)`` by one step of the adaptive law with ``s = e(t)^T P b`` and ``zeta``
-    held over the sample (the law is integrated with the library's stepper).
+    Order of operations at sample ``t``: the time-delay estimate of ``f + d`` over the last
+    sample (``estimator.kind = "composite"`` or ``"tde"``), ``f_hat = theta(t)^T zeta(x(t))``
+    (kind ``"tde"``: the estimate itself), ``u_c(e(t))``, ``u_p(t)`` from the NMPC (which first
+    learns from ``e_1(t)``), then ``theta(t+1)`` by one step of the adaptive law with
+    ``s = e(t)^T P b`` and ``zeta`` held over the sample (the law is integrated with the
+    library's stepper; the composite law adds its prediction error, :meth:`_composite_step`).
+    The input the plant gets is what :meth:`step` returns unless :meth:`applied` says
+    otherwise (an actuator limit: :class:`~fracsync.control.saturation.Saturated`).
 
     ``__call__(t, x, y, dqy)`` returns ``(u, parts)`` for :func:`fracsync.sim.simulate`;
     :meth:`step` returns a :class:`ControlOutput`.
