@@ -316,3 +316,23 @@ def test_the_oracle_reference_tells_its_tde_the_whole_input() -> None:
     assert parts["u_p"] != 0.0 and tde._u == u  # the oracle's u_p included
     Saturated(oracle, 50.0)(0.001, [1.0, -1.0], [0.0, 0.0], [0.0, 0.0])
     assert tde._u == 50.0 or tde._u == -50.0  # and the clipped input, through Saturated
+
+
+def test_the_extrapolated_estimate_is_one_sample_ahead() -> None:
+    # D^q x = f(t) + u with f linear in t, q = 1: the interval's estimate lags by one sample,
+    # the extrapolated one is the next interval's value exactly
+    plant = HeldInputIntegrator(1.0, [0.0], dt=0.1)
+    plain = TimeDelayEstimator(1.0, 0.1)
+    ahead = TimeDelayEstimator(1.0, 0.1, extrapolate=True)
+    x = 0.0
+    for k in range(6):
+        p, a = plain.update(x), ahead.update(x)
+        if k >= 2:
+            assert p == pytest.approx(2.0 * (k - 1), abs=1e-9)  # f over [t_{k-1}, t_k)
+            assert a == pytest.approx(2.0 * k, abs=1e-9)  # f over [t_k, t_{k+1})
+            assert ahead.estimate == pytest.approx(p, abs=1e-12)
+        plain.applied(0.0)
+        ahead.applied(0.0)
+        x = float(plant.step([2.0 * k])[0])
+    with pytest.raises(ConfigFieldError, match=r"estimator\.tde\.extrapolate"):
+        ControllerConfig.from_dict({"estimator": {"tde": {"extrapolate": 1}}})

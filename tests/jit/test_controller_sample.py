@@ -102,6 +102,10 @@ VARIANTS = {
     # the time-delay estimate before the kernel; the composite law's step after it, in Python
     "composite estimator": _set("estimator.kind", "composite"),
     "tde estimator": _set("estimator.kind", "tde"),
+    "tde estimator, extrapolated": lambda cfg: (
+        _set("estimator.kind", "tde")(cfg),
+        _set("estimator.tde", {"extrapolate": True})(cfg),
+    ),
 }
 
 

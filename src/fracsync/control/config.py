@@ -403,14 +403,20 @@ class TDEConfig:
         ``T_f`` >= 0 of a first-order low-pass filter on the estimate (seconds; 0: none):
         ``F_k = F_{k-1} + a (TDE_k - F_{k-1})``, ``a = dt / (T_f + dt)``. Against measurement
         noise, which the inversion amplifies by about ``Gamma(1 + q) / dt^q``.
+    extrapolate
+        Kind ``"tde"``: ``f_hat`` is the estimate extrapolated one sample ahead,
+        ``2 F_k - F_{k-1}``, to the interval it acts on (the composite law's prediction error
+        uses the interval's own estimate either way).
     """
 
     input_gain: float = 1.0
     time_constant: float = 0.0
+    extrapolate: bool = False
 
     def __post_init__(self) -> None:
         _set(self, "input_gain", _pos("input_gain", self.input_gain))
         _set(self, "time_constant", _pos("time_constant", self.time_constant, allow_zero=True))
+        _flag("extrapolate", self.extrapolate)
 
 
 @dataclass(frozen=True)

@@ -17,6 +17,11 @@ estimates ``f + d`` one sample late, from the measured states and the *applied* 
 memory O(k), fast memory O(1) per sample). The inversion divides by ``B[1] = dt^q / Gamma(1 +
 q)``, so measurement noise of size ``sigma`` comes out about ``sigma / B[1]`` (10^3 sigma at
 ``dt = 1e-3``): a first-order low-pass (``time_constant``) trades lag for noise.
+
+The estimate belongs to the interval ``[t_{k-1}, t_k)``; it is applied over ``[t_k, t_{k+1})``.
+With ``extrapolate`` the value :meth:`TimeDelayEstimator.update` returns is the linear
+extrapolation one sample ahead, ``2 F_k - F_{k-1}`` (an error of order ``dt^2`` in place of
+``dt`` for a smooth ``f + d``; white noise on it grows by ``sqrt(5)``).
 """
 
 from __future__ import annotations
@@ -53,6 +58,9 @@ class TimeDelayEstimator:
         ``T_f >= 0`` of the first-order low-pass on the estimate (0: none).
     memory
         ``"exact"`` or ``"fast"``: the inverted integral's memory.
+    extrapolate
+        Return the estimate extrapolated one sample ahead (module docstring);
+        :attr:`estimate` stays the interval's.
 
     Notes
     -----
@@ -86,6 +94,7 @@ class TimeDelayEstimator:
         input_gain: float = 1.0,
         time_constant: float = 0.0,
         memory: str = "fast",
+        extrapolate: bool = False,
     ) -> None:
         self.order = check_scalar_order(order)
         self.dt = check_positive_finite("dt", dt)
@@ -94,6 +103,7 @@ class TimeDelayEstimator:
         self.time_constant = tf
         self._alpha = self.dt / (tf + self.dt)
         self.memory = memory
+        self.extrapolate = bool(extrapolate)
         self.reset()
 
     def reset(self) -> None:
@@ -125,7 +135,8 @@ class TimeDelayEstimator:
         return self._est
 
     def update(self, x_c: float) -> float:
-        """Take the measured ``x_c(t_k)``; return the estimate of ``f + d`` over the last sample.
+        """Take the measured ``x_c(t_k)``; return the estimate of ``f + d`` over the last sample
+        (with ``extrapolate``: over the next one).
 
         Raises ``ValueError`` for a non-finite ``x_c``.
         """
@@ -142,10 +153,13 @@ class TimeDelayEstimator:
         raw = v - self.input_gain * self._u
         self._raw = raw
         self._u = 0.0  # until applied() says what the next interval's input is
+        prev = self._est
         if k == 1:
             self._est = raw  # the filter starts at the first estimate
-        else:
-            self._est += self._alpha * (raw - self._est)
+            return raw
+        self._est += self._alpha * (raw - self._est)
+        if self.extrapolate:
+            return 2.0 * self._est - prev
         return self._est
 
     def applied(self, u: float) -> None:

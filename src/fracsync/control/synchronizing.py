@@ -270,6 +270,7 @@ class SynchronizingController:
                 input_gain=est.tde.input_gain,
                 time_constant=est.tde.time_constant,
                 memory=est.memory,
+                extrapolate=est.tde.extrapolate,
             )
             self._inv_b0 = 1.0 / est.tde.input_gain
         self._xc = self._d - 1 if self._ch is None else self._ch  # the state u acts on
