@@ -214,15 +214,17 @@ def test_the_composite_law_learns_f_where_eq_40_does_not() -> None:
     assert resid["composite"] < 0.3 * resid["network"]
 
 
-def test_the_normalised_gain_never_overshoots_the_one_sample_error() -> None:
-    # with theta = 0, the one-sample correction of eps along zeta_{k-1} is g B_1 |zeta|^2 eps
-    from fracsync.control.estimators import newest_weight
-
-    b1 = newest_weight(0.98, 1e-3)
-    for gp in (1e2, 1e4, 1e8):
-        for z2 in (0.1, 1.0):
-            g = gp / (1.0 + b1 * gp * z2)
-            assert 0.0 < g * b1 * z2 < 1.0
+def test_the_normalised_gain_is_stable_for_any_gamma_p() -> None:
+    # unnormalised, gamma_p = 1e12 diverges within a few samples (the exit-3 test below);
+    # normalised, the one-sample correction is at most the whole error, whatever gamma_p
+    master, slave = _pair()
+    cfg = _cfg(kind="composite", gamma=1e6, memory="fast", composite={"gamma_p": 1e12})
+    res = simulate(slave, SynchronizingController(cfg), master=master, t_final=1.0, dt=1e-3)
+    F = _f_plus_d(slave, res)
+    late = res.t >= 0.5
+    assert np.all(np.isfinite(res.u))
+    # measured: 4.0 (eq. 40 alone: about 20)
+    assert float(np.sqrt(np.mean((F + res.parts["u_fhat"])[late] ** 2))) < 10.0
 
 
 # -- configuration -------------------------------------------------------------------------------
