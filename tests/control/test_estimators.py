@@ -223,7 +223,7 @@ def test_the_normalised_gain_is_stable_for_any_gamma_p() -> None:
     F = _f_plus_d(slave, res)
     late = res.t >= 0.5
     assert np.all(np.isfinite(res.u))
-    # measured: 4.0 (eq. 40 alone: about 20)
+    # measured: 4.0 (law 40 alone keeps a steady RMS of about 18 to 23 on Example 1)
     assert float(np.sqrt(np.mean((F + res.parts["u_fhat"])[late] ** 2))) < 10.0
 
 
