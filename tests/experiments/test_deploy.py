@@ -242,9 +242,10 @@ def test_load_controller_reads_a_file_a_name_or_a_mapping(tmp_path: Path) -> Non
 
 
 def _loop(config: dict, *, exact: bool, t_final: float) -> tuple:  # type: ignore[type-arg]
-    cfg = resolve_config({**config, "run": {"t_final": t_final}})
+    run = {**config.get("run", {}), "t_final": t_final}
+    cfg = resolve_config({**config, "run": run})
     cl = build_closed_loop(cfg)
-    ctrl = fracsync.load_controller({**config, "run": {"t_final": t_final}}, warm=0)
+    ctrl = fracsync.load_controller({**config, "run": run}, warm=0)
     opts = {k: v for k, v in cl.options.items() if k != "info"}
     res = simulate(
         cl.plant, ctrl.loop_controller(exact_dqy=exact), master=cl.master, **opts
@@ -252,10 +253,25 @@ def _loop(config: dict, *, exact: bool, t_final: float) -> tuple:  # type: ignor
     return cl, res
 
 
-def test_through_simulate_with_the_exact_dqy_it_is_the_configured_loop() -> None:
-    cl, res = _loop({"experiment": "example1"}, exact=True, t_final=0.5)
+@pytest.mark.parametrize(
+    "config",
+    [
+        {"experiment": "example1"},
+        # a law that learns from the applied input, under an actuator limit that clips
+        {
+            "experiment": "example1",
+            "run": {"u_max": 300.0},
+            "controller": {"estimator": {"kind": "tde"}},
+        },
+    ],
+    ids=["example1", "tde-under-u_max"],
+)
+def test_through_simulate_with_the_exact_dqy_it_is_the_configured_loop(config) -> None:
+    cl, res = _loop(config, exact=True, t_final=0.5)
     ref = cl.run()
     assert np.array_equal(res.u, ref.u) and np.array_equal(res.x, ref.x)
+    if "u_max" in config.get("run", {}):
+        assert np.max(np.abs(ref.parts["u_unsat"])) > 300.0  # it did clip
 
 
 def test_seeing_only_t_x_y_example1_stays_within_1_25_of_the_exact_dqy_run() -> None:

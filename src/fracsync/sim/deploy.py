@@ -264,6 +264,9 @@ class DeployedController:
         self._bound, self._lo = bound, None if bound is None else -bound
         self._scalar_bound = None if bound is None or n_inputs != 1 else float(bound[0])
         self._kind = _kind(controller)
+        # a law that estimates from the applied input (estimator.kind "composite", "tde") is told
+        # the clipped one, as Saturated tells it in a simulation
+        self._tell = bound is not None and callable(getattr(controller, "applied", None))
         self._state = _State(controller, OnlineDerivative(order, dim, dt, structure), n_inputs)
         self._fresh = copy.deepcopy(self._state)  # what reset() returns to
         self._bind()
@@ -380,6 +383,8 @@ class DeployedController:
             raw = ctrl.step(t, xb, yb, dq)[0]
             b = self._scalar_bound
             u[0] = raw if b is None else min(max(raw, -b), b)
+            if self._tell:
+                ctrl.applied(u[0])
         else:
             if kind == 2:
                 for i, c in enumerate(ctrl.controllers):
@@ -388,6 +393,8 @@ class DeployedController:
                 u[...] = ctrl(t, xb, yb, dq)[0]
             if self._bound is not None:
                 np.clip(u, self._lo, self._bound, out=u)
+                if self._tell:
+                    ctrl.applied(u if kind == 2 else u.copy())
         st.samples += 1
         if not math.isfinite(sum(u.tolist())) and not bool(np.isfinite(u).all()):
             raise FloatingPointError(
