@@ -142,3 +142,33 @@ def test_a_half_sent_result_does_not_hang_the_exit(tmp_path: Path) -> None:
     out = subprocess.run([sys.executable, str(script)], env=subprocess_env(), capture_output=True,
                          text=True, timeout=30)  # fmt: skip
     assert out.stdout.strip() == "closed", out.stderr
+
+
+def test_the_pool_managers_invalid_state_error_after_an_abort_is_not_printed(monkeypatch) -> None:
+    # CPython 3.11's manager thread raises InvalidStateError on a future the interrupt had
+    # cancelled (gh-107219) and printed its traceback after Ctrl-C in compare; other threads'
+    # errors still reach the previous hook.
+    import threading
+    from concurrent.futures import InvalidStateError
+
+    from fracsync.experiments import pool
+
+    seen: list[type] = []
+    monkeypatch.setattr(threading, "excepthook", lambda args: seen.append(args.exc_type))
+    monkeypatch.setattr(pool, "_QUIET_HOOK", [])
+    pool._quiet_cancelled_futures()
+
+    def raising(exc: BaseException, name: str) -> threading.Thread:
+        def run(self) -> None:
+            raise exc
+
+        return type(name, (threading.Thread,), {"run": run})()
+
+    for thread in (
+        raising(InvalidStateError("CANCELLED: <Future>"), "_ExecutorManagerThread"),
+        raising(KeyError("x"), "_ExecutorManagerThread"),
+        raising(InvalidStateError("CANCELLED"), "SomeOtherThread"),
+    ):
+        thread.start()
+        thread.join()
+    assert seen == [KeyError, InvalidStateError]

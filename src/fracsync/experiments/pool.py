@@ -17,7 +17,7 @@ import sys
 import threading
 import time
 from collections.abc import Callable, Iterator
-from concurrent.futures import Executor, Future, ProcessPoolExecutor
+from concurrent.futures import Executor, Future, InvalidStateError, ProcessPoolExecutor
 from typing import Any
 
 from .._validation import check_positive_int
@@ -146,6 +146,33 @@ def _close_result_writer(pool: Any) -> None:
             writer.close()
 
 
+_QUIET_HOOK: list[bool] = []
+
+
+def _quiet_cancelled_futures() -> None:
+    """Keep CPython 3.11's pool manager thread from printing a traceback after an abort.
+
+    When a pool breaks (its workers killed by an abort) the manager thread sets an exception on
+    every pending future; one that the interrupt had cancelled raises ``InvalidStateError``,
+    which the thread prints as a traceback (seen in 6 of 6 interrupted ``fracsync compare``
+    runs on a loaded machine). CPython 3.12 ignores that error there (gh-107219); this hook
+    does the same for that thread and that error only, and leaves every other thread's
+    exception to the previous hook. Installed once.
+    """
+    if _QUIET_HOOK:
+        return
+    _QUIET_HOOK.append(True)
+    previous = threading.excepthook
+
+    def hook(args: Any) -> None:
+        manager = type(args.thread).__name__ == "_ExecutorManagerThread"
+        if manager and args.exc_type is InvalidStateError:
+            return
+        previous(args)
+
+    threading.excepthook = hook
+
+
 def open_pool(n_workers: int) -> tuple[Executor, Callable[[bool], None]]:
     """A pool of ``n_workers`` spawned single-threaded processes.
 
@@ -154,6 +181,7 @@ def open_pool(n_workers: int) -> tuple[Executor, Callable[[bool], None]]:
     The BLAS variables stay set until ``close``: workers start when tasks are submitted.
     """
     check_positive_int("n_workers", n_workers)
+    _quiet_cancelled_futures()
     env = single_thread_env()
     env.__enter__()
     pool = ProcessPoolExecutor(
