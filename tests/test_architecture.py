@@ -69,13 +69,11 @@ def test_no_module_imports_upward(path: Path) -> None:
     own = LAYERS.index(_layer(path.relative_to(SRC).parts))
     for line, target in _imports(path):
         # the imported module exists (a relative import that lost a dot in a move does not)
-        assert not target or target[0] == "__version__" or _exists(target), (
+        assert not target or _exists(target), (
             f"{path.relative_to(SRC)}:{line} imports fracsync.{'.'.join(target)}, which "
             "is not a module of the package"
         )
         layer = _layer(target)
-        if target and target[0] == "__version__":
-            continue
         assert layer in LAYERS, f"{path.name}:{line}: unknown layer {layer!r} ({target})"
         assert LAYERS.index(layer) <= own, (
             f"{path.relative_to(SRC)}:{line} imports {'.'.join(target)} "

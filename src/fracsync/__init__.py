@@ -25,8 +25,7 @@ from typing import TYPE_CHECKING
 
 from ._errors import ConfigError, SimulationDiverged, SimulationError
 from ._lazy import lazy_exports
-
-__version__ = "0.1.0"
+from ._version import __version__
 
 _EXPORTS = {
     "FractionalStepper": ".fde",

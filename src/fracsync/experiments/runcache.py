@@ -25,7 +25,7 @@ __all__ = ["RunCache", "run_key"]
 
 def run_key(config: Mapping[str, Any]) -> str:
     """The cache key of a resolved config (with this fracsync's version and arithmetic path)."""
-    from .. import __version__
+    from .._version import __version__
 
     payload = {
         "config": jsonable(dict(config)),

@@ -440,7 +440,7 @@ class DeployedController:
         with the digest of its :attr:`identity`. An existing file is replaced only if it is a
         checkpoint itself.
         """
-        from .. import __version__
+        from .._version import __version__
 
         target = Path(path)
         if target.exists() and not _is_checkpoint(target):
@@ -483,7 +483,7 @@ class DeployedController:
             first key that differs), fracsync version or kernel mode (``FRACSYNC_JIT``); the
             controller is unchanged then.
         """
-        from .. import __version__
+        from .._version import __version__
 
         src = Path(path)
         meta, arrays = _read_checkpoint(src)

@@ -14,8 +14,8 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from ... import __version__
 from ..._atomic import write_text_atomic
+from ..._version import __version__
 from .claims import claims_section, headline_lines
 from .errata import ERRATA, errata_section
 from .example3 import example3_section

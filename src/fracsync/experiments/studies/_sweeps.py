@@ -67,8 +67,8 @@ def run_sweeps(
     computed again (each record replaced as it is written, nothing deleted first), so a
     study never mixes releases or paths.
     """
-    from ... import __version__
     from ..._jit import jit_default
+    from ..._version import __version__
 
     target.mkdir(parents=True, exist_ok=True)
     stamp = {"fracsync": __version__, "path": "compiled" if jit_default() else "numpy"}

@@ -96,8 +96,8 @@ def _alarm(seconds: float | None) -> Iterator[None]:
 
 def provenance() -> dict[str, str]:
     """What computes a run here: the fracsync version, the arithmetic path, numpy's version."""
-    from ... import __version__
     from ..._jit import jit_default
+    from ..._version import __version__
 
     return {
         "fracsync": __version__,
