@@ -540,25 +540,41 @@ class FuzzyNetwork:
     def kernel_view(self) -> NetworkKernelView:
         """The network's antecedent arrays for a compiled kernel (:class:`NetworkKernelView`).
 
-        Meaningful for a stateless network (:func:`fracsync.fuzzy.rollout.is_stateless`: the
-        output depends on the input only), whose evaluation the view describes completely.
+        Meaningful for a stateless network (:attr:`is_stateless`: the output depends on the
+        input only), whose evaluation the view describes completely.
 
         Raises
         ------
         ValueError
             If the network is recurrent (its state is not part of the view).
         """
-        from .rollout import is_stateless
-
-        if not is_stateless(self):
+        if not self.is_stateless:
             raise ValueError("kernel_view describes a stateless network (no recurrence)")
         return NetworkKernelView(self._m_flat, self._neg_a_flat, self._gather, float(self._scale))
+
+    @property
+    def is_stateless(self) -> bool:
+        """Whether the output depends on the input only, as this class evaluates it.
+
+        True for ``recurrence="none"`` and for every recurrent form with all weights 0 (then
+        ``mu(t) = g(t)`` exactly, in the convex as in the paper's form, and the lower/upper
+        memberships need no re-ordering). A subclass that overrides the evaluation
+        (``regressor``) is not assumed to be (:attr:`base_evaluation`): the compiled views and
+        :class:`~fracsync.fuzzy.rollout.HeldInputRollout` reproduce this class's arithmetic
+        only.
+        """
+        if not self.base_evaluation:
+            return False
+        if self.recurrence == "none":
+            return True
+        lo, up = self.recurrent_weight
+        return bool(np.all(lo == 0.0) and np.all(up == 0.0))
 
     @property
     def base_evaluation(self) -> bool:
         """Whether a sample is evaluated by :class:`FuzzyNetwork`'s own code: ``False`` for a
         subclass that overrides :meth:`regressor` (or its one-sample evaluation), which no
-        compiled view describes (:meth:`sample_view`, the rollouts' ``is_stateless``)."""
+        compiled view describes (:meth:`sample_view`, :attr:`is_stateless`)."""
         cls = type(self)
         return cls.regressor is FuzzyNetwork.regressor and cls._zeta_one is FuzzyNetwork._zeta_one
 

@@ -64,20 +64,9 @@ class RolloutKernelView(NamedTuple):
 
 
 def is_stateless(network: Any) -> bool:
-    """Whether ``network`` is a :class:`FuzzyNetwork` whose output depends on the input only.
-
-    True for ``recurrence="none"`` and for every recurrent form with all weights 0 (then
-    ``mu(t) = g(t)`` exactly, in the convex as in the paper's form, and the lower/upper
-    memberships need no re-ordering). A subclass that overrides the evaluation
-    (``regressor``) is not assumed to be: :class:`HeldInputRollout` reproduces the base
-    class's arithmetic only.
-    """
-    if not (isinstance(network, FuzzyNetwork) and network.base_evaluation):
-        return False
-    if network.recurrence == "none":
-        return True
-    lo, up = network.recurrent_weight
-    return bool(np.all(lo == 0.0) and np.all(up == 0.0))
+    """Whether ``network`` is a :class:`FuzzyNetwork` whose output depends on the input only
+    (:attr:`FuzzyNetwork.is_stateless`; ``False`` for anything else)."""
+    return isinstance(network, FuzzyNetwork) and network.is_stateless
 
 
 class HeldInputRollout:
