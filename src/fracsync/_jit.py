@@ -32,15 +32,27 @@ kernels then carry no zero test per division (less code to compile).
 milliseconds. numba keys a cached kernel on its own source file; fracsync's are also keyed on
 every file of the package that holds compiled code (:func:`kernel_files_stamp`), because a
 kernel compiles in helpers from other files. When it starts compiling one of fracsync's
-kernels (the cache is cold or stale), ``fracsync: compiling kernels, about N s, cached
-afterwards`` is printed once to standard error, so that a first run does not look like a hang
-(``FRACSYNC_QUIET_JIT=1`` silences it).
+kernels (the cache is cold or stale), ``fracsync: compiling kernels (first run on this
+machine), cached afterwards`` is printed once to standard error, so that a first run does not
+look like a hang, and ``fracsync: kernels compiled in N s`` once, at exit or when a driver
+has compiled what its pool needs (:func:`report_compile`; N is the wall time spent compiling).
+``FRACSYNC_QUIET_JIT=1`` silences both.
+
+**Compile once per machine.** Processes that start together on a cold cache (a pool's
+workers, two commands at once) would each compile the same kernels. Every kernel's compile
+step (which first looks in the cache) therefore holds a lock file next to the cache,
+``fracsync-compile.lock``: a process that waits for it then finds the kernel compiled by the
+other and loads it. Without ``fcntl`` (Windows) or a writable cache folder there is no lock.
 """
 
 from __future__ import annotations
 
+import atexit
+import contextlib
 import os
 import sys
+import threading
+import time
 import warnings
 from collections.abc import Callable
 from typing import Any, TypeVar, overload
@@ -52,6 +64,7 @@ __all__ = [
     "kernel_files_stamp",
     "njit",
     "py_func",
+    "report_compile",
     "resolve_use_jit",
 ]
 
@@ -60,10 +73,17 @@ F = TypeVar("F", bound=Callable[..., Any])
 _NUMBA: Any = None
 _CHECKED = False
 _ANNOUNCED = False  # the first-run message was printed
+_REPORTED = False  # its duration was printed
 #: Cold-cache compile time of the kernels a closed loop uses, as measured on the development
 #: machine (``benchmarks/bench_compile.py``: Example 1, 13.7-14.4 s CPU on two idle shared
-#: cores, imports included, 17-19 s on a busy one); printed as an order of magnitude.
+#: cores, imports included, 17-19 s on a busy one).
 COMPILE_SECONDS = 14
+_STATE = threading.RLock()
+_DEPTH = 0  # nesting of the compiles under way (a kernel compiles the kernels it calls)
+_BURST_START = 0.0
+_SPENT = 0.0  # wall seconds spent compiling fracsync's kernels in this process
+_LOCK_DEPTH = 0
+_LOCK_FILE: Any = None
 
 
 def _flag(name: str) -> bool:
@@ -111,10 +131,13 @@ def _listen_for_compiles(numba: Any) -> None:
             disp = ev.data.get("dispatcher") if isinstance(ev.data, dict) else None
             module = getattr(getattr(disp, "py_func", None), "__module__", "") or ""
             if module.startswith("fracsync"):
-                announce_compile()
+                compile_started()
 
         def on_end(self, ev: Any) -> None:
-            pass
+            disp = ev.data.get("dispatcher") if isinstance(ev.data, dict) else None
+            module = getattr(getattr(disp, "py_func", None), "__module__", "") or ""
+            if module.startswith("fracsync"):
+                compile_ended()
 
     event.register("numba:compile", _Listener())
 
@@ -155,7 +178,74 @@ def njit(func: F | None = None, *, inline: bool = False) -> F | Callable[[F], F]
         options["inline"] = "always"
     kernel: F = nb.njit(**options)(func)
     _key_cache_on_kernel_files(kernel)
+    _lock_compiles(kernel)
     return kernel
+
+
+def _lock_path() -> str:
+    """The compile lock's file: in ``NUMBA_CACHE_DIR``, else in the package's ``__pycache__``."""
+    folder = os.environ.get("NUMBA_CACHE_DIR", "").strip()
+    if not folder:
+        folder = os.path.join(os.path.dirname(os.path.abspath(__file__)), "__pycache__")
+    return os.path.join(folder, "fracsync-compile.lock")
+
+
+@contextlib.contextmanager
+def compile_lock() -> Any:
+    """Hold the machine-wide compile lock (re-entrant in this process; see the module's notes).
+
+    Taken after numba's own compiler lock, so that two threads of one process cannot wait for
+    each other; a process that dies releases it (``flock``).
+    """
+    global _LOCK_DEPTH, _LOCK_FILE
+    gcl: Any = contextlib.nullcontext()
+    if _numba() is not None:
+        from numba.core.compiler_lock import global_compiler_lock as gcl
+    with gcl:
+        if _LOCK_DEPTH == 0:
+            _LOCK_FILE = _open_locked(_lock_path())
+        _LOCK_DEPTH += 1
+        try:
+            yield
+        finally:
+            _LOCK_DEPTH -= 1
+            if _LOCK_DEPTH == 0 and _LOCK_FILE is not None:
+                with contextlib.suppress(OSError):
+                    _LOCK_FILE.close()  # closing releases the flock
+                _LOCK_FILE = None
+
+
+def _open_locked(path: str) -> Any:
+    """``path`` opened and locked exclusively (waits), or ``None`` where that cannot be done."""
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - Windows: no lock
+        return None
+    try:
+        os.makedirs(os.path.dirname(path), exist_ok=True)
+        f = open(path, "a+b")  # held until the compile ends
+    except OSError:
+        return None
+    try:
+        fcntl.flock(f.fileno(), fcntl.LOCK_EX)
+    except OSError:
+        f.close()
+        return None
+    return f
+
+
+def _lock_compiles(kernel: Any) -> None:
+    """Run the kernel's ``compile`` (cache lookup, then compile) under :func:`compile_lock`."""
+    compile_ = getattr(kernel, "compile", None)
+    if compile_ is None:  # pragma: no cover - another numba
+        return
+
+    def locked(sig: Any) -> Any:
+        with compile_lock():
+            return compile_(sig)
+
+    with contextlib.suppress(AttributeError, TypeError):
+        kernel.compile = locked
 
 
 _KERNEL_FILES: tuple[tuple[str, float, int], ...] | None = None
@@ -215,12 +305,53 @@ def announce_compile() -> None:
     if _ANNOUNCED:
         return
     _ANNOUNCED = True
+    atexit.register(report_compile)
     if not _flag("FRACSYNC_QUIET_JIT"):
         print(
-            f"fracsync: compiling kernels, about {COMPILE_SECONDS} s, cached afterwards",
+            "fracsync: compiling kernels (first run on this machine), cached afterwards",
             file=sys.stderr,
             flush=True,
         )
+
+
+def compile_started() -> None:
+    """A compile of one of fracsync's kernels starts (numba's event, or a C kernel's build)."""
+    global _DEPTH, _BURST_START
+    with _STATE:
+        if _DEPTH == 0:
+            _BURST_START = time.perf_counter()
+        _DEPTH += 1
+    announce_compile()
+
+
+def compile_ended() -> None:
+    """The compile begun by the matching :func:`compile_started` is done."""
+    global _DEPTH, _SPENT
+    with _STATE:
+        _DEPTH = max(0, _DEPTH - 1)
+        if _DEPTH == 0:
+            _SPENT += time.perf_counter() - _BURST_START
+
+
+def compile_seconds() -> float:
+    """Wall seconds this process has spent compiling fracsync's kernels so far."""
+    return _SPENT
+
+
+def report_compile() -> None:
+    """Print once, to stderr, how long the kernels took to compile (if they compiled here).
+
+    Called at exit, and by a driver once it has compiled what its pool's workers will load
+    (:func:`fracsync.experiments.warmup.warm_kernels`); later compiles in this process are
+    not reported again.
+    """
+    global _REPORTED
+    with _STATE:
+        if _REPORTED or not _ANNOUNCED or _DEPTH > 0:
+            return
+        _REPORTED = True
+    if not _flag("FRACSYNC_QUIET_JIT"):
+        print(f"fracsync: kernels compiled in {_SPENT:.1f} s", file=sys.stderr, flush=True)
 
 
 @overload

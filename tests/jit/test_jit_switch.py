@@ -121,8 +121,11 @@ def test_a_cold_cache_is_announced_once_and_a_warm_one_not_at_all(tmp_path) -> N
         return out.stderr
 
     cold = run()
-    assert cold.count("fracsync: compiling kernels, about") == 1, cold
+    assert cold.count("fracsync: compiling kernels (first run on this machine)") == 1, cold
     assert "cached afterwards" in cold
+    # and, once, how long it took (at exit here), a real duration
+    (line,) = [ln for ln in cold.splitlines() if "kernels compiled in" in ln]
+    assert 0.0 < float(line.split(" in ")[1].removesuffix(" s")) < 600.0, line
     assert "compiling kernels" not in run()  # the kernels now load from the cache
     quiet_dir = tmp_path / "quiet"
     assert "compiling" not in run(NUMBA_CACHE_DIR=str(quiet_dir), FRACSYNC_QUIET_JIT="1")
@@ -165,3 +168,21 @@ def test_a_kernel_recompiles_when_another_kernel_file_changes(tmp_path) -> None:
     assert "compiling kernels" not in run()  # warm
     assert "compiling kernels" in run(edited)  # another stamp: the cached code is not used
     assert "compiling kernels" not in run(edited)
+
+
+def test_processes_starting_together_on_a_cold_cache_compile_once(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    # Two processes at once (as a pool's workers): the compile lock makes the second wait and
+    # load what the first compiled, so the kernels are compiled, and announced, once.
+    pytest.importorskip("numba")
+    env = {k: v for k, v in os.environ.items() if not k.startswith(("FRACSYNC_", "NUMBA_"))}
+    env["NUMBA_CACHE_DIR"] = str(tmp_path)
+    cmd = [sys.executable, "-c", _COMPILE]
+    pipes = {"stdout": subprocess.PIPE, "stderr": subprocess.PIPE, "text": True}
+    procs = [subprocess.Popen(cmd, env=env, **pipes) for _ in range(2)]  # type: ignore[call-overload]
+    outs = [p.communicate(timeout=300) for p in procs]
+    assert [p.returncode for p in procs] == [0, 0], outs
+    assert all(out.strip() == "done" for out, _ in outs)
+    stderr = "".join(err for _, err in outs)
+    assert stderr.count("compiling kernels") == 1, stderr
+    assert stderr.count("kernels compiled in") == 1, stderr
+    assert (tmp_path / "fracsync-compile.lock").exists()

@@ -42,6 +42,7 @@ from .pool import SerialExecutor, default_workers, local_pool
 from .progress import Progress
 from .runcache import RunCache
 from .targets import STUDY_TARGETS, TARGETS
+from .warmup import warm_kernels
 
 __all__ = [
     "PAPER_TABLE1",
@@ -289,6 +290,8 @@ def reproduce(
             progress.advance(part.name, sum(r in results for r in needs))
         write_ready()
         if pending:
+            if min(n_workers, len(pending)) > 1:  # the workers then only load the kernels
+                warm_kernels(cfg for _, cfg in pending)
             with local_pool(min(n_workers, len(pending))) as ex:
                 for name, res in _results_as_done(ex, pending):
                     cache.put(plan.runs[name], res)

@@ -45,7 +45,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .._jit import announce_compile, jit_available
+from .._jit import compile_ended, compile_lock, compile_started, jit_available
 from .._validation import check_positive_int, finite_tuple
 
 __all__ = ["CompiledRhs", "RhsBlock", "RhsKernel", "compile_rhs", "stack_rhs"]
@@ -125,14 +125,20 @@ class RhsKernel:
         if self._cfunc is None:
             if not jit_available():
                 raise RuntimeError(f"{self.name}: compiling an rhs kernel needs numba")
-            if self.cache and not self.is_cached():
-                announce_compile()  # (a kernel made at run time compiles in about a second)
-            if self._build is not None:
-                self._cfunc = self._build()
-            else:
-                from numba import cfunc
+            with compile_lock():  # another process may be compiling it: wait, then load it
+                cold = self.cache and not self.is_cached()
+                if cold:  # (a kernel made at run time compiles in about a second)
+                    compile_started()
+                try:
+                    if self._build is not None:
+                        self._cfunc = self._build()
+                    else:
+                        from numba import cfunc
 
-                self._cfunc = cfunc(_c_signature(), cache=self.cache)(self.source)
+                        self._cfunc = cfunc(_c_signature(), cache=self.cache)(self.source)
+                finally:
+                    if cold:
+                        compile_ended()
         return self._cfunc
 
     @property

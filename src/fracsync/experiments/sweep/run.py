@@ -365,6 +365,10 @@ def _execute(
         executor, n_workers = SerialExecutor(), 1
     else:
         n_workers = min(workers or default_workers(), len(pending))
+        if n_workers > 1:  # the workers then only load the kernels
+            from ..warmup import warm_kernels
+
+            warm_kernels(p.config for p in pending)
         executor, close = open_pool(n_workers)
 
         def cleanup() -> None:

@@ -1,0 +1,85 @@
+"""Fill the kernel cache in the parent before a process pool starts (compile once per machine).
+
+Spawned workers that meet a cold numba cache would each compile the kernels of their first run
+(they wait for each other's compile lock, :func:`fracsync._jit.compile_lock`, but the first
+message would still come from several of them, and the parent's share of the machine would go
+to waiting). :func:`warm_kernels` runs two samples of each distinct kind of closed loop in
+this process first, so that the workers only load the cache. With a warm cache it costs the
+loading of the kernels and the building of one loop per kind (measured in
+``benchmarks/bench_reproduce.py``).
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import math
+from collections.abc import Iterable, Mapping
+from typing import Any
+
+from .._jit import jit_default, report_compile
+
+__all__ = ["config_kind", "warm_kernels"]
+
+
+def _shape(value: Any) -> Any:
+    """``value`` with its numbers replaced by what can choose a kernel: 0, 1, sign and type."""
+    if isinstance(value, Mapping):
+        return {str(k): _shape(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_shape(v) for v in value]
+    if isinstance(value, bool) or value is None or isinstance(value, str):
+        return value
+    if isinstance(value, (int, float)):
+        if value == 0 or value == 1 or not math.isfinite(value):
+            return value  # an integer order, no delay, no noise, an infinite bound
+        return f"{type(value).__name__}{'-' if value < 0 else '+'}"
+    return type(value).__name__
+
+
+def config_kind(config: Mapping[str, Any]) -> str:
+    """A key equal for configs whose runs call the same kernels (its run section left out).
+
+    Numbers count only as zero, one, their sign and their type: the kernels are compiled for
+    types and structure, not values, and a zero or a one is where a config can switch one off.
+    """
+    shaped = _shape({k: v for k, v in config.items() if k != "run"})
+    run = config.get("run", {})
+    if isinstance(run, Mapping):  # the horizon and the seed choose no kernel; the rest may
+        shaped["run"] = _shape({k: v for k, v in run.items() if k not in ("t_final", "seed")})
+    return json.dumps(shaped, sort_keys=True, default=str)
+
+
+def warm_kernels(configs: Iterable[Mapping[str, Any]]) -> int:
+    """Run two samples of each distinct kind (:func:`config_kind`) of closed-loop ``configs``.
+
+    Does nothing without the kernels (:func:`fracsync._jit.jit_default` false). A config that
+    is not a closed loop, or whose short run fails, is skipped: the real run reports it.
+    If kernels compiled, their duration is printed now (:func:`fracsync._jit.report_compile`).
+    Returns the number of short runs made.
+    """
+    if not jit_default():
+        return 0
+    from .closedloop import run_closed_loop
+
+    seen: set[str] = set()
+    n = 0
+    for cfg in configs:
+        run = cfg.get("run") if isinstance(cfg, Mapping) else None
+        if not isinstance(run, Mapping) or "plant" not in cfg:
+            continue
+        kind = config_kind(cfg)
+        if kind in seen:
+            continue
+        seen.add(kind)
+        short = copy.deepcopy(dict(cfg))
+        try:
+            dt = float(run["dt"])
+            short["run"]["t_final"] = 2 * dt
+            short["run"]["settle_time"] = 0.0
+            run_closed_loop(short)
+        except Exception:  # an optimisation only: the real run says what is wrong
+            continue
+        n += 1
+    report_compile()  # the workers load what compiled here: its duration is known now
+    return n

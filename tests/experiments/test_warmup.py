@@ -1,0 +1,53 @@
+"""The parent fills the kernel cache before a pool starts (issue 28: compile once per machine)."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from fracsync.experiments.closedloop import example_config
+from fracsync.experiments.registry import merge_config
+from fracsync.experiments.warmup import config_kind, warm_kernels
+
+SRC = Path(__file__).resolve().parents[2] / "src"
+
+
+def test_config_kind_ignores_values_but_not_what_can_switch_a_kernel() -> None:
+    base = example_config("example1")
+    kind = config_kind(base)
+    # the horizon, the seed and ordinary values call the same kernels
+    assert config_kind(merge_config(base, {"run": {"t_final": 3.0, "seed": 7}})) == kind
+    assert config_kind(merge_config(base, {"controller": {"estimator": {"gamma": 5.0}}})) == kind
+    # a string option, a zero, a one (an integer order) may not
+    assert config_kind(merge_config(base, {"run": {"memory": "exact"}})) != kind
+    assert config_kind(merge_config(base, {"run": {"noise": 0.1}})) != kind
+    assert config_kind(merge_config(base, {"plant": {"params": {"order": 1.0}}})) != kind
+
+
+def test_warm_kernels_runs_one_short_loop_per_kind_and_skips_what_is_not_a_loop() -> None:
+    base = example_config("example1")
+    other = merge_config(base, {"run": {"t_final": 5.0}})  # the same kind
+    assert warm_kernels([base, other, {"not": "a loop"}]) == (1 if _jit_on() else 0)
+
+
+def _jit_on() -> bool:
+    from fracsync._jit import jit_default
+
+    return jit_default()
+
+
+@pytest.mark.slow
+def test_a_pool_on_a_cold_cache_compiles_and_announces_once(tmp_path: Path) -> None:
+    pytest.importorskip("numba")
+    env = {k: v for k, v in os.environ.items() if not k.startswith(("FRACSYNC_", "NUMBA_"))}
+    env.update(NUMBA_CACHE_DIR=str(tmp_path / "cache"), PYTHONPATH=str(SRC))
+    cmd = [sys.executable, "-m", "fracsync", "reproduce", "example1", "--t-final", "0.02",
+           "--workers", "2", "--out", str(tmp_path / "out")]  # fmt: skip
+    proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stderr.count("compiling kernels") == 1, proc.stderr
+    assert proc.stderr.count("kernels compiled in") == 1, proc.stderr
