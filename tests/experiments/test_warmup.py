@@ -51,3 +51,35 @@ def test_a_pool_on_a_cold_cache_compiles_and_announces_once(tmp_path: Path) -> N
     assert proc.returncode == 0, proc.stderr
     assert proc.stderr.count("compiling kernels") == 1, proc.stderr
     assert proc.stderr.count("kernels compiled in") == 1, proc.stderr
+
+
+def test_example_config_is_built_once_and_copied() -> None:
+    first = example_config("example1")
+    first["run"]["t_final"] = -1.0  # a caller's change stays its own
+    first["controller"]["estimator"]["gamma"] = -1.0
+    again = example_config("example1")
+    assert again["run"]["t_final"] == 10.0
+    assert again["controller"]["estimator"]["gamma"] == 1.0e6
+
+
+def test_the_claims_run_every_spec_on_one_pool(tmp_path: Path, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    # one pool for the five specs (each on its own pool started its workers five times)
+    import contextlib
+
+    from fracsync.experiments import claims, pool
+
+    opened: list[int] = []
+
+    @contextlib.contextmanager
+    def counting_pool(n: int):  # type: ignore[no-untyped-def]
+        opened.append(n)
+        yield pool.SerialExecutor()
+
+    monkeypatch.setattr(pool, "local_pool", counting_pool)
+    summary = claims.run_claims(tmp_path, t_final=0.02, workers=2)
+    assert opened == [2]
+    assert summary["n_executed"] == summary["n_runs"] > 0
+    assert (tmp_path / "claims" / "claims.csv").is_file()
+    opened.clear()  # a rerun finds every run done: no pool at all
+    again = claims.run_claims(tmp_path, t_final=0.02, workers=2)
+    assert opened == [] and again["n_executed"] == 0

@@ -16,6 +16,7 @@ run of the machinery whose numbers say nothing.
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import shutil
 import tomllib
@@ -110,35 +111,25 @@ def run_claims(
         ``target`` (the folder), ``rows`` (every claims row, every stratum), ``by_spec``
         (the rows of each spec), ``n_runs`` and ``n_executed``, and ``t_final``.
     """
-    from .compare import run_compare
     from .compare_spec import load_compare_spec
 
     target = Path(out) / "claims"
     specs = {name: load_compare_spec(claim_spec(name, t_final)) for name in CLAIM_SPECS}
-    total = sum(len(spec.points()) for spec in specs.values())
+    points = {name: spec.points() for name, spec in specs.items()}
+    total = sum(len(p) for p in points.values())
     if progress is not None:
         progress.start("claims", total)
     rows: list[dict[str, Any]] = []
     by_spec: dict[str, list[dict[str, Any]]] = {}
     n_runs = n_exec = 0
-    for name, spec in specs.items():
-        if force:  # compute everything again
-            shutil.rmtree(target / name, ignore_errors=True)
-        on_run = run_counter(progress, "claims")
-        res = run_compare(
-            spec,
-            target / name,
-            workers=workers,
-            progress=False,
-            # reproduce owns this folder: a changed spec or another fracsync computes anew
-            # what differs (the sweep engine keeps what is unchanged)
-            force=True,
-            on_run=on_run,
-        )
-        n_runs, n_exec = n_runs + res.n_runs, n_exec + res.n_executed
-        mine = [{**row, "spec": name} for row in res.rows]
-        by_spec[name] = mine
-        rows += mine
+    with contextlib.ExitStack() as stack:
+        executor = _one_pool(stack, points, target, workers, force)
+        for name, spec in specs.items():
+            res = _run_spec(name, spec, target, executor, force, run_counter(progress, "claims"))
+            n_runs, n_exec = n_runs + res.n_runs, n_exec + res.n_executed
+            mine = [{**row, "spec": name} for row in res.rows]
+            by_spec[name] = mine
+            rows += mine
     write_csv(target / "claims.csv", rows, CLAIMS_COLUMNS)
     summary = {
         "target": str(target),
@@ -151,6 +142,54 @@ def run_claims(
     if progress is not None:
         progress.finish("claims", str(target), "" if n_exec else "reused")
     return summary
+
+
+def _one_pool(
+    stack: contextlib.ExitStack, points: Mapping[str, Sequence[Any]], target: Path,
+    workers: int | None, force: bool,
+) -> Any:  # fmt: skip
+    """One process pool for every spec (``None``: serial, or nothing to compute).
+
+    Each spec on its own pool would start its workers again (spawn, imports, kernel loading:
+    about 2 s of wall time per spec on two cores); the pool is sized by the pending runs.
+    """
+    from .pool import default_workers, local_pool
+    from .warmup import warm_kernels
+
+    pending = []
+    for name, spec_points in points.items():
+        done = set() if force else _finished(target / name)
+        pending += [p for p in spec_points if p.run_id not in done]
+    n = min(workers or default_workers(), len(pending))
+    if n <= 1:
+        return None
+    warm_kernels(p.config for p in pending)  # the workers then only load the kernels
+    return stack.enter_context(local_pool(n))
+
+
+def _finished(folder: Path) -> set[str]:
+    """The run ids with a record in a spec's folder (they will not run again)."""
+    runs = folder / "runs"
+    return {p.stem for p in runs.glob("*.json")} if runs.is_dir() else set()
+
+
+def _run_spec(name: str, spec: Any, target: Path, executor: Any, force: bool, on_run: Any) -> Any:
+    """Run one claim spec into ``target/name`` on ``executor`` (``None``: its own)."""
+    from .compare import run_compare
+
+    if force:  # compute everything again
+        shutil.rmtree(target / name, ignore_errors=True)
+    return run_compare(
+        spec,
+        target / name,
+        executor=executor,
+        workers=1 if executor is None else None,
+        progress=False,
+        # reproduce owns this folder: a changed spec or another fracsync computes anew
+        # what differs (the sweep engine keeps what is unchanged)
+        force=True,
+        on_run=on_run,
+    )
 
 
 def find(

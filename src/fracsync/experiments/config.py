@@ -103,18 +103,28 @@ def _controller_defaults() -> dict[str, Any]:
     return {"kind": "synchronizing", **declared_defaults()}
 
 
+#: The examples' full default configs, built once per process (a comparison resolves one per
+#: run: parsing and merging them again cost 5 ms a run); :func:`example_config` copies them.
+_EXAMPLE_CONFIGS: dict[str, dict[str, Any]] = {}
+
+
 def example_config(name: str) -> dict[str, Any]:
-    """The full default config of a shipped example (its TOML over the generic defaults)."""
+    """The full default config of a shipped example (its TOML over the generic defaults).
+
+    A new copy on every call: the caller may change it.
+    """
     if name not in EXAMPLES:
         raise ConfigError(f"unknown example {name!r}; available: {', '.join(EXAMPLES)}")
-    text = resources.files("fracsync.experiments").joinpath("data", f"{name}.toml").read_text()
-    data = tomllib.loads(text)
-    base = {
-        "run": dict(_RUN_DEFAULTS),
-        "controller": _controller_defaults(),
-        "baseline": copy.deepcopy(_BASELINE_DEFAULTS),
-    }
-    return merge_config(base, data)
+    if name not in _EXAMPLE_CONFIGS:
+        data_dir = resources.files("fracsync.experiments").joinpath("data")
+        data = tomllib.loads(data_dir.joinpath(f"{name}.toml").read_text())
+        base = {
+            "run": dict(_RUN_DEFAULTS),
+            "controller": _controller_defaults(),
+            "baseline": copy.deepcopy(_BASELINE_DEFAULTS),
+        }
+        _EXAMPLE_CONFIGS[name] = merge_config(base, data)
+    return copy.deepcopy(_EXAMPLE_CONFIGS[name])
 
 
 def _refuse_moved(user: Mapping[str, Any], source: str) -> None:

@@ -50,11 +50,20 @@ def config_kind(config: Mapping[str, Any]) -> str:
     return json.dumps(shaped, sort_keys=True, default=str)
 
 
+def _loop_config(config: Any) -> Mapping[str, Any] | None:
+    """The closed-loop config in a sweep point's ``config``: itself, or its ``config`` (compare)."""
+    for cfg in (config, config.get("config") if isinstance(config, Mapping) else None):
+        if isinstance(cfg, Mapping) and isinstance(cfg.get("run"), Mapping) and "plant" in cfg:
+            return cfg
+    return None
+
+
 def warm_kernels(configs: Iterable[Mapping[str, Any]]) -> int:
     """Run two samples of each distinct kind (:func:`config_kind`) of closed-loop ``configs``.
 
-    Does nothing without the kernels (:func:`fracsync._jit.jit_default` false). A config that
-    is not a closed loop, or whose short run fails, is skipped: the real run reports it.
+    A config may also be a comparison's point, ``{"config": closed-loop config, ...}``. Does
+    nothing without the kernels (:func:`fracsync._jit.jit_default` false). A config that is
+    not a closed loop, or whose short run fails, is skipped: the real run reports it.
     If kernels compiled, their duration is printed now (:func:`fracsync._jit.report_compile`).
     Returns the number of short runs made.
     """
@@ -64,10 +73,11 @@ def warm_kernels(configs: Iterable[Mapping[str, Any]]) -> int:
 
     seen: set[str] = set()
     n = 0
-    for cfg in configs:
-        run = cfg.get("run") if isinstance(cfg, Mapping) else None
-        if not isinstance(run, Mapping) or "plant" not in cfg:
+    for given in configs:
+        cfg = _loop_config(given)
+        if cfg is None:
             continue
+        run = cfg["run"]
         kind = config_kind(cfg)
         if kind in seen:
             continue
