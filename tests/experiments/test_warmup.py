@@ -80,6 +80,9 @@ def test_the_claims_run_every_spec_on_one_pool(tmp_path: Path, monkeypatch) -> N
     assert opened == [2]
     assert summary["n_executed"] == summary["n_runs"] > 0
     assert (tmp_path / "claims" / "claims.csv").is_file()
+    for name in claims.CLAIM_SPECS:  # drawn on the pool, each spec's figures are there
+        assert (tmp_path / "claims" / name / "fig_compare.png").is_file()
+        assert (tmp_path / "claims" / name / "fig_pareto.png").is_file()
     opened.clear()  # a rerun finds every run done: no pool at all
     again = claims.run_claims(tmp_path, t_final=0.02, workers=2)
     assert opened == [] and again["n_executed"] == 0

@@ -111,6 +111,7 @@ def run_claims(
         ``target`` (the folder), ``rows`` (every claims row, every stratum), ``by_spec``
         (the rows of each spec), ``n_runs`` and ``n_executed``, and ``t_final``.
     """
+    from .compare.run import write_compare_figures
     from .compare_spec import load_compare_spec
 
     target = Path(out) / "claims"
@@ -124,12 +125,20 @@ def run_claims(
     n_runs = n_exec = 0
     with contextlib.ExitStack() as stack:
         executor = _one_pool(stack, points, target, workers, force)
+        drawing = []
         for name, spec in specs.items():
             res = _run_spec(name, spec, target, executor, force, run_counter(progress, "claims"))
             n_runs, n_exec = n_runs + res.n_runs, n_exec + res.n_executed
             mine = [{**row, "spec": name} for row in res.rows]
             by_spec[name] = mine
             rows += mine
+            # a worker draws the figures (about 2.6 s a spec) while the next spec runs
+            if executor is None:
+                write_compare_figures(spec, res)
+            else:
+                drawing.append(executor.submit(write_compare_figures, spec, res))
+        for future in drawing:
+            future.result()
     write_csv(target / "claims.csv", rows, CLAIMS_COLUMNS)
     summary = {
         "target": str(target),
@@ -182,6 +191,7 @@ def _run_spec(name: str, spec: Any, target: Path, executor: Any, force: bool, on
     return run_compare(
         spec,
         target / name,
+        figures=False,  # drawn by the caller (write_compare_figures)
         executor=executor,
         workers=1 if executor is None else None,
         progress=False,

@@ -17,7 +17,7 @@ from ..._atomic import write_text_atomic
 from .spec import _RUN_KEYS, CompareSpec, load_compare_spec
 from .stats import CLAIM_COLUMNS, EXTRA_COLUMNS, VARIANT_COLUMNS, markdown, statistics, variant_rows
 
-__all__ = ["CompareResult", "run_compare"]
+__all__ = ["CompareResult", "run_compare", "write_compare_figures"]
 
 
 @dataclass(frozen=True)
@@ -158,15 +158,27 @@ def run_compare(
     write_csv(out / "pairs.csv", pairs, pair_cols)
     write_csv(out / "variants.csv", per_variant, list(VARIANT_COLUMNS))
     write_text_atomic(out / "compare.md", markdown(spec, rows, per_variant, md_table) + "\n")
-    if figures and rows:
-        from ...viz.compare import plot_compare, plot_pareto
-
-        plot_compare(spec, rows, pairs, out / "fig_compare.png")
-        if spec.closed_loop:
-            plot_pareto(spec, res.rows, out / "fig_pareto.png")
-    return CompareResult(
+    result = CompareResult(
         out, rows, pairs, per_variant, res.rows, res.n_runs, res.n_executed, res.counts
     )
+    if figures:
+        write_compare_figures(spec, result)
+    return result
+
+
+def write_compare_figures(spec: CompareSpec, result: CompareResult) -> None:
+    """``fig_compare.png`` and, for closed loops, ``fig_pareto.png`` in ``result.out_dir``.
+
+    What :func:`run_compare` draws unless ``figures=False`` (a caller may draw them elsewhere,
+    e.g. in a pool's worker while the next comparison runs).
+    """
+    if not result.rows:
+        return
+    from ...viz.compare import plot_compare, plot_pareto
+
+    plot_compare(spec, result.rows, result.pairs, result.out_dir / "fig_compare.png")
+    if spec.closed_loop:
+        plot_pareto(spec, result.runs, result.out_dir / "fig_pareto.png")
 
 
 def _records(runs_dir: Path, run_ids: Any) -> dict[str, dict[str, Any]]:
