@@ -1,16 +1,19 @@
 """The first minutes (issue 28): a cold and a warm ``fracsync run``, and ``reproduce all``.
 
-Run: ``python benchmarks/bench_first_minutes.py --before REV [--repeats 3] [--reproduce]``.
+Run: ``python benchmarks/bench_first_minutes.py --before REV [--after REV] [--repeats 3]
+[--reproduce]``.
 
-``REV`` (a commit of this repository, e.g. the commit before a change) is exported with
-``git archive`` into a temporary folder, and each job runs in a fresh interpreter once per
-tree and repeat, the trees interleaved so that both see the same machine load:
+``--before`` (a commit of this repository, e.g. the commit before a change) and ``--after``
+(default: this working tree) are exported with ``git archive`` into a temporary folder, and
+each job runs in a fresh interpreter once per tree and repeat, the trees interleaved so that
+both see the same machine load:
 
 * ``cold run``: ``fracsync run example1.toml --out D`` with ``NUMBA_CACHE_DIR`` an empty
   folder (every kernel compiles);
 * ``warm run``: the same with that tree's cache filled (its kernels load);
 * ``reproduce all`` (with ``--reproduce``; minutes): ``reproduce all --workers 2`` into an
-  empty folder on the warm cache.
+  empty folder on the warm cache (filled first by a shortened ``reproduce all``, so that every
+  kernel it needs is cached).
 
 Printed: the median wall seconds of each job per tree, and the compile messages the job
 printed (their count: the target is one). Targets (a quiet two-core machine): cold <= 8 s,
@@ -57,13 +60,18 @@ def _time(src: Path, args: list[str], cache: Path, cwd: Path) -> tuple[float, in
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--before", required=True, help="the commit to compare with")
+    ap.add_argument("--after", help="the commit to time (default: this working tree)")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--reproduce", action="store_true", help="also time reproduce all")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory(prefix="fracsync-bench-") as tmp:
         base = Path(tmp)
         (base / "before").mkdir()
-        trees = {"before": _export(args.before, base / "before"), "this": ROOT / "src"}
+        this = ROOT / "src"
+        if args.after:
+            (base / "after").mkdir()
+            this = _export(args.after, base / "after")
+        trees = {"before": _export(args.before, base / "before"), "this": this}
         jobs = ["cold run", "warm run"] + (["reproduce all"] if args.reproduce else [])
         times: dict[tuple[str, str], list[float]] = {(j, t): [] for j in jobs for t in trees}
         messages = {(j, t): 0 for j in jobs for t in trees}
@@ -79,6 +87,10 @@ def main() -> None:
                         if rep == 0:  # fill this tree's cache first
                             fill = ["run", str(CONFIG), "--out", f"{out}-fill"]
                             _time(src, fill, warm, base)
+                            if args.reproduce:
+                                fill = ["reproduce", "all", "--t-final", "0.05", "--workers",
+                                        "2", "--out", f"{out}-fill-all"]  # fmt: skip
+                                _time(src, fill, warm, base)
                         cache, cmd = warm, ["run", str(CONFIG), "--out", str(out)]
                     else:
                         cache, cmd = warm, ["reproduce", "all", "--workers", "2", "--out", str(out)]
