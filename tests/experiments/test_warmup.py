@@ -78,7 +78,7 @@ def test_the_claims_run_every_spec_on_one_pool(tmp_path: Path, monkeypatch) -> N
     monkeypatch.setattr(pool, "local_pool", counting_pool)
     summary = claims.run_claims(tmp_path, t_final=0.02, workers=2)
     assert opened == [2]
-    assert summary["n_executed"] == summary["n_runs"] > 0
+    assert summary["n_executed"] == summary["n_runs"] - _shared_runs(claims) > 0
     assert (tmp_path / "claims" / "claims.csv").is_file()
     for name in claims.CLAIM_SPECS:  # drawn on the pool, each spec's figures are there
         assert (tmp_path / "claims" / name / "fig_compare.png").is_file()
@@ -86,3 +86,41 @@ def test_the_claims_run_every_spec_on_one_pool(tmp_path: Path, monkeypatch) -> N
     opened.clear()  # a rerun finds every run done: no pool at all
     again = claims.run_claims(tmp_path, t_final=0.02, workers=2)
     assert opened == [] and again["n_executed"] == 0
+
+
+def _shared_runs(claims) -> int:  # type: ignore[no-untyped-def]
+    """Runs of the short claims that an earlier spec holds too (the same run id)."""
+    from fracsync.experiments.compare_spec import load_compare_spec
+
+    seen: set[str] = set()
+    shared = 0
+    for name in claims.CLAIM_SPECS:
+        ids = {p.run_id for p in load_compare_spec(claims.claim_spec(name, 0.02)).points()}
+        shared += len(ids & seen)
+        seen |= ids
+    return shared
+
+
+@pytest.mark.slow
+def test_a_run_two_claim_specs_hold_is_computed_once_with_the_same_numbers(
+    tmp_path: Path, monkeypatch
+) -> None:  # type: ignore[no-untyped-def]
+    import csv
+
+    from fracsync.experiments import claims
+
+    assert _shared_runs(claims) > 0  # ex1_types, ex1_baselines, ex1_compensator share runs
+    shared = claims.run_claims(tmp_path / "shared", t_final=0.02, workers=1)
+    monkeypatch.setattr(claims, "_share_finished", lambda *a: 0)
+    alone = claims.run_claims(tmp_path / "alone", t_final=0.02, workers=1)
+    assert alone["n_executed"] == alone["n_runs"] == shared["n_runs"]
+    assert shared["n_executed"] == shared["n_runs"] - _shared_runs(claims)
+
+    def table(root: Path, *parts: str) -> list[dict[str, str]]:
+        with (root.joinpath("claims", *parts)).open() as fh:
+            return list(csv.DictReader(fh))
+
+    assert table(tmp_path / "shared", "claims.csv") == table(tmp_path / "alone", "claims.csv")
+    for name in claims.CLAIM_SPECS:  # every run's row and metric, bit for bit
+        for f in ("pairs.csv", "variants.csv", "compare.csv"):
+            assert table(tmp_path / "shared", name, f) == table(tmp_path / "alone", name, f)

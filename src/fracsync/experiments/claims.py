@@ -126,8 +126,12 @@ def run_claims(
     with contextlib.ExitStack() as stack:
         executor = _one_pool(stack, points, target, workers, force)
         drawing = []
-        for name, spec in specs.items():
-            res = _run_spec(name, spec, target, executor, force, run_counter(progress, "claims"))
+        for k, (name, spec) in enumerate(specs.items()):
+            if force:  # compute everything again
+                shutil.rmtree(target / name, ignore_errors=True)
+            earlier = [target / other for other in list(specs)[:k]]
+            _share_finished(points[name], earlier, target / name / "runs")
+            res = _run_spec(name, spec, target, executor, run_counter(progress, "claims"))
             n_runs, n_exec = n_runs + res.n_runs, n_exec + res.n_executed
             mine = [{**row, "spec": name} for row in res.rows]
             by_spec[name] = mine
@@ -182,12 +186,48 @@ def _finished(folder: Path) -> set[str]:
     return {p.stem for p in runs.glob("*.json")} if runs.is_dir() else set()
 
 
-def _run_spec(name: str, spec: Any, target: Path, executor: Any, force: bool, on_run: Any) -> Any:
+def _share_finished(points: Sequence[Any], earlier: Sequence[Path], runs_dir: Path) -> int:
+    """Give ``points`` the records of the same runs finished in the ``earlier`` specs' folders.
+
+    Two specs hold the same run when its run id is the same (experiment, resolved config,
+    root seed and draw: e.g. the shipped controller on the held-out population in
+    ``ex1_types``, ``ex1_baselines`` and ``ex1_compensator``, 24 of the 420 runs); its record
+    is copied with this spec's index, repeat and parameters, so the sweep engine counts it as
+    finished instead of computing the same numbers again. Only a finished ``ok`` run of this
+    environment (provenance), with the same seed and no trajectory file, is shared. Returns how
+    many records were copied.
+    """
+    from .sweep.records import _Outcome, _read_record, _write_outcome
+    from .sweep.run import provenance
+
+    here = provenance()
+    shared = 0
+    for p in points:
+        if (runs_dir / f"{p.run_id}.json").exists():
+            continue
+        seed = {"entropy": p.seed.entropy, "spawn_key": list(p.seed.spawn_key)}
+        for folder in earlier:
+            rec = _read_record(folder / "runs" / f"{p.run_id}.json", p.run_id)
+            if (
+                rec is None
+                or rec["status"] != "ok"
+                or rec.get("trajectories") is not None
+                or rec.get("seed") != seed
+                or rec.get("provenance") != here
+            ):
+                continue
+            runs_dir.mkdir(parents=True, exist_ok=True)
+            copy_ = {**rec, "index": p.index, "repeat": p.repeat, "params": dict(p.params)}
+            _write_outcome(runs_dir, _Outcome(copy_, None))
+            shared += 1
+            break
+    return shared
+
+
+def _run_spec(name: str, spec: Any, target: Path, executor: Any, on_run: Any) -> Any:
     """Run one claim spec into ``target/name`` on ``executor`` (``None``: its own)."""
     from .compare import run_compare
 
-    if force:  # compute everything again
-        shutil.rmtree(target / name, ignore_errors=True)
     return run_compare(
         spec,
         target / name,
