@@ -7,6 +7,7 @@ imported when it runs.
 from __future__ import annotations
 
 import argparse
+import errno
 import sys
 from pathlib import Path
 from typing import Any
@@ -70,7 +71,7 @@ def add_setup_parser(subparsers: Any) -> argparse.ArgumentParser:
             "repeatable"
         ),
     )
-    p.add_argument("--force", action="store_true", help="replace an existing NEW.toml")
+    p.add_argument("--force", action="store_true", help="replace a NEW.toml that setup wrote")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.set_defaults(func=setup_command)
     return p
@@ -98,17 +99,27 @@ def _tuning_draws(path: Path) -> dict[str, Any]:
 
 
 def setup_command(args: argparse.Namespace) -> int:
-    """Derive and write; 0 done, 2 bad input (file, key, expected)."""
+    """Derive and write; 0 done, 2 bad input (file, key, expected), 4 ``NEW.toml``'s folder
+    is missing or cannot be written, 5 written, but the derived controller does not
+    synchronise or its estimator does not help (:func:`~fracsync.experiments.setup.
+    judge_setup`)."""
     from .._errors import ConfigError
-    from ..experiments.setup import derive_setup, write_setup
+    from ..experiments._lock import FILE_LOCK_SUFFIX, hold
+    from ..experiments.setup import check_setup_target
 
     out = Path(args.out)
-    if out.exists() and not args.force:
-        raise ConfigError("exists; use --force to replace it", source=str(out))
+    check_setup_target(out, force=args.force)
     if out.suffix != ".toml":
         raise ConfigError("expected a file name ending in .toml", source=str(out))
-    if not out.parent.exists():
-        raise ConfigError("its folder does not exist", source=str(out))
+    if not out.parent.is_dir():  # an OS error (exit 4), said before any probe
+        raise FileNotFoundError(errno.ENOENT, "its folder does not exist", str(out))
+    # one setup writes a file at a time (the lock file beside it is removed when it ends)
+    with hold(out.parent / f".{out.name}{FILE_LOCK_SUFFIX}", "fracsync setup"):
+        return _setup(args, out)
+
+
+def _setup(args: argparse.Namespace, out: Path) -> int:
+    from ..experiments.setup import derive_setup, write_setup
 
     def say(line: str) -> None:
         if not args.quiet:
@@ -129,4 +140,13 @@ def setup_command(args: argparse.Namespace) -> int:
         for d in result.derived:
             print(f"{d.key} = {d.value}")
         print(f"setup: wrote {out}")
+    if result.problems:  # written for inspection, but not a controller to use as it is
+        for line in result.problems:
+            print(f"fracsync setup: {line}", file=sys.stderr)
+        print(
+            f"fracsync setup: {out} is written for inspection; its controller is not worth "
+            "using as it is (exit status 5)",
+            file=sys.stderr,
+        )
+        return 5
     return 0

@@ -21,6 +21,7 @@ internals.
 from .compensators import SignCompensator, SmoothCompensator, boundary_layer
 from .config import (
     CompensatorConfig,
+    CompositeConfig,
     ConfigFieldError,
     ControllerConfig,
     EstimatorConfig,
@@ -28,9 +29,11 @@ from .config import (
     NetworkSpec,
     PredictorConfig,
     PrintedPredictorConfig,
+    TDEConfig,
     WorkingPredictorConfig,
 )
 from .design import check_matignon, companion_matrix, input_vector, lyapunov_P, matignon_margin
+from .estimators import TimeDelayEstimator
 from .predictive import Learner, PredictiveController, RegressorModel
 from .predictive import PredictionInfo as PredictionInfo
 from .predictive import PsiInputs as PsiInputs
@@ -54,6 +57,7 @@ __all__ = [
     "ChannelBank",
     "CompensatorConfig",
     "CompensatorModel",
+    "CompositeConfig",
     "ConfigFieldError",
     "ControlOutput",
     "ControllerConfig",
@@ -70,6 +74,8 @@ __all__ = [
     "SignCompensator",
     "SmoothCompensator",
     "SynchronizingController",
+    "TDEConfig",
+    "TimeDelayEstimator",
     "WorkingInfo",
     "WorkingPredictiveController",
     "WorkingPredictorConfig",

@@ -34,6 +34,7 @@ from . import _kernels
 from .compensators import SignCompensator, SmoothCompensator
 from .config import ConfigFieldError, ControllerConfig, NetworkSpec
 from .design import check_matignon, companion_matrix, input_vector, lyapunov_P
+from .estimators import TimeDelayEstimator, newest_weight
 from .predictive import PredictiveController, RegressorModel
 from .working import CompensatorModel, WorkingPredictiveController
 
@@ -62,7 +63,8 @@ def _vector(x: Any) -> Array:
 
 
 class ControlOutput(NamedTuple):
-    """The input and its parts (eq. 6): ``u = u_fhat + u_fb + dqy_n + u_c + u_p - known``."""
+    """The input and its parts (eq. 6): ``u = u_fhat + u_fb + dqy_n + u_c + u_p - known``
+    (divided by the nominal input gain ``estimator.tde.input_gain`` of the TDE kinds)."""
 
     u: float
     u_fhat: float
@@ -192,10 +194,14 @@ class SynchronizingController:
 
     Notes
     -----
-    Order of operations at sample ``t``: ``f_hat = theta(t)^T zeta(x(t))``, ``u_c(e(t))``,
-    ``u_p(t)`` from the NMPC (which first learns from ``e_1(t)``), then
-    ``theta(t+1)`` by one step of the adaptive law with ``s = e(t)^T P b`` and ``zeta``
-    held over the sample (the law is integrated with the library's stepper).
+    Order of operations at sample ``t``: the time-delay estimate of ``f + d`` over the last
+    sample (``estimator.kind = "composite"`` or ``"tde"``), ``f_hat = theta(t)^T zeta(x(t))``
+    (kind ``"tde"``: the estimate itself), ``u_c(e(t))``, ``u_p(t)`` from the NMPC (which first
+    learns from ``e_1(t)``), then ``theta(t+1)`` by one step of the adaptive law with
+    ``s = e(t)^T P b`` and ``zeta`` held over the sample (the law is integrated with the
+    library's stepper; the composite law adds its prediction error, :meth:`_composite_step`).
+    The input the plant gets is what :meth:`step` returns unless :meth:`applied` says
+    otherwise (an actuator limit: :class:`~fracsync.control.saturation.Saturated`).
 
     ``__call__(t, x, y, dqy)`` returns ``(u, parts)`` for :func:`fracsync.sim.simulate`;
     :meth:`step` returns a :class:`ControlOutput`.
@@ -253,7 +259,22 @@ class SynchronizingController:
         self.f_network: Any = None
         self._law: Any = None
         self._law_step: Any = None  # the law's step method, bound at reset
-        if cfg.estimator.enabled:
+        est = cfg.estimator
+        # the time-delay estimate of f + d (kinds "composite" and "tde"), on the controlled state
+        self._tde: TimeDelayEstimator | None = None
+        self._inv_b0 = 1.0
+        if est.enabled and est.kind != "network":
+            self._tde = TimeDelayEstimator(
+                fb.order,
+                cfg.dt,
+                input_gain=est.tde.input_gain,
+                time_constant=est.tde.time_constant,
+                memory=est.memory,
+                extrapolate=est.tde.extrapolate,
+            )
+            self._inv_b0 = 1.0 / est.tde.input_gain
+        self._xc = self._d - 1 if self._ch is None else self._ch  # the state u acts on
+        if est.enabled and est.kind != "tde":
             net = build_f_network(cfg) if f_network is None else f_network
             n_in = getattr(net, "n_inputs", cfg.state_dim)
             if n_in != cfg.state_dim:
@@ -262,6 +283,10 @@ class SynchronizingController:
                 )
             self.f_network = net
             self._theta0 = np.array(net.theta, dtype=np.float64)
+            m = self._theta0.shape[0]
+            self._u_law = np.empty(m)  # the composite law's held input
+            self._zprev = np.empty(m)  # zeta_{k-1}, the regressor the newest TDE belongs to
+            self._zprev_ok = False
         self.nmpc: PredictiveController | WorkingPredictiveController | None = None
         self._working = cfg.predictor.enabled and cfg.predictor.kind == "working"
         if self._working:
@@ -300,7 +325,8 @@ class SynchronizingController:
             self._theta0.shape[0],
             order=cfg.feedback.order if est.adaptive_order is None else est.adaptive_order,
             dt=cfg.dt,
-            gamma=est.gamma,
+            # the composite law forms its whole input (advance_input): the rate is unused there
+            gamma=est.gamma if est.gamma > 0.0 else 1.0,
             theta0=self._theta0,
             radius=est.theta_radius,
             memory=est.memory,
@@ -312,10 +338,17 @@ class SynchronizingController:
             self.f_network.reset()
             self.f_network.theta = self._theta0.copy()
             self._theta = self._theta0.copy()
-            self._law = self._new_law() if self.config.estimator.gamma > 0.0 else None
+            est = self.config.estimator
+            learns = est.gamma > 0.0 or (est.kind == "composite" and est.composite.gamma_p > 0.0)
+            self._law = self._new_law() if learns else None
+            self._zprev_ok = False
+            q = self.config.feedback.order if est.adaptive_order is None else est.adaptive_order
+            self._b1 = newest_weight(q, self.config.dt)  # the law's newest input's weight
             # the law's step: advance (no copy) where the law has it, else the protocol's update
             law = self._law
             self._law_step = None if law is None else getattr(law, "advance", law.update)
+        if self._tde is not None:
+            self._tde.reset()
         if self.nmpc is not None:
             self.nmpc.reset()
         self._timings = {"fhat_s": 0.0, "adaptive_law_s": 0.0, "nmpc_s": 0.0, "compiled_s": 0.0}
@@ -340,6 +373,9 @@ class SynchronizingController:
         """
         if not resolve_use_jit(None):
             return None
+        # the composite law: the network and the predictor compiled, the law's step from Python
+        # (its held input is not gamma s zeta alone) on the law's compiled integrator
+        composite = self._tde is not None and self.f_network is not None
         net, law, nm, uc = self.f_network, self._law, self.nmpc, self._uc
         nview = lview = None
         if net is not None:
@@ -409,6 +445,14 @@ class SynchronizingController:
             part(K_.CB_R1)[:] = lview.R1
             tables, flat, state, theta = lview.tables, lview.flat, lview.state, lview.y
             self._ring = lview.ring
+            if composite:
+                cmp = self.config.estimator.composite
+                cf[K_.CS_GP], cf[K_.CS_B1] = cmp.gamma_p, self._b1
+                cf[K_.CS_NORM] = 1.0 if cmp.normalized else 0.0
+                cf[K_.CS_GAMMA] = self.config.estimator.gamma  # the law's own is 1 for gamma 0
+                blk = part(K_.CB_ZPREV)  # zeta_{k-1}, from now on the kernel's
+                blk[:] = self._zprev  # (a copy continues where the original was)
+                self._zprev = blk
         flags = [
             n,
             -1 if self._ch is None else self._ch,  # e is x - y, or its entry of this channel
@@ -419,6 +463,7 @@ class SynchronizingController:
             M,
             0 if nview is None else nview.recurrence,
             0 if nview is None else nview.sort,
+            composite and lview is not None,  # the composite law's step in controller_law
         ]
         ci = np.concatenate((flags, offsets, gather)).astype(np.intp)
         self._cf = cf
@@ -554,6 +599,9 @@ class SynchronizingController:
         c0 = time.perf_counter()
         f_hat = 0.0
         zeta = None
+        tde = self._tde
+        if tde is not None:
+            f_hat = tde.update(xa[self._xc])  # kind "tde": f_hat is the estimate itself
         if self.f_network is not None:
             zeta = self.f_network.regressor(xa)
             f_hat = float(zeta.dot(self._theta))
@@ -571,7 +619,10 @@ class SynchronizingController:
         if self._law_step is not None and zeta is not None:
             s = float(self._Pb.dot(e))
             # the law's own array (read here and copied into the network, never written)
-            self._theta = self._law_step(s, zeta)
+            if tde is None:
+                self._theta = self._law_step(s, zeta)
+            else:
+                self._theta = self._composite_step(s, zeta, tde)
             self.f_network.theta = self._theta
         c3 = time.perf_counter()
         tm = self._timings
@@ -579,7 +630,42 @@ class SynchronizingController:
         tm["nmpc_s"] += c2 - c1
         tm["adaptive_law_s"] += c3 - c2
         u = -f_hat + u_fb + dqy_n + u_c + u_p - float(f_known)
+        if tde is not None:
+            u *= self._inv_b0  # time-delay control's 1 / b0 (exactly u for b0 = 1)
+            tde.applied(u)  # what the plant gets, unless an actuator limit says otherwise
         return ControlOutput(u, -f_hat, u_fb, u_c, u_p, dqy_n)
+
+    def _composite_step(self, s: float, zeta: Array, tde: TimeDelayEstimator) -> Array:
+        r"""One step of the composite law: the held input ``gamma s zeta_k + g eps zeta_{k-1}``.
+
+        ``eps = TDE_k - theta_k^T zeta_{k-1}`` is the prediction error of the newest data pair
+        (the TDE at ``t_k`` belongs to the interval ``[t_{k-1}, t_k)``, so to ``zeta_{k-1}``);
+        ``g`` is ``gamma_p``, normalised by ``1 + B_1 gamma_p |zeta_{k-1}|^2`` if asked
+        (:class:`~fracsync.control.config.CompositeConfig`).
+        """
+        est = self.config.estimator
+        u = self._u_law
+        np.multiply(zeta, est.gamma * s, out=u)  # eq. (40)'s input, as the law forms it
+        gp = est.composite.gamma_p
+        zp = self._zprev
+        if gp > 0.0 and self._zprev_ok and tde.ready:
+            eps = tde.estimate - float(self._theta.dot(zp))
+            if est.composite.normalized:
+                gp = gp / (1.0 + self._b1 * gp * float(zp.dot(zp)))
+            u += (gp * eps) * zp
+        zp[:] = zeta
+        self._zprev_ok = True
+        return self._law.advance_input(u)
+
+    def applied(self, u: Any) -> None:
+        """The input the plant was given for the last sample (e.g. after an actuator limit).
+
+        :class:`~fracsync.control.saturation.Saturated` calls it with the clipped input; the
+        time-delay estimate (``estimator.kind = "composite"`` or ``"tde"``) subtracts it from
+        the measured ``D^q x_c``. Without a call, the input is the one :meth:`step` returned.
+        """
+        if self._tde is not None:
+            self._tde.applied(float(u))
 
     def _step_compiled(self, xa: Array, ya: Array, dqy_n: float, f_known: float) -> ControlOutput:
         """:meth:`step` in three compiled calls, the same operations in the same order: the
@@ -592,6 +678,11 @@ class SynchronizingController:
         assert args is not None
         terms, predict, law_args, law = args
         K_ = _kernels
+        tde = self._tde
+        if tde is not None:
+            f_tde = tde.update(xa[self._xc])
+            if self.f_network is None:  # kind "tde": f_hat is the estimate itself
+                self._cf[K_.CS_FHAT0] = f_tde
         flag = K_.controller_terms(xa, ya, dqy_n, f_known, *terms)
         if flag:
             self._compiled_error(flag, xa)
@@ -599,13 +690,22 @@ class SynchronizingController:
         # the predictor's own step (it raises as its step does)
         u_p = 0.0 if predict is None else predict(self._e, cf[K_.CO_UC], cf[K_.CO_UREST])
         slot = 0 if law is None else law.steps % self._ring  # the law's memory's ring slot
+        if tde is not None and law is not None:  # the composite law's prediction error
+            gp = self.config.estimator.composite.gamma_p
+            cf[K_.CS_TDE] = tde.estimate
+            cf[K_.CS_READY] = 1.0 if (gp > 0.0 and self._zprev_ok and tde.ready) else 0.0
         flag = K_.controller_law(u_p, dqy_n, f_known, slot, *law_args)
         if flag:
             self._compiled_error(flag, xa)
         if law is not None:
             self._theta = law.count_step()  # the count and the folds of the law's memory
-        self._timings["compiled_s"] += time.perf_counter() - c0
+            if tde is not None:
+                self._zprev_ok = True  # the kernel kept zeta as zeta_{k-1}
         u, u_fhat, u_fb, u_c, u_p = cf[: K_.CO_UREST].tolist()
+        if tde is not None:
+            u *= self._inv_b0
+            tde.applied(u)
+        self._timings["compiled_s"] += time.perf_counter() - c0
         return ControlOutput(u, u_fhat, u_fb, u_c, u_p, dqy_n)
 
     def _compiled_error(self, flag: int, xa: Array) -> None:
@@ -652,6 +752,13 @@ class ChannelBank:
     def reset(self) -> None:
         for c in self.controllers:
             c.reset()
+
+    def applied(self, u: Any) -> None:
+        """The inputs the plant was given, one per channel (:meth:`SynchronizingController.
+        applied`)."""
+        ua = np.asarray(u, dtype=np.float64).reshape(-1)
+        for c, ui in zip(self.controllers, ua, strict=True):
+            c.applied(float(ui))
 
     def step(self, t: float, x: Any, y: Any, dqy: Any) -> list[ControlOutput]:
         return [c.step(t, x, y, dqy) for c in self.controllers]
@@ -798,6 +905,10 @@ class IdealEstimator:
     def timings(self) -> dict[str, float]:
         return self.inner.timings
 
+    def applied(self, u: Any) -> None:
+        """The input the plant was given (:meth:`SynchronizingController.applied`)."""
+        self.inner.applied(u)
+
     def _true_f(self, t: float, xa: Array) -> float:
         """The plant's ``f`` at the measured sample (advances the buffer of delayed states)."""
         return float(self._unknown(t, xa)[0])
@@ -850,4 +961,6 @@ class OracleResidual(IdealEstimator):
         d = 0.0 if self._dist is None else float(np.asarray(self._dist(t)).reshape(-1)[0])
         out = self.inner.step(t, xa, y, dqy)  # u_fhat = -f_hat
         u_p = -min(self.max_up, max(-self.max_up, f + d + out.u_fhat))
-        return out._replace(u=out.u + u_p, u_p=u_p)
+        u = out.u + u_p
+        self.inner.applied(u)  # a time-delay estimate must subtract the whole input
+        return out._replace(u=u, u_p=u_p)

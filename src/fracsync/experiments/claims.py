@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import contextlib
 import copy
-import shutil
 import tomllib
 from collections.abc import Mapping, Sequence
 from importlib import resources
@@ -111,7 +110,6 @@ def run_claims(
         ``target`` (the folder), ``rows`` (every claims row, every stratum), ``by_spec``
         (the rows of each spec), ``n_runs`` and ``n_executed``, and ``t_final``.
     """
-    from .compare.run import write_compare_figures
     from .compare_spec import load_compare_spec
 
     target = Path(out) / "claims"
@@ -125,24 +123,15 @@ def run_claims(
     n_runs = n_exec = 0
     with contextlib.ExitStack() as stack:
         executor = _one_pool(stack, points, target, workers, force)
-        drawing = []
         for k, (name, spec) in enumerate(specs.items()):
-            if force:  # compute everything again
-                shutil.rmtree(target / name, ignore_errors=True)
-            earlier = [target / other for other in list(specs)[:k]]
-            _share_finished(points[name], earlier, target / name / "runs")
-            res = _run_spec(name, spec, target, executor, run_counter(progress, "claims"))
+            if not force:  # (force: compute everything again)
+                earlier = [target / other for other in list(specs)[:k]]
+                _share_finished(points[name], earlier, target / name)
+            res = _run_spec(name, spec, target, executor, force, run_counter(progress, "claims"))
             n_runs, n_exec = n_runs + res.n_runs, n_exec + res.n_executed
             mine = [{**row, "spec": name} for row in res.rows]
             by_spec[name] = mine
             rows += mine
-            # a worker draws the figures (about 2.6 s a spec) while the next spec runs
-            if executor is None:
-                write_compare_figures(spec, res)
-            else:
-                drawing.append(executor.submit(write_compare_figures, spec, res))
-        for future in drawing:
-            future.result()
     write_csv(target / "claims.csv", rows, CLAIMS_COLUMNS)
     summary = {
         "target": str(target),
@@ -186,7 +175,7 @@ def _finished(folder: Path) -> set[str]:
     return {p.stem for p in runs.glob("*.json")} if runs.is_dir() else set()
 
 
-def _share_finished(points: Sequence[Any], earlier: Sequence[Path], runs_dir: Path) -> int:
+def _share_finished(points: Sequence[Any], earlier: Sequence[Path], folder: Path) -> int:
     """Give ``points`` the records of the same runs finished in the ``earlier`` specs' folders.
 
     Two specs hold the same run when its run id is the same (experiment, resolved config,
@@ -201,13 +190,14 @@ def _share_finished(points: Sequence[Any], earlier: Sequence[Path], runs_dir: Pa
     from .sweep.run import provenance
 
     here = provenance()
-    shared = 0
+    found = []
+    runs_dir = folder / "runs"
     for p in points:
         if (runs_dir / f"{p.run_id}.json").exists():
             continue
         seed = {"entropy": p.seed.entropy, "spawn_key": list(p.seed.spawn_key)}
-        for folder in earlier:
-            rec = _read_record(folder / "runs" / f"{p.run_id}.json", p.run_id)
+        for other in earlier:
+            rec = _read_record(other / "runs" / f"{p.run_id}.json", p.run_id)
             if (
                 rec is None
                 or rec["status"] != "ok"
@@ -216,22 +206,25 @@ def _share_finished(points: Sequence[Any], earlier: Sequence[Path], runs_dir: Pa
                 or rec.get("provenance") != here
             ):
                 continue
-            runs_dir.mkdir(parents=True, exist_ok=True)
-            copy_ = {**rec, "index": p.index, "repeat": p.repeat, "params": dict(p.params)}
-            _write_outcome(runs_dir, _Outcome(copy_, None))
-            shared += 1
+            found.append({**rec, "index": p.index, "repeat": p.repeat, "params": dict(p.params)})
             break
-    return shared
+    if found:  # written as the comparison's own folder (held, and listed in its manifest)
+        from .store import COMPARE, output_folder
+
+        with output_folder(folder, COMPARE, force=True):
+            runs_dir.mkdir(exist_ok=True)
+            for rec in found:
+                _write_outcome(runs_dir, _Outcome(rec, None))
+    return len(found)
 
 
-def _run_spec(name: str, spec: Any, target: Path, executor: Any, on_run: Any) -> Any:
-    """Run one claim spec into ``target/name`` on ``executor`` (``None``: its own)."""
+def _run_spec(name: str, spec: Any, target: Path, executor: Any, force: bool, on_run: Any) -> Any:
+    """Run one claim spec into ``target/name`` on ``executor`` (``None``: serial)."""
     from .compare import run_compare
 
     return run_compare(
         spec,
         target / name,
-        figures=False,  # drawn by the caller (write_compare_figures)
         executor=executor,
         workers=1 if executor is None else None,
         progress=False,
@@ -239,6 +232,7 @@ def _run_spec(name: str, spec: Any, target: Path, executor: Any, on_run: Any) ->
         # what differs (the sweep engine keeps what is unchanged)
         force=True,
         on_run=on_run,
+        recompute=force,  # compute everything again (nothing is deleted first)
     )
 
 

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import copy
 import math
+import os
 import tomllib
 from collections.abc import Mapping
 from importlib import resources
@@ -29,8 +30,10 @@ __all__ = [
     "PRINTED",
     "every_network",
     "example_config",
+    "explain_base_value",
     "load_toml",
     "resolve_config",
+    "with_module_dirs",
 ]
 
 #: The paper's method as printed, as overrides of a shipped example: Section 4's psi and NMPC
@@ -84,7 +87,10 @@ def load_toml(path: str | Path) -> dict[str, Any]:
     try:
         text = p.read_bytes().decode("utf-8")
     except FileNotFoundError:
-        raise ConfigError("file not found", source=str(p)) from None
+        hint = ""
+        if p.suffix == "" and p.parent == Path("."):
+            hint = f" (nor a shipped experiment: {', '.join(EXAMPLES)})"
+        raise ConfigError("file not found" + hint, source=str(p)) from None
     except OSError as exc:  # a folder, no permission, ...
         raise ConfigError(f"cannot read it: {exc.strerror or exc}", source=str(p)) from None
     except UnicodeDecodeError as exc:
@@ -191,6 +197,8 @@ def resolve_config(user: Mapping[str, Any], *, source: str = "<config>") -> dict
         sys_name = checked.get(table, {}).get(name_key)
         if sys_name is not None and sys_name != base.get(table, {}).get(name_key):
             base.setdefault(table, {})["params"] = {}
+    if "module_dirs" in checked:
+        checked["module_dirs"] = _module_dirs(checked["module_dirs"], source)
     merged = merge_config(base, checked)
     _check_settle_time(checked, merged, source)
     # The controller samples at the loop's step: follow run.dt unless both are given.
@@ -207,3 +215,91 @@ def resolve_config(user: Mapping[str, Any], *, source: str = "<config>") -> dict
                 key="controller.dt",
             )
     return merged
+
+
+#: Where a config names code of the user's: ``(table, key)`` holding ``"module:attribute"``.
+_NAMED = (("master", "system"), ("plant", "system"), ("reference", "kind"))
+
+
+def _source_folder(source: str) -> Path | None:
+    """The folder of the file ``source`` (``None`` for ``"<...>"`` and shipped names)."""
+    if source[:1] == "<" or source.endswith("(shipped)"):
+        return None
+    return Path(source).resolve().parent
+
+
+def _module_dirs(value: Any, source: str) -> list[str]:
+    """``module_dirs`` of a file as absolute folders (relative ones from the file's folder)."""
+    base = _source_folder(source) or Path.cwd()
+    if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+        raise ConfigError(
+            f"expected a list of folders (strings), got {value!r}", source=source, key="module_dirs"
+        )
+    out = []
+    for v in value:
+        folder = (base / v).resolve()
+        if not folder.is_dir():
+            raise ConfigError(
+                f"{v!r} is not a folder (looked for {folder})", source=source, key="module_dirs"
+            )
+        out.append(str(folder))
+    return out
+
+
+def with_module_dirs(tree: Mapping[str, Any], source: str, out_path: Path) -> dict[str, Any]:
+    """``tree`` to be written at ``out_path`` so that the code it names is still found.
+
+    A config finds a ``"module:attribute"`` beside the file that names it and in the folders
+    of its ``module_dirs`` (relative to that file). A config derived from ``source`` and written
+    elsewhere (``fracsync run``'s ``config.toml``, ``tune``'s ``tuned.toml``, ``setup``'s file)
+    gets ``source``'s folder and its ``module_dirs`` re-expressed from ``out_path``'s folder;
+    a tree that names no module is returned as it is.
+    """
+    out = copy.deepcopy(dict(tree))
+    named = any(
+        isinstance(out.get(table, {}).get(key), str) and ":" in out[table][key]
+        for table, key in _NAMED
+    )
+    if not named:
+        return out
+    here = _source_folder(source)
+    folders = [] if here is None else [here]
+    for d in out.get("module_dirs", []) or []:
+        folders.append(Path(d) if Path(d).is_absolute() else (here or Path.cwd()) / d)
+    target = Path(out_path).resolve().parent
+    rel: list[str] = []
+    for f in folders:
+        r = Path(os.path.relpath(f.resolve(), target)).as_posix()
+        if r not in rel:
+            rel.append(r)
+    out["module_dirs"] = rel
+    return out
+
+
+def explain_base_value(exc: ConfigError, user: Mapping[str, Any]) -> ConfigError:
+    """``exc`` saying so when the value it blames is the base experiment's, not the file's.
+
+    A config overrides its base (``experiment = "..."``): a key it does not set keeps the
+    base's value, which may not fit the file's own plant (Example 1's 2 x 2 ``H`` on a
+    3-state chain). The error then names the base and tells the user to set the key.
+    """
+    key = exc.key
+    if not key or exc.source is None:
+        return exc
+    node: Any = user
+    for part in key.split("."):
+        if not isinstance(node, Mapping) or part not in node:
+            break
+        node = node[part]
+    else:
+        return exc  # the file sets it: the file's value is blamed, rightly
+    base = user.get("experiment", "example1")
+    if not isinstance(base, str):
+        return exc
+    what = str(exc).split(f"key {key!r}: ", 1)[-1]
+    return ConfigError(
+        f"{what} (this value comes from the base experiment {base}: the file does not set "
+        f"{key}; set it there)",
+        source=exc.source,
+        key=key,
+    )

@@ -54,6 +54,7 @@ verdict and the tuned file are one job whose parts share the space's and the stu
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import hashlib
 import json
@@ -68,6 +69,7 @@ from pathlib import Path
 from typing import Any
 
 from .._errors import ConfigError
+from .store import StateDamaged
 
 __all__ = ["PENALTY", "TuneParameter", "TuneResult", "TuneSpace", "load_space", "run_tune"]
 
@@ -113,6 +115,21 @@ class TuneParameter:
         except (TypeError, ValueError):
             return False
         return float(self.args[0]) <= v <= float(self.args[1])
+
+    def at_edge(self, value: Any, share: float = 0.02) -> str | None:
+        """``"lower"`` or ``"upper"`` if ``value`` lies within ``share`` of the range of an
+        edge (on a log scale for ``loguniform``; the bounds themselves for ``integers``),
+        ``None`` inside (and always for ``choice``): a best value there says the range may cut
+        off a better one."""
+        if self.kind == "choice":
+            return None
+        lo, hi, v = float(self.args[0]), float(self.args[1]), float(value)
+        if self.kind == "integers":
+            return "lower" if v <= lo else "upper" if v >= hi else None
+        if self.kind == "loguniform":
+            lo, hi, v = math.log(lo), math.log(hi), math.log(v)
+        pos = (v - lo) / (hi - lo) if hi > lo else 0.5
+        return "lower" if pos <= share else "upper" if pos >= 1.0 - share else None
 
     def apply(self, draw: Any, base_value: Any) -> Any:
         """The config value for ``draw`` (a factor on every entry of a list when scaled).
@@ -167,6 +184,24 @@ class TuneResult:
     tuned_file: Path | None = None
     seconds: float = 0.0
     n_penalised: int = 0
+    at_edge: tuple[str, ...] = ()
+
+
+def edge_notes(sp: TuneSpace, params: Mapping[str, Any]) -> tuple[str, ...]:
+    """One line per best value that sits at an edge of its range (:meth:`TuneParameter.at_edge`)."""
+    out = []
+    for p in sp.params:
+        if p.key not in params:
+            continue
+        side = p.at_edge(params[p.key])
+        if side is not None:
+            what = "factor " if p.scale else ""
+            out.append(
+                f"{p.key}: the best {what}{params[p.key]:.4g} sits at the {side} edge of its "
+                f"range {list(p.args)}: a better value may lie beyond it (widen the range in "
+                f"{Path(sp.source).name} and run again)"
+            )
+    return tuple(out)
 
 
 def _fail(source: str, key: str, message: str) -> ConfigError:
@@ -506,6 +541,91 @@ def _score(res: Any, variant: str) -> tuple[float, int]:
     return float(score[0]["mean"]), int(score[0]["n_failed"])
 
 
+def _check_stamp(path: Path, stamp: str, force: bool) -> None:
+    """Refuse a folder whose study is of another config or space, or whose stamp is damaged
+    (``force``: continue, the stamp rewritten)."""
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        return
+    except UnicodeDecodeError:
+        text = ""
+    if text == stamp or force:
+        return
+    try:
+        old = json.loads(text)
+        damaged = not (isinstance(old, dict) and {"config", "space"} <= set(old))
+    except ValueError:
+        damaged = True
+    if damaged:
+        raise StateDamaged(
+            f"{path} is damaged (not the JSON record of a study's config and space); "
+            "--force continues the study in its folder and rewrites it"
+        )
+    raise ConfigError(
+        "holds a study of another config or space; use another --out, or --force to "
+        "continue it (its finished trials are kept)",
+        source=str(path.parent),
+    )
+
+
+_DB_SIDES = ("", "-journal", "-wal", "-shm")
+
+
+def _check_study_db(path: Path, force: bool, tell: Callable[[str], None]) -> None:
+    """Refuse a study database that SQLite cannot read; ``force`` starts it anew (only the
+    database is removed: the trials' finished runs in ``trials/`` are reused)."""
+    import sqlite3
+
+    if not path.exists():
+        return
+    try:
+        with contextlib.closing(sqlite3.connect(f"file:{path}?mode=ro", uri=True)) as con:
+            con.execute("SELECT count(*) FROM sqlite_master").fetchone()
+            ok = con.execute("PRAGMA quick_check").fetchone()[0] == "ok"
+            why = "" if ok else "its integrity check fails"
+    except sqlite3.DatabaseError as exc:
+        why = str(exc)
+    if not why:
+        return
+    if not force:
+        raise StateDamaged(
+            f"{path} is damaged ({why}); --force starts the study anew there (the finished "
+            f"runs of its trials in {path.parent / 'trials'} are reused)"
+        )
+    for side in _DB_SIDES:
+        with contextlib.suppress(FileNotFoundError):
+            Path(f"{path}{side}").unlink()
+    tell(f"tune: {path} was damaged ({why}); a new study is started")
+
+
+def _storage_problem(exc: BaseException, db: Path) -> Exception | None:
+    """What an error of the study's storage means: a damaged database, or the disk."""
+    import errno
+    import sqlite3
+
+    chain: list[BaseException] = []
+    node: BaseException | None = exc
+    while node is not None and node not in chain:
+        chain.append(node)
+        node = node.__cause__ or node.__context__
+    for err in chain:
+        if not isinstance(err, sqlite3.Error) and "sqlalchemy" not in type(err).__module__:
+            continue
+        text = str(err).lower()
+        if "not a database" in text or "malformed" in text:
+            return StateDamaged(f"{db} is damaged ({err}); --force starts the study anew there")
+        for words, code in (
+            (("readonly", "read-only"), errno.EROFS),
+            (("disk is full", "full"), errno.ENOSPC),
+            (("unable to open", "permission"), errno.EACCES),
+            (("disk i/o",), errno.EIO),
+        ):
+            if any(w in text for w in words):
+                return OSError(code, os.strerror(code), str(db))
+    return None
+
+
 def run_tune(
     config: str | os.PathLike[str],
     space: str | os.PathLike[str] | Mapping[str, Any] | TuneSpace,
@@ -544,7 +664,44 @@ def run_tune(
         Bad input (file, key, expected), before any run.
     ImportError
         Optuna is not installed (``pip install 'fracsync[tune]'``).
+    OSError
+        The study cannot be written (a read-only or full disk, no permission), naming it.
     """
+    from .store import TUNE, output_folder
+
+    out = Path(out_dir)
+    # one study per folder: its lock for the whole search (another tune is refused, exit 2)
+    with output_folder(out, TUNE, force=force, what="fracsync tune"):
+        try:
+            return _tune(
+                config,
+                space,
+                out,
+                trials=trials,
+                workers=workers,
+                scheduler=scheduler,
+                force=force,
+                say=say,
+            )
+        except Exception as exc:
+            problem = _storage_problem(exc, out / "study.db")
+            if problem is None:
+                raise
+            raise problem from exc
+
+
+def _tune(
+    config: str | os.PathLike[str],
+    space: str | os.PathLike[str] | Mapping[str, Any] | TuneSpace,
+    out: Path,
+    *,
+    trials: int | None,
+    workers: int | None,
+    scheduler: str | None,
+    force: bool,
+    say: Callable[[str], None] | None,
+) -> TuneResult:
+    """:func:`run_tune` in its held folder ``out``."""
     from .._atomic import write_text_atomic
     from ._files import write_csv
     from .closedloop import load_toml, resolve_config
@@ -562,21 +719,13 @@ def run_tune(
     if budget < 1:
         raise ConfigError(f"expected an integer >= 1, got {trials!r}", source="--trials")
     _check_params(sp, resolved)
-    out = Path(out_dir)
-    if out.exists() and not out.is_dir():
-        raise ConfigError("is a file, not a folder", source=str(out))
-    out.mkdir(parents=True, exist_ok=True)
     # what defines the study: the config and the space; another one is refused
     stamp = json.dumps(
         {"config": cfg_path.read_text(encoding="utf-8"), "space": sp.text}, sort_keys=True
     )
     stamp_file = out / "study.json"
-    if stamp_file.exists() and stamp_file.read_text(encoding="utf-8") != stamp and not force:
-        raise ConfigError(
-            "holds a study of another config or space; use another --out, or --force to "
-            "continue it (its finished trials are kept)",
-            source=str(out),
-        )
+    _check_stamp(stamp_file, stamp, force)
+    _check_study_db(out / "study.db", force, tell)
     write_text_atomic(stamp_file, stamp)
 
     with _importable(cfg_path.parent):
@@ -719,6 +868,9 @@ def run_tune(
     n_failed = sum(t.state == states.FAIL for t in all_trials)
     n_penalised = sum(t.state == states.COMPLETE and t.value >= PENALTY for t in all_trials)
     seconds = time.perf_counter() - t0
+    at_edge = edge_notes(sp, best_trial.params)
+    for line in at_edge:
+        tell(f"tune: note: {line}")
     result = TuneResult(
         out,
         best_ov,
@@ -733,8 +885,12 @@ def run_tune(
         out / "tuned.toml",
         seconds,
         n_penalised,
+        at_edge,
     )
-    write_text_atomic(out / "tuned.toml", tuned_text(user, cfg_path, sp, result, budget))
+    from .config import with_module_dirs
+
+    portable = with_module_dirs(user, str(cfg_path), out / "tuned.toml")  # runs from anywhere
+    write_text_atomic(out / "tuned.toml", tuned_text(portable, cfg_path, sp, result, budget))
     return result
 
 
@@ -796,5 +952,7 @@ def tuned_text(
         f"Held-out verdict (root_seed {sp.heldout_seed}, {sp.n_heldout} draws, paired, tuned "
         "vs untuned; d < 0: tuned smaller):",
         *(f"  {v}" for v in res.verdict),
+        *(["At an edge of the search space:"] if res.at_edge else []),
+        *(f"  {v}" for v in res.at_edge),
     ]
     return toml_with_notes(tuned, notes, header)

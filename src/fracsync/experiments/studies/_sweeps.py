@@ -11,10 +11,21 @@ from typing import Any
 import numpy as np
 
 from ..._atomic import write_text_atomic
+from ..._errors import ConfigError
 from ..progress import Progress, run_counter
 from ..sweep import SweepResult, load_spec, run_sweep
 
 __all__ = ["mean_ci", "run_sweeps"]
+
+
+def check_settle_before_end(config: Mapping[str, Any]) -> None:
+    """A study's ``settle_time`` must lie before its ``t_final`` (ConfigError on the key)."""
+    if not float(config["settle_time"]) < float(config["t_final"]):
+        raise ConfigError(
+            f"expected a settling time before t_final = {config['t_final']!r}, got "
+            f"{config['settle_time']!r}",
+            key="settle_time",
+        )
 
 
 def mean_ci(values: Sequence[float], level: float = 0.95) -> tuple[float, float, float]:
@@ -52,11 +63,10 @@ def run_sweeps(
     """Run a study's sweeps into ``target/<name>``, resuming, with one progress total.
 
     The finished runs of a folder are kept only if the same fracsync version and arithmetic
-    path computed them (a stamp records both) and ``force`` is off; otherwise they are
-    discarded first, so a study never mixes releases or paths.
+    path computed them (a stamp records both) and ``force`` is off; otherwise every run is
+    computed again (each record replaced as it is written, nothing deleted first), so a
+    study never mixes releases or paths.
     """
-    import shutil
-
     from ... import __version__
     from ..._jit import jit_default
 
@@ -67,9 +77,8 @@ def run_sweeps(
         old = json.loads(stamp_file.read_text())
     except (OSError, ValueError):
         old = None
-    if force or old != stamp:
-        for name, _, _ in specs:
-            shutil.rmtree(target / name, ignore_errors=True)
+    recompute = force or old != stamp
+    if recompute:
         write_text_atomic(stamp_file, json.dumps(stamp, indent=2) + "\n")
     loaded = [(name, load_spec(dict(spec)), chunk) for name, spec, chunk in specs]
     total = sum(len(sp.points()) for _, sp, _ in loaded)
@@ -87,6 +96,7 @@ def run_sweeps(
             force=True,
             chunk_size=chunk,
             on_run=on_run,
+            recompute=recompute,
         )
         results[name] = res
         n_runs, n_exec = n_runs + res.n_runs, n_exec + res.n_executed
