@@ -34,6 +34,17 @@ def test_warm_kernels_runs_one_short_loop_per_kind_and_skips_what_is_not_a_loop(
     assert warm_kernels([base, other, {"not": "a loop"}]) == (1 if _jit_on() else 0)
 
 
+def test_warm_kernels_makes_a_study_point_a_loop() -> None:
+    # Table 2's points are its parameters; the study names the loop they make
+    import fracsync.experiments.studies.table2  # noqa: F401 - registers its loop config
+
+    params = {"example": "example1", "kappa": 2, "t_final": 1.0, "settle_time": 0.5,
+              "tau_kappa": [1, 5], "tau_hold": 0.1}  # fmt: skip
+    other = {**params, "kappa": 3}  # the same kind of loop
+    assert warm_kernels([params, other], "table2") == (1 if _jit_on() else 0)
+    assert warm_kernels([params], "another") == 0  # not a loop config itself
+
+
 def _jit_on() -> bool:
     from fracsync._jit import jit_default
 

@@ -14,12 +14,26 @@ from __future__ import annotations
 import copy
 import json
 import math
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from typing import Any
 
 from .._jit import jit_default, report_compile
 
-__all__ = ["config_kind", "warm_kernels"]
+__all__ = ["config_kind", "register_loop_config", "warm_kernels"]
+
+#: A study's experiment -> the closed-loop config of one of its points (its parameters).
+_LOOP_CONFIGS: dict[str, Callable[[Mapping[str, Any]], Mapping[str, Any]]] = {}
+
+
+def register_loop_config(
+    experiment: str, to_loop: Callable[[Mapping[str, Any]], Mapping[str, Any]]
+) -> None:
+    """Tell :func:`warm_kernels` how to make the loop of a point of ``experiment``.
+
+    For a study whose points are its own parameters (Table 2: example, kappa, ...), not a
+    closed-loop config.
+    """
+    _LOOP_CONFIGS[experiment] = to_loop
 
 
 def _shape(value: Any) -> Any:
@@ -58,10 +72,11 @@ def _loop_config(config: Any) -> Mapping[str, Any] | None:
     return None
 
 
-def warm_kernels(configs: Iterable[Mapping[str, Any]]) -> int:
+def warm_kernels(configs: Iterable[Mapping[str, Any]], experiment: str | None = None) -> int:
     """Run two samples of each distinct kind (:func:`config_kind`) of closed-loop ``configs``.
 
-    A config may also be a comparison's point, ``{"config": closed-loop config, ...}``. Does
+    A config may also be a comparison's point, ``{"config": closed-loop config, ...}``, or a
+    point of a study ``experiment`` that :func:`register_loop_config` names. Does
     nothing without the kernels (:func:`fracsync._jit.jit_default` false). A config that is
     not a closed loop, or whose short run fails, is skipped: the real run reports it.
     If kernels compiled, their duration is printed now (:func:`fracsync._jit.report_compile`).
@@ -73,8 +88,12 @@ def warm_kernels(configs: Iterable[Mapping[str, Any]]) -> int:
 
     seen: set[str] = set()
     n = 0
+    to_loop = _LOOP_CONFIGS.get(experiment or "")
     for given in configs:
-        cfg = _loop_config(given)
+        try:
+            cfg = _loop_config(to_loop(given) if to_loop is not None else given)
+        except Exception:  # a bad point: its run reports it
+            continue
         if cfg is None:
             continue
         run = cfg["run"]

@@ -32,6 +32,7 @@ from ..closedloop import build_closed_loop, example_config, run_closed_loop
 from ..config import PRINTED
 from ..progress import Progress
 from ..registry import RunOutput, merge_config, register_experiment
+from ..warmup import register_loop_config
 from ._sweeps import run_sweeps
 
 __all__ = [
@@ -134,6 +135,10 @@ def table2_config(params: Mapping[str, Any]) -> dict[str, Any]:
     # Table 2 reproduces the paper's method: its psi, NMPC and compensator as printed
     return merge_config(merge_config(cfg, PRINTED), over)
 
+
+# the parent fills the kernel cache with these loops before a pool starts (compile once)
+register_loop_config("table2", table2_config)
+register_loop_config("table2_master", table2_config)
 
 #: The closed-loop config's keys that a Table 2 parameter sets.
 _TABLE2_KEYS = {

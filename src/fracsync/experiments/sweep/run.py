@@ -373,7 +373,7 @@ def _execute(
         if n_workers > 1:  # the workers then only load the kernels
             from ..warmup import warm_kernels
 
-            warm_kernels(p.config for p in pending)
+            warm_kernels((p.config for p in pending), exp.name)
         executor, close = open_pool(n_workers)
 
         def cleanup() -> None:
