@@ -16,6 +16,7 @@ run of the machinery whose numbers say nothing.
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import tomllib
 from collections.abc import Mapping, Sequence
@@ -109,34 +110,28 @@ def run_claims(
         ``target`` (the folder), ``rows`` (every claims row, every stratum), ``by_spec``
         (the rows of each spec), ``n_runs`` and ``n_executed``, and ``t_final``.
     """
-    from .compare import run_compare
     from .compare_spec import load_compare_spec
 
     target = Path(out) / "claims"
     specs = {name: load_compare_spec(claim_spec(name, t_final)) for name in CLAIM_SPECS}
-    total = sum(len(spec.points()) for spec in specs.values())
+    points = {name: spec.points() for name, spec in specs.items()}
+    total = sum(len(p) for p in points.values())
     if progress is not None:
         progress.start("claims", total)
     rows: list[dict[str, Any]] = []
     by_spec: dict[str, list[dict[str, Any]]] = {}
     n_runs = n_exec = 0
-    for name, spec in specs.items():
-        on_run = run_counter(progress, "claims")
-        res = run_compare(
-            spec,
-            target / name,
-            workers=workers,
-            progress=False,
-            # reproduce owns this folder: a changed spec or another fracsync computes anew
-            # what differs (the sweep engine keeps what is unchanged)
-            force=True,
-            on_run=on_run,
-            recompute=force,  # compute everything again (nothing is deleted first)
-        )
-        n_runs, n_exec = n_runs + res.n_runs, n_exec + res.n_executed
-        mine = [{**row, "spec": name} for row in res.rows]
-        by_spec[name] = mine
-        rows += mine
+    with contextlib.ExitStack() as stack:
+        executor = _one_pool(stack, points, target, workers, force)
+        for k, (name, spec) in enumerate(specs.items()):
+            if not force:  # (force: compute everything again)
+                earlier = [target / other for other in list(specs)[:k]]
+                _share_finished(points[name], earlier, target / name)
+            res = _run_spec(name, spec, target, executor, force, run_counter(progress, "claims"))
+            n_runs, n_exec = n_runs + res.n_runs, n_exec + res.n_executed
+            mine = [{**row, "spec": name} for row in res.rows]
+            by_spec[name] = mine
+            rows += mine
     write_csv(target / "claims.csv", rows, CLAIMS_COLUMNS)
     summary = {
         "target": str(target),
@@ -149,6 +144,96 @@ def run_claims(
     if progress is not None:
         progress.finish("claims", str(target), "" if n_exec else "reused")
     return summary
+
+
+def _one_pool(
+    stack: contextlib.ExitStack, points: Mapping[str, Sequence[Any]], target: Path,
+    workers: int | None, force: bool,
+) -> Any:  # fmt: skip
+    """One process pool for every spec (``None``: serial, or nothing to compute).
+
+    Each spec on its own pool would start its workers again (spawn, imports, kernel loading:
+    about 2 s of wall time per spec on two cores); the pool is sized by the pending runs.
+    """
+    from .pool import default_workers, local_pool
+    from .warmup import warm_kernels
+
+    pending = []
+    for name, spec_points in points.items():
+        done = set() if force else _finished(target / name)
+        pending += [p for p in spec_points if p.run_id not in done]
+    n = min(workers or default_workers(), len(pending))
+    if n <= 1:
+        return None
+    warm_kernels(p.config for p in pending)  # the workers then only load the kernels
+    return stack.enter_context(local_pool(n))
+
+
+def _finished(folder: Path) -> set[str]:
+    """The run ids with a record in a spec's folder (they will not run again)."""
+    runs = folder / "runs"
+    return {p.stem for p in runs.glob("*.json")} if runs.is_dir() else set()
+
+
+def _share_finished(points: Sequence[Any], earlier: Sequence[Path], folder: Path) -> int:
+    """Give ``points`` the records of the same runs finished in the ``earlier`` specs' folders.
+
+    Two specs hold the same run when its run id is the same (experiment, resolved config,
+    root seed and draw: e.g. the shipped controller on the held-out population in
+    ``ex1_types``, ``ex1_baselines`` and ``ex1_compensator``, 24 of the 420 runs); its record
+    is copied with this spec's index, repeat and parameters, so the sweep engine counts it as
+    finished instead of computing the same numbers again. Only a finished ``ok`` run of this
+    environment (provenance), with the same seed and no trajectory file, is shared. Returns how
+    many records were copied.
+    """
+    from .sweep.records import _Outcome, _read_record, _write_outcome
+    from .sweep.run import provenance
+
+    here = provenance()
+    found = []
+    runs_dir = folder / "runs"
+    for p in points:
+        if (runs_dir / f"{p.run_id}.json").exists():
+            continue
+        seed = {"entropy": p.seed.entropy, "spawn_key": list(p.seed.spawn_key)}
+        for other in earlier:
+            rec = _read_record(other / "runs" / f"{p.run_id}.json", p.run_id)
+            if (
+                rec is None
+                or rec["status"] != "ok"
+                or rec.get("trajectories") is not None
+                or rec.get("seed") != seed
+                or rec.get("provenance") != here
+            ):
+                continue
+            found.append({**rec, "index": p.index, "repeat": p.repeat, "params": dict(p.params)})
+            break
+    if found:  # written as the comparison's own folder (held, and listed in its manifest)
+        from .store import COMPARE, output_folder
+
+        with output_folder(folder, COMPARE, force=True):
+            runs_dir.mkdir(exist_ok=True)
+            for rec in found:
+                _write_outcome(runs_dir, _Outcome(rec, None))
+    return len(found)
+
+
+def _run_spec(name: str, spec: Any, target: Path, executor: Any, force: bool, on_run: Any) -> Any:
+    """Run one claim spec into ``target/name`` on ``executor`` (``None``: serial)."""
+    from .compare import run_compare
+
+    return run_compare(
+        spec,
+        target / name,
+        executor=executor,
+        workers=1 if executor is None else None,
+        progress=False,
+        # reproduce owns this folder: a changed spec or another fracsync computes anew
+        # what differs (the sweep engine keeps what is unchanged)
+        force=True,
+        on_run=on_run,
+        recompute=force,  # compute everything again (nothing is deleted first)
+    )
 
 
 def find(
