@@ -93,3 +93,46 @@ def test_every_package_is_a_layer() -> None:
     modules = {p.stem for p in SRC.glob("*.py") if not p.stem.startswith("_")}
     assert packages | modules == set(LAYERS) - {"_base"}
     assert importlib.import_module("fracsync").__name__ == "fracsync"
+
+
+def _module_graph() -> dict[str, set[str]]:
+    """Which module imports which (a package's ``__init__`` left out: it re-exports)."""
+    mods = {".".join(p.relative_to(SRC).with_suffix("").parts): p for p in _modules()}
+
+    def module_of(target: tuple[str, ...]) -> str | None:
+        for k in range(len(target), 0, -1):  # "pkg.mod.name" -> "pkg.mod"
+            name = ".".join(target[:k])
+            if name in mods:
+                return name
+            if f"{name}.__init__" in mods:
+                return None  # a package's face
+        return None
+
+    graph: dict[str, set[str]] = {m: set() for m in mods}
+    for m, path in mods.items():
+        for _, target in _imports(path):
+            t = module_of(target)
+            if t is not None and t != m:
+                graph[m].add(t)
+    return graph
+
+
+def test_no_circle_of_files() -> None:
+    # every import counts, those inside functions too: a lazy import back is still a circle
+    graph = _module_graph()
+    state: dict[str, int] = {}  # 1: on the path, 2: done
+
+    def visit(node: str, path: list[str]) -> None:
+        state[node] = 1
+        for nxt in sorted(graph[node]):
+            if state.get(nxt) == 1:
+                circle = [*path[path.index(nxt) :], nxt]
+                raise AssertionError("a circle of imports: " + " -> ".join(circle))
+            if nxt not in state:
+                visit(nxt, [*path, nxt])
+        state[node] = 2
+
+    for node in sorted(graph):
+        if node not in state:
+            visit(node, [node])
+    assert sum(map(len, graph.values())) > 300  # the graph was read

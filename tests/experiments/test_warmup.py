@@ -101,7 +101,7 @@ def test_the_claims_run_every_spec_on_one_pool(tmp_path: Path, monkeypatch) -> N
 
 def _shared_runs(claims) -> int:  # type: ignore[no-untyped-def]
     """Runs of the short claims that an earlier spec holds too (the same run id)."""
-    from fracsync.experiments.compare_spec import load_compare_spec
+    from fracsync.experiments.compare import load_compare_spec
 
     seen: set[str] = set()
     shared = 0

@@ -88,7 +88,7 @@ def claim_spec(name: str, t_final: float | None = None) -> dict[str, Any]:
 
 def check_claims(t_final: float | None = None) -> None:
     """Load every claim spec: keys, populations, and every variant's loop built (no run)."""
-    from .compare_spec import load_compare_spec
+    from .compare.reader import load_compare_spec
 
     for name in CLAIM_SPECS:
         load_compare_spec(claim_spec(name, t_final))
@@ -110,7 +110,7 @@ def run_claims(
         ``target`` (the folder), ``rows`` (every claims row, every stratum), ``by_spec``
         (the rows of each spec), ``n_runs`` and ``n_executed``, and ``t_final``.
     """
-    from .compare_spec import load_compare_spec
+    from .compare.reader import load_compare_spec
 
     target = Path(out) / "claims"
     specs = {name: load_compare_spec(claim_spec(name, t_final)) for name in CLAIM_SPECS}

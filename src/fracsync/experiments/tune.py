@@ -706,7 +706,7 @@ def _tune(
     from ._files import write_csv
     from .closedloop import load_toml, resolve_config
     from .compare import run_compare
-    from .compare.spec import load_compare_spec
+    from .compare.reader import load_compare_spec
 
     optuna = _import_optuna()
     t0 = time.perf_counter()

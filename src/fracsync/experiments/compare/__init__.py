@@ -37,6 +37,7 @@ whatever ``n``, the variants or the grid, and raising ``n`` keeps the finished r
 from __future__ import annotations
 
 from .point import run_compare_point
+from .reader import load_compare_spec
 from .run import CompareResult, run_compare
 from .spec import (
     CLOSED_LOOP_EXPERIMENT,
@@ -45,7 +46,6 @@ from .spec import (
     Comparison,
     PopulationParameter,
     describe_knowledge,
-    load_compare_spec,
 )
 from .stats import CLAIM_COLUMNS, EXTRA_COLUMNS
 

@@ -8,12 +8,14 @@ the entry point.
 from __future__ import annotations
 
 import copy
+import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 from ..._errors import ConfigError
 from ..._validation import is_real
+from .._files import read_toml
 from ..config import EXAMPLES as _EXAMPLES
 from ..registry import (
     check_value,
@@ -32,7 +34,7 @@ from .spec import (
     describe_knowledge,
 )
 
-__all__ = ["SpecReader"]
+__all__ = ["SpecReader", "load_compare_spec"]
 
 _VARIANT_META = ("knows", "label")
 
@@ -376,3 +378,30 @@ class SpecReader(PopulationReader):
                 metrics = self.patterns(item, "metrics", (), allow_empty=False)
             out.append(Comparison(item["a"], item["b"], claim, metrics))
         return tuple(out)
+
+
+def load_compare_spec(spec: str | os.PathLike[str] | Mapping[str, Any]) -> CompareSpec:
+    """Read and validate a compare spec (TOML file or the same content as a dict).
+
+    Everything is checked before anything runs: keys, types, variant overrides against the
+    base (and, for closed loops, that every variant's objects can be built), population
+    paths and distributions, comparisons.
+
+    Raises
+    ------
+    ConfigError
+        Naming the file, the key and what was expected.
+    """
+    import tomli_w
+
+    if isinstance(spec, Mapping):
+        raw, source, folder = copy.deepcopy(dict(spec)), "<dict>", Path.cwd()
+        try:
+            text = tomli_w.dumps(raw)
+        except TypeError as exc:
+            raise ConfigError(f"cannot be written as TOML: {exc}", source=source) from None
+    else:
+        source = str(spec)
+        folder = Path(spec).resolve().parent
+        text, raw = read_toml(spec, "compare spec")
+    return SpecReader(source, folder).read(raw, text)

@@ -15,7 +15,8 @@ from typing import Any
 
 from ..._atomic import write_text_atomic
 from ..store import COMPARE, output_folder
-from .spec import _RUN_KEYS, CompareSpec, load_compare_spec
+from .reader import load_compare_spec
+from .spec import _RUN_KEYS, CompareSpec
 from .stats import CLAIM_COLUMNS, EXTRA_COLUMNS, VARIANT_COLUMNS, markdown, statistics, variant_rows
 
 __all__ = ["CompareResult", "run_compare"]

@@ -1,7 +1,8 @@
 """Compare specs: the variants, the population and the comparisons of ``fracsync compare``.
 
-:func:`load_compare_spec` reads a TOML spec (or a dict) and checks all of it before anything
-runs (the reading and checking is :mod:`.reader`); :class:`CompareSpec` then knows every run
+The data of a read spec, and nothing that reads one: :func:`~.reader.load_compare_spec` reads
+a TOML spec (or a dict) and checks all of it before anything runs (:mod:`.reader`, which
+imports this module, never the other way round); :class:`CompareSpec` then knows every run
 of the comparison: its config, its draw's values and its seed (see
 :mod:`fracsync.experiments.compare` and ``docs/compare.md``).
 """
@@ -13,15 +14,12 @@ import hashlib
 import itertools
 import json
 import math
-import os
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from ..._errors import ConfigError
 from ..registry import set_path
 
 __all__ = [
@@ -32,7 +30,6 @@ __all__ = [
     "PopulationParameter",
     "describe_knowledge",
     "draw_population",
-    "load_compare_spec",
 ]
 
 #: Metrics compared by default for a closed-loop base (glob patterns, in this order).
@@ -301,37 +298,6 @@ def _run_id(experiment: str, config: Mapping[str, Any], root_seed: int, j: int) 
     payload = {"compare": experiment, "config": config, "seed": [root_seed, j, 1]}
     text = json.dumps(payload, sort_keys=True, separators=(",", ":"), default=repr)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
-
-
-def load_compare_spec(spec: str | os.PathLike[str] | Mapping[str, Any]) -> CompareSpec:
-    """Read and validate a compare spec (TOML file or the same content as a dict).
-
-    Everything is checked before anything runs: keys, types, variant overrides against the
-    base (and, for closed loops, that every variant's objects can be built), population
-    paths and distributions, comparisons.
-
-    Raises
-    ------
-    ConfigError
-        Naming the file, the key and what was expected.
-    """
-    import tomli_w
-
-    if isinstance(spec, Mapping):
-        raw, source, folder = copy.deepcopy(dict(spec)), "<dict>", Path.cwd()
-        try:
-            text = tomli_w.dumps(raw)
-        except TypeError as exc:
-            raise ConfigError(f"cannot be written as TOML: {exc}", source=source) from None
-    else:
-        from .._files import read_toml
-
-        source = str(spec)
-        folder = Path(spec).resolve().parent
-        text, raw = read_toml(spec, "compare spec")
-    from .reader import SpecReader
-
-    return SpecReader(source, folder).read(raw, text)
 
 
 def describe_knowledge(config: Mapping[str, Any]) -> str:
