@@ -308,15 +308,15 @@ def test_a_step_allocates_a_bounded_transient_and_memory_does_not_grow(name: str
     x, y = _inputs(ctrl.dim, 3500)
     for n in range(500):
         ctrl.step(n * 1e-3, x[n], y[n])
+    peaks = np.zeros(3000, dtype=np.int64)  # before tracing: the record is not the step's
     tracemalloc.start()
     try:
         start = tracemalloc.get_traced_memory()[0]
-        peaks = []
         for n in range(500, 3500):
             tracemalloc.reset_peak()
             before = tracemalloc.get_traced_memory()[0]
             ctrl.step(n * 1e-3, x[n], y[n])
-            peaks.append(tracemalloc.get_traced_memory()[1] - before)
+            peaks[n - 500] = tracemalloc.get_traced_memory()[1] - before
         growth = tracemalloc.get_traced_memory()[0] - start
     finally:
         tracemalloc.stop()
@@ -325,7 +325,7 @@ def test_a_step_allocates_a_bounded_transient_and_memory_does_not_grow(name: str
     if jit_default():  # the compiled sample: Python objects only (measured 720-904 B)
         # all but a few samples (the interpreter's own rare work, e.g. a collection inside a
         # step, seen once in a full CI run at 2236 B) stay under 1200 B; none reaches 16 kB
-        assert np.quantile(peaks, 0.995) < 1200, sorted(peaks)[-20:]
+        assert np.quantile(peaks, 0.995) < 1200, np.sort(peaks)[-20:]
         assert max(peaks) < 16384
     assert growth < 1024  # nothing kept per sample (3000 samples)
 
