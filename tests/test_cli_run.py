@@ -121,7 +121,10 @@ def test_divergence_saves_the_partial_result_and_exits_3(
 ) -> None:
     out = tmp_path / "out"
     cfg = _write(
-        tmp_path, 'experiment = "example2"\n' + QUICK + "[controller.estimator]\ngamma = 1e14\n"
+        tmp_path,
+        'experiment = "example2"\n'
+        + QUICK
+        + '[controller.estimator]\nkind = "network"\ngamma = 1e14\n',
     )
     assert _run(cfg, out) == 3
     assert "partial result saved in" in capsys.readouterr().err

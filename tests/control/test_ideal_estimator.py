@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from _examples import network_example
 from fracsync.control import ControllerConfig, IdealEstimator
 from fracsync.control.config import EstimatorConfig, FeedbackConfig, NetworkSpec, PredictorConfig
 from fracsync.experiments.closedloop import (
@@ -43,7 +44,7 @@ def test_it_cancels_the_exact_f_of_the_measured_states() -> None:
 
 def test_with_f_cancelled_the_error_after_the_transient_is_far_below_the_learned_loops() -> None:
     over = {"run": {"t_final": 1.0, "settle_time": 0.5}}
-    base = merge_config(example_config("example1"), over)
+    base = merge_config(network_example("example1"), over)  # the network learns f
     ideal = run_closed_loop(merge_config(base, {"controller": {"kind": "ideal_estimator"}}))
     learned = run_closed_loop(base)
     m_ideal, m_learned = ideal.metrics(settle_time=0.5), learned.metrics(settle_time=0.5)

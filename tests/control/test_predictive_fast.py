@@ -18,12 +18,13 @@ import numpy as np
 import pytest
 
 import fracsync.fuzzy
+from _examples import network_example
 from fracsync import FractionalStepper
 from fracsync.control import ControllerConfig, PredictiveController, SynchronizingController
 from fracsync.control.config import NetworkSpec, PredictorConfig, PrintedPredictorConfig
 from fracsync.control.predictive import PsiInputs
 from fracsync.control.synchronizing import build_psi_network
-from fracsync.experiments.closedloop import build_controller, build_system, example_config
+from fracsync.experiments.closedloop import build_controller, build_system
 from fracsync.fuzzy import RNT2FNN
 from fracsync.fuzzy.rollout import HeldInputRollout, is_stateless
 from fracsync.sim import simulate
@@ -133,7 +134,7 @@ def _pair(config: ControllerConfig, **kw: Any) -> tuple[PredictiveController, Pr
 
 
 def _example1(t_final: float) -> tuple[Any, Any, Any, dict[str, Any]]:
-    cfg = example_config("example1")
+    cfg = network_example("example1")
     cfg["controller"]["predictor"]["kind"] = "printed"  # these tests pin the printed NMPC's paths
     master = build_system(cfg["master"], key="master")
     plant = build_system(cfg["plant"], key="plant")

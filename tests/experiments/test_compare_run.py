@@ -219,7 +219,8 @@ def test_closed_loop_metrics_budget_and_residual(write_spec: Any, tmp_path: Path
     rms_d = float(np.sqrt(np.mean((0.7 * np.sin(t)) ** 2)))
     for j in (0, 1):
         assert runs[("ideal", j)]["win_rms_resid1"] == pytest.approx(rms_d, rel=1e-9)
-        assert runs[("ours", j)]["win_rms_resid1"] > 10 * rms_d  # f_hat still learning
+        # the shipped time-delay estimate of f + d knows d too: within a sample of the truth
+        assert runs[("ours", j)]["win_rms_resid1"] < 0.5 * rms_d
     knows = {r["b"]: r["knows_b"] for r in res.rows}
     assert "exact f" in knows["ideal"] and "sliding mode" in knows["smc"]
     assert {r["u_max_a"] for r in res.rows} == {600.0}

@@ -33,6 +33,9 @@ root_seed = 1
 window = [0.02, 0.05]
 [common.run]
 t_final = 0.05
+[common.controller]
+estimator.kind = "network"
+feedback.H = [[1000.0, 0.0], [0.0, 1.0]]
 [variants.t2]
 controller = { predictor.enabled = false }
 [variants.t1]

@@ -199,7 +199,9 @@ def test_a_checkpoint_is_npz_and_json_without_pickle(tmp_path: Path) -> None:
     import json
     import zipfile
 
-    ctrl = fracsync.load_controller("example1", warm=0)
+    # the network's law: the largest state a controller keeps
+    cfg = {"experiment": "example1", "controller": {"estimator": {"kind": "network"}}}
+    ctrl = fracsync.load_controller(cfg, warm=0)
     ctrl.step(0.0, [1.0, -1.0], [0.0, 0.0])
     path = ctrl.checkpoint(tmp_path / "c.npz")
     with np.load(path, allow_pickle=False) as npz:  # numpy reads it as an archive of arrays
@@ -350,8 +352,8 @@ def test_a_file_written_by_fracsync_setup_is_deployed(tmp_path: Path) -> None:
     out = tmp_path / "setup.toml"
     write_setup(res, out)
     ctrl = fracsync.load_controller(out, warm=0)
-    gamma = res.value("controller.estimator.gamma")  # type: ignore[attr-defined]
+    width = res.value("controller.compensator.width")  # type: ignore[attr-defined]
     assert ctrl.config is not None
-    assert ctrl.config["controller"]["estimator"]["gamma"] == gamma
+    assert ctrl.config["controller"]["compensator"]["width"] == width
     x, y = _inputs(2, 50)
     assert np.isfinite(_run(ctrl, x, y)).all()

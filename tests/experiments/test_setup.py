@@ -13,6 +13,7 @@ import pytest
 
 from fracsync._errors import ConfigError
 from fracsync.cli import main
+from fracsync.experiments.registry import merge_config
 from fracsync.experiments.setup import (
     check_gains,
     derive_setup,
@@ -108,9 +109,33 @@ def test_check_gains_refuses_what_matignon_refuses() -> None:
 # ---------------------------------------------------------------------------- derive_setup
 
 
+#: Example 1 on the paper's estimator (eq. 40), whose adaptation rate setup searches.
+EX1_NETWORK = {
+    "experiment": "example1",
+    "controller": {
+        "estimator": {"kind": "network"},
+        "feedback": {"H": [[1000.0, 0.0], [0.0, 1.0]]},
+    },
+}
+
+
 @pytest.fixture(scope="module")
 def example1_setup() -> object:
-    return derive_setup({"experiment": "example1"}, source="ex1.toml", probe_time=0.4)
+    return derive_setup(EX1_NETWORK, source="ex1.toml", probe_time=0.4)
+
+
+def test_with_the_time_delay_estimate_no_rate_is_probed_and_the_loop_is_judged() -> None:
+    says: list[str] = []
+    res = derive_setup({"experiment": "example1"}, probe_time=0.4, progress=says.append)
+    keys = {d.key for d in res.derived}
+    assert "controller.estimator.gamma" not in keys  # the time-delay estimate has no rate
+    assert "controller.predictor.printed.e_scale" in keys and "controller.feedback.K" in keys
+    assert res.signals["probes"] == [] and math.isfinite(res.signals["probe_score"])
+    assert any("time-delay estimate" in line for line in says)
+    assert not any("adaptation probe" in line for line in says)
+    assert res.signals["judged"]  # the derived loop was run and judged
+    est = res.user["controller"]["estimator"]
+    assert "kind" not in est and "gamma" not in est  # the base's time-delay estimate is kept
 
 
 def test_example1_setup_derives_every_value_with_a_rule(example1_setup: object) -> None:
@@ -166,7 +191,7 @@ def test_the_written_file_is_valid_toml_with_a_comment_per_derived_value(
 
 def test_keep_keeps_the_files_value() -> None:
     res = derive_setup(
-        {"experiment": "example1", "controller": {"estimator": {"gamma": 1234.0}}},
+        merge_config(EX1_NETWORK, {"controller": {"estimator": {"gamma": 1234.0}}}),
         probe_time=0.1,
         max_probes=1,
         keep=["controller.estimator.gamma"],
@@ -178,12 +203,12 @@ def test_keep_keeps_the_files_value() -> None:
 
 def test_a_smooth_compensator_gets_the_boundary_layer_rule() -> None:
     res = derive_setup(
-        {"experiment": "example1", "controller": {"compensator": {"kind": "tanh"}}},
+        merge_config(EX1_NETWORK, {"controller": {"compensator": {"kind": "tanh"}}}),
         probe_time=0.1,
         max_probes=1,
     )
     width = res.value("controller.compensator.width")
-    assert width == pytest.approx(8.962e-4, rel=1e-3)  # compare.md
+    assert width == pytest.approx(8.962e-4, rel=1e-3)  # compare.md, at H = diag(1000, 1)
 
 
 def test_the_stabilised_probe_covers_drawn_initial_states() -> None:
@@ -444,7 +469,7 @@ def test_setup_judges_its_controller_and_exits_5_when_it_is_not_worth_using(
 ) -> None:
     # On this chain the fixed network of f_hat buys nothing over K alone (issue 23's finding):
     # setup says so, writes the file for inspection and exits 5.
-    cfg = _gt_files(tmp_path, "H = 1.0\n")
+    cfg = _gt_files(tmp_path, 'H = 1.0\n[controller.estimator]\nkind = "network"\n')
     out = tmp_path / "gt_setup.toml"
     status = main(["setup", str(cfg), "--out", str(out), "--probe-time", "1.0"])
     err = capsys.readouterr().err

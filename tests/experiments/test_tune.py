@@ -45,7 +45,12 @@ def _files(
     tmp_path: Path, params: str = '"controller.estimator.gamma" = { loguniform = [1e5, 3e6] }'
 ):
     cfg = tmp_path / "ex1.toml"
-    cfg.write_text('experiment = "example1"\n')
+    # the network's adaptation rate is what these tests tune (the shipped estimator of
+    # Example 1 is the time-delay estimate, which has no gamma)
+    cfg.write_text(
+        'experiment = "example1"\n[controller.estimator]\nkind = "network"\n'
+        "[controller.feedback]\nH = [[1000.0, 0.0], [0.0, 1.0]]\n"
+    )
     space = tmp_path / "space.toml"
     space.write_text(SPACE.format(params=params))
     return cfg, space

@@ -23,13 +23,13 @@ import pytest
 
 pytest.importorskip("numba")
 
+from _examples import network_example
 from fracsync._jit import jit_available
 from fracsync.control import SynchronizingController
 from fracsync.experiments.closedloop import (
     build_controller,
     build_reference,
     build_system,
-    example_config,
 )
 from fracsync.sim import simulate
 
@@ -44,7 +44,7 @@ def _controllers(ctrl: Any) -> list[Any]:
 
 
 def _build(name: str, edit: Callable[[dict[str, Any]], None] | None) -> tuple[Any, ...]:
-    cfg = example_config(name)
+    cfg = network_example(name)  # the network and its law: the kernels under test
     if edit is not None:
         edit(cfg)
     plant = build_system(cfg["plant"], key="plant")

@@ -18,6 +18,7 @@ import pytest
 
 pytest.importorskip("numba")
 
+from _examples import network_example
 from fracsync._jit import jit_available
 from fracsync.control import PredictiveController
 from fracsync.control.predictive import dynamic_matrix, predictive_increments
@@ -25,7 +26,6 @@ from fracsync.control.synchronizing import build_f_network, build_psi_network
 from fracsync.experiments.closedloop import (
     build_controller,
     build_system,
-    example_config,
 )
 from fracsync.fuzzy import RLS, RNT1FNN, RNT2FNN
 from fracsync.fuzzy.rollout import HeldInputRollout
@@ -46,7 +46,7 @@ def _rel(a: Any, b: Any) -> float:
 @pytest.fixture(scope="module")
 def recorded() -> dict[str, Any]:
     """Inputs and outputs of every part, from 300 samples of the numpy Example 1 loop."""
-    cfg = example_config("example1")
+    cfg = network_example("example1")
     cfg["controller"]["predictor"]["kind"] = "printed"  # the printed NMPC's kernels
     master = build_system(cfg["master"], key="master")
     plant = build_system(cfg["plant"], key="plant")
@@ -273,7 +273,7 @@ def test_a_copied_printed_nmpc_continues_as_the_original(how: str) -> None:
     import copy
     import pickle
 
-    cfg = example_config("example1")
+    cfg = network_example("example1")
     cfg["controller"]["predictor"]["kind"] = "printed"
     # samples that reuse the factor read it from the copied block
     cfg["controller"]["predictor"]["printed"]["step_response_every"] = 3

@@ -23,6 +23,7 @@ import pytest
 
 pytest.importorskip("numba")
 
+from _examples import network_example
 from fracsync._jit import jit_available
 from fracsync.experiments.closedloop import build_controller, build_system, example_config
 from fracsync.sim import simulate
@@ -32,7 +33,7 @@ pytestmark = pytest.mark.skipif(not jit_available(), reason="FRACSYNC_NO_JIT is 
 
 def _loop(name: str, t_final: float, mode: str, monkeypatch: Any) -> Any:
     monkeypatch.setenv("FRACSYNC_JIT", "1" if mode == "jit" else "0")
-    cfg = example_config(name)
+    cfg = network_example(name)  # the network's kernels
     cfg["controller"]["predictor"]["kind"] = (
         "printed"  # the printed NMPC's paths (its own test below)
     )
@@ -51,7 +52,7 @@ def _rel(a: float, b: float) -> float:
 def test_example1_u_p_and_mse(monkeypatch: Any) -> None:
     ref, jit = (_loop("example1", 1.0, m, monkeypatch) for m in ("numpy", "jit"))
     u_ref, u_jit = (np.asarray(r.parts["u_p"]) for r in (ref, jit))
-    max_up = float(example_config("example1")["controller"]["predictor"]["max_up"])
+    max_up = float(network_example("example1")["controller"]["predictor"]["max_up"])
     assert np.ptp(u_ref) > 0.1 * max_up  # u_p really moves, so the bound below means something
     assert float(np.max(np.abs(u_jit - u_ref))) <= 1e-4 * max_up
     m_ref, m_jit = ref.metrics(settle_time=0.0), jit.metrics(settle_time=0.0)

@@ -23,6 +23,7 @@ from fracsync.experiments.closedloop import (
     resolve_config,
     run_closed_loop,
 )
+from fracsync.experiments.config import network_preset
 from fracsync.experiments.registry import merge_config, set_path
 
 DATA = Path(__file__).parent / "data"
@@ -242,10 +243,13 @@ def _nested(flat: dict[str, Any]) -> dict[str, Any]:
 
 @pytest.mark.parametrize("name", ["example1", "example2", "example3"])
 def test_shipped_controllers_are_the_0x_ones_field_for_field(name: str) -> None:
-    """example_config -> resolve -> ControllerConfig gives 0.x's controller of each example."""
+    """example_config -> resolve -> ControllerConfig gives 0.x's controller of each example,
+    once the paper's estimator is put back (0.x shipped the network; examples 1 and 2 now ship
+    the time-delay estimate, and the network preset restores what they had, field for field)."""
     old = tomllib.loads((DATA / "controller_0x.toml").read_text())[name]
     assert not set(old) - set(MOVED) - {"kind", "dt", "channel", "state_dim"}
-    resolved = resolve_config({"experiment": name})["controller"]
+    resolved = resolve_config({"experiment": name, **network_preset(name)})["controller"]
+    resolved["estimator"].pop("tde")  # the time-delay estimate's settings: unused by a network
     assert resolved["kind"] == old.pop("kind")
     new_cfg = ControllerConfig.from_dict(_controller_fields(dict(resolved, kind=None)))
     old_cfg = ControllerConfig.from_dict(_controller_fields(_nested(old)))

@@ -32,18 +32,59 @@ __all__ = [
     "example_config",
     "explain_base_value",
     "load_toml",
+    "network_preset",
+    "printed_preset",
     "resolve_config",
     "with_module_dirs",
 ]
 
-#: The paper's method as printed, as overrides of a shipped example: Section 4's psi and NMPC
-#: (eq. 51) and the sign compensator of eq. (44). The shipped examples run fracsync's
-#: recommended configuration instead (the working predictive term, a smooth compensator with
-#: its boundary layer by rule); Table 1's and Table 2's paper columns, Figs. 4-12 and the
-#: noise study reproduce the paper with this preset.
+#: The paper's predictive term and compensator as printed, as overrides of a shipped example:
+#: Section 4's psi and NMPC (eq. 51) and the sign compensator of eq. (44). The whole printed
+#: method is :func:`printed_preset` (this and the paper's estimator, :func:`network_preset`).
 PRINTED: Mapping[str, Any] = {
     "controller": {"predictor": {"kind": "printed"}, "compensator": {"kind": "sign"}}
 }
+
+#: Per shipped example, the overrides that give back the paper's estimator (eq. 40: the network
+#: learning from ``s``) where the example's recommended configuration uses another: Examples 1
+#: and 2 ship the time-delay estimate, Example 1 with ``H = diag(1e6, 1)`` where the network was
+#: tuned with ``diag(1000, 1)``. Example 3 ships the network.
+_NETWORK_PRESETS: dict[str, Mapping[str, Any]] = {
+    "example1": {
+        "controller": {
+            "estimator": {"kind": "network"},
+            "feedback": {"H": [[1000.0, 0.0], [0.0, 1.0]]},
+        }
+    },
+    "example2": {"controller": {"estimator": {"kind": "network"}}},
+    "example3": {},
+}
+
+
+def network_preset(example: str) -> dict[str, Any]:
+    """Overrides of the shipped ``example`` that run the paper's estimator (eq. 40).
+
+    The network learns ``f`` online from ``s = e^T P b`` alone, with the feedback weight it was
+    tuned with; the example's predictive term and compensator are left as they are. The
+    reference for what the network does (type-2 against type-1, the fuzzifier, the ablation of
+    its parts).
+    """
+    try:
+        return copy.deepcopy(dict(_NETWORK_PRESETS[example]))
+    except KeyError:
+        raise ValueError(f"unknown example {example!r}; shipped: {', '.join(EXAMPLES)}") from None
+
+
+def printed_preset(example: str) -> dict[str, Any]:
+    """Overrides of the shipped ``example`` that run the paper's method as printed.
+
+    The network estimator of eq. (40) (:func:`network_preset`), Section 4's ``psi`` and NMPC
+    (eq. 51) and the sign compensator of eq. (44) (:data:`PRINTED`); the choices the paper
+    leaves open stay the example's. Table 1's and Table 2's paper columns, Figs. 4-12 and the
+    noise study reproduce the paper with this preset; the shipped examples run fracsync's
+    recommended configuration instead (their TOML files say which).
+    """
+    return merge_config(network_preset(example), PRINTED)
 
 
 def every_network(**fields: Any) -> dict[str, Any]:

@@ -24,7 +24,7 @@ from ._files import write_csv as _write_csv
 from ._parts import metrics_of as _metrics
 from ._parts import prepare as _prepare
 from .closedloop import example_config
-from .config import PRINTED, every_network
+from .config import PRINTED, every_network, network_preset, printed_preset
 from .registry import merge_config
 
 __all__ = [
@@ -61,21 +61,33 @@ class Variant:
         return merge_config(base, self.overrides)
 
 
+#: The paper's method as printed on Example 1 (its estimator, psi, NMPC and sign compensator).
+_PRINTED1 = printed_preset("example1")
+#: The paper's estimator (eq. 40) in Example 1's recommended configuration.
+_NETWORK1 = network_preset("example1")
+
 EXAMPLE1_VARIANTS: tuple[Variant, ...] = (
     Variant(
         "rnt2fnn",
         "the paper's method as printed: RNT2FNN f_hat + u_c + the printed u_p (eq. 49)",
-        PRINTED,
+        _PRINTED1,
     ),
     Variant(
         "rnt1fnn",
         "the same with type-1 networks (RNT1FNN), widths at the interval midpoints",
-        merge_config(PRINTED, {"controller": every_network(kind="type1")}),
+        merge_config(_PRINTED1, {"controller": every_network(kind="type1")}),
     ),
     Variant(
         "working",
-        "fracsync's recommended configuration (the shipped default): RNT2FNN f_hat, the "
-        "working predictive term, a smooth compensator with its boundary layer by rule",
+        "fracsync's recommended configuration (the shipped default): the time-delay estimate "
+        "of f + d, H = diag(1e6, 1), the working predictive term, a smooth compensator with its "
+        "boundary layer by rule",
+    ),
+    Variant(
+        "network",
+        "the same with the paper's estimator (eq. 40: the RNT2FNN learning from s alone, "
+        "H = diag(1000, 1)) in place of the time-delay estimate",
+        _NETWORK1,
     ),
     Variant(
         "oracle_up",
@@ -85,13 +97,15 @@ EXAMPLE1_VARIANTS: tuple[Variant, ...] = (
     ),
     Variant(
         "singleton",
-        "singleton fuzzifier instead of non-singleton",
-        {"controller": every_network(fuzzifier="singleton")},
+        "the network estimator with a singleton fuzzifier instead of non-singleton",
+        merge_config(_NETWORK1, {"controller": every_network(fuzzifier="singleton")}),
     ),
     Variant(
         "no_recurrence",
-        "memberships without recurrence (lambda = 0)",
-        {"controller": {"estimator": {"network": {"recurrent_weight": 0.0}}}},
+        "the network estimator with memberships without recurrence (lambda = 0)",
+        merge_config(
+            _NETWORK1, {"controller": {"estimator": {"network": {"recurrent_weight": 0.0}}}}
+        ),
     ),
     Variant(
         "no_up",
@@ -123,7 +137,7 @@ EXAMPLE1_SQUARE = Variant(
     "square_pulse",
     "tracking of a square pulse between 0 and 2 with period 4 s (Fig. 7), the printed method",
     {
-        **PRINTED,
+        **_PRINTED1,
         "reference": {
             "kind": "square",
             "params": {"low": 0.0, "high": 2.0, "period": 4.0, "duty": 0.5, "start": 1.0},

@@ -19,7 +19,7 @@ from ._files import write_config, write_text_atomic
 from ._files import write_csv as _write_csv
 from ._parts import prepare as _prepare
 from .closedloop import example_config
-from .config import PRINTED
+from .config import printed_preset
 from .registry import merge_config
 
 __all__ = ["PAPER_EXAMPLE2_RSS", "plan_example2", "write_example2"]
@@ -31,7 +31,8 @@ PAPER_EXAMPLE2_RSS = (3.8893, 3.9253, 17.1248)
 def plan_example2(t_final: float | None) -> dict[str, dict[str, Any]]:
     base = _shorten(example_config("example2"), t_final)
     return {
-        "example2/rnt2fnn": merge_config(base, PRINTED),  # the paper's method (Figs. 9-12)
+        # the paper's method (Figs. 9-12)
+        "example2/rnt2fnn": merge_config(base, printed_preset("example2")),
         "example2/working": base,  # as shipped: the recommended configuration
         "example2/hps": merge_config(base, {"controller": {"kind": "hps"}}),
     }

@@ -616,11 +616,17 @@ def derive_setup(
             "w = 2 (P b)_n G dt^q / Gamma(1 + q): a one-sample loop gain of 1/2 on e^T P b",
         )
 
-    # 2. the adaptation-rate probes
+    # 2. the adaptation-rate probes (the network's law only: a time-delay estimate has no rate)
     derived_ctrl: dict[str, Any] = {}
     for d in derived:
         set_path(derived_ctrl, d.key.split(".", 1)[1], d.value)
     n_err = len(K) if kind == "synchronizing" else (1 if kind == "channel" else len(lows))
+    est = ctrl.get("estimator", {})
+    if est.get("enabled", True) and est.get("kind", "network") == "tde":
+        return _finish_tde(
+            user, resolved, derived, derived_ctrl, put, say, starts, runs, t_probe, settle,
+            n_err, src, (lows, highs, lo, hi, t_plant, t_err, t_cover, n_starts, partition),
+        )  # fmt: skip
     # start where the one-sample loop gain gamma (P b)_n c^2 of the law (40) is 1e-3 (the
     # shipped examples' rates lie at 0.05 to 4 of it)
     g0 = 1e-3 / (Pb_n * c * c)
@@ -713,6 +719,73 @@ def derive_setup(
         "t_plant": t_plant,
         "t_err": t_err,
         "probes": probes,
+        "probe_time": t_probe,
+        "cover_time": t_cover,
+        "starts": n_starts,
+        "partition": partition,
+    }
+    return SetupResult(out_user, tuple(derived), signals, src, tuple(problems))
+
+
+def _finish_tde(
+    user: Mapping[str, Any],
+    resolved: Mapping[str, Any],
+    derived: list[Derived],
+    derived_ctrl: dict[str, Any],
+    put: Any,
+    say: Any,
+    starts: Sequence[tuple[Any, Mapping[str, Any]]],
+    runs: Sequence[Any],
+    t_probe: float,
+    settle: float,
+    n_err: int,
+    src: str,
+    found: tuple[Any, ...],
+) -> SetupResult:
+    """The rest of :func:`derive_setup` for ``estimator.kind = "tde"``: one probe of the
+    derived loop (the time-delay estimate has no adaptation rate to search), the printed psi's
+    scale from it, and the judgement of the derived controller."""
+    from .registry import set_path
+
+    lows, highs, lo, hi, t_plant, t_err, t_cover, n_starts, partition = found
+    try:
+        res = _probe(resolved, derived_ctrl, t_probe, src)
+        score, rms = _score(res, settle, n_err)
+    except SimulationDiverged:
+        score, rms = math.inf, []
+    if not math.isfinite(score):
+        raise ConfigError(
+            f"the derived loop with the time-delay estimate diverged in a {t_probe:g} s probe",
+            source=src,
+            key="controller.estimator.kind",
+        )
+    say(f"setup: probe of the derived loop (time-delay estimate): score {score:.3f}")
+    e_scale = max(3.0 * max(rms), 1e-6)
+    put(
+        "controller.predictor.printed.e_scale",
+        float(f"{e_scale:.3g}"),
+        "3 x the largest steady RMS e_i of the derived loop's probe (the time-delay estimate); "
+        "used by the printed psi only (the working psi scales itself from the compensator's "
+        "gain and K)",
+    )
+    out_user = copy.deepcopy(dict(user))
+    table = out_user.setdefault("controller", {})
+    for d in derived:
+        set_path(table, d.key.split(".", 1)[1], d.value)
+    set_path(derived_ctrl, "predictor.printed.e_scale", float(f"{e_scale:.3g}"))
+    judged, problems = judge_setup(
+        [cfg for _, cfg in starts], derived_ctrl, t_probe, settle, n_err, [r[2] for r in runs], src
+    )
+    for line in problems:
+        say(f"setup: {line}")
+    signals = {
+        "judged": judged,
+        "input_ranges": list(zip(lows, highs, strict=True)),
+        "envelope": (lo, hi),
+        "t_plant": t_plant,
+        "t_err": t_err,
+        "probes": [],
+        "probe_score": score,
         "probe_time": t_probe,
         "cover_time": t_cover,
         "starts": n_starts,

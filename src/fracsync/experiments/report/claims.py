@@ -16,7 +16,15 @@ from typing import Any
 from ..claims import find
 from ._md import md_table
 
-__all__ = ["HEADLINES", "WHYS", "Headline", "Why", "claims_section", "headline_lines"]
+__all__ = [
+    "HEADLINES",
+    "RECOMMENDED",
+    "WHYS",
+    "Headline",
+    "Why",
+    "claims_section",
+    "headline_lines",
+]
 
 #: Readable names of the compare specs' variants.
 LABELS: dict[str, str] = {
@@ -28,15 +36,20 @@ LABELS: dict[str, str] = {
     "t2_noup_sign": "the type-2 loop with the sign compensator, without u_p",
     "t1_printed": "the type-1 loop as printed",
     "t2_singleton_noup": "the type-2 loop with a singleton fuzzifier, without u_p",
-    "ours": "ours (RNT2FNN, the recommended configuration as shipped)",
+    "ours": "ours (the recommended configuration as shipped: the time-delay estimate)",
+    "ours_off": "ours with the estimator off (f_hat = 0)",
+    "ours_noise": "ours (as shipped), noise 0.01",
+    "smc_tuned_noise": "the sliding mode (tuned), noise 0.01",
+    "net": "the paper's estimator (eq. 40, the RNT2FNN learning from s) in ours' loop",
+    "net_tuned": "the paper's estimator (eq. 40), gains tuned on the tuning population",
+    "net_ideal": "the paper's loop with the exact f (ideal estimator)",
     "smc_tuned": "the sliding mode of Lin & Lee (reconstructed, tuned)",
     "smc_default": "the sliding mode (default gains)",
     "ideal": "ours with the exact f (ideal estimator)",
     "sign": "the sign compensator (eq. 44)",
     "tanh": "a tanh compensator (boundary layer by rule)",
-    "ours_shipped": "ours (as shipped)",
-    "ours_tuned": "ours (the recommended configuration, gains tuned on the tuning population)",
-    "ours_printed": "ours with the paper's printed u_p and sign compensator",
+    "ours_shipped": "ours (as shipped: the time-delay estimate)",
+    "ours_printed": "the paper's method as printed (network, printed u_p, sign compensator)",
     "ours_noup": "ours without u_p",
     "hps_tuned": "the HPS of Wang et al. (exact equations, tuned)",
     "hps_shipped": "the HPS (as shipped)",
@@ -87,9 +100,9 @@ HEADLINES: tuple[Headline, ...] = (
         "The proposed method gives better results than the sliding mode of Lin & Lee "
         "(Table 1, Fig. 8).",
         "ex1_baselines",
-        "ours_tuned",
+        "net_tuned",
         "smc_tuned",
-        "ours_tuned",
+        "net_tuned",
     ),
     Headline(
         "The predictive term u_p, the paper's contribution, improves the synchronization "
@@ -113,10 +126,62 @@ HEADLINES: tuple[Headline, ...] = (
         "The proposed controller synchronizes Example 2 well beside the hybrid projective "
         "synchronization of Wang et al. (Figs. 11-12).",
         "ex2_baselines",
-        "ours_tuned",
+        "net_tuned",
         "hps_tuned",
-        "ours_tuned",
+        "net_tuned",
         ("win_rms_e1", "win_rms_e2", "win_rms_e3"),
+    ),
+)
+
+#: fracsync's recommended configuration against what a user would pick instead: the report's
+#: first lines (the shipped examples 1 and 2 estimate f + d by time delay, not by eq. 40).
+RECOMMENDED: tuple[Headline, ...] = (
+    Headline(
+        "Example 1: the recommended configuration (the time-delay estimate of f + d from the "
+        "measured states and the applied input, H = diag(1e6, 1)) has a lower steady error "
+        "than the tuned sliding mode of Lin & Lee at |u| <= 1000.",
+        "ex1_baselines",
+        "smc_tuned",
+        "ours",
+        "ours",
+        ours=True,
+    ),
+    Headline(
+        "Example 1: the time-delay estimate has a lower steady error than the paper's "
+        "estimator (eq. 40) in the same loop.",
+        "ex1_baselines",
+        "net",
+        "ours",
+        "ours",
+        ours=True,
+    ),
+    Headline(
+        "Example 1: the estimator lowers the steady error (on against off).",
+        "ex1_baselines",
+        "ours_off",
+        "ours",
+        "ours",
+        ours=True,
+    ),
+    Headline(
+        "Example 1 under measurement noise (sigma = 0.01 on both slave states): the "
+        "recommended configuration has a lower steady error than the tuned sliding mode.",
+        "ex1_baselines",
+        "smc_tuned_noise",
+        "ours_noise",
+        "ours_noise",
+        ours=True,
+    ),
+    Headline(
+        "Example 2: the recommended configuration (the time-delay estimate per channel, "
+        "Example 1's settings) has a lower steady error than the HPS of Wang et al. given the "
+        "slave's exact equations.",
+        "ex2_baselines",
+        "hps_tuned",
+        "ours_shipped",
+        "ours_shipped",
+        ("win_rms_e1", "win_rms_e2", "win_rms_e3"),
+        ours=True,
     ),
 )
 
@@ -158,17 +223,10 @@ def _status(rows: Sequence[Mapping[str, Any]], side: str, ours: bool = False) ->
     return "Not shown"
 
 
-def headline_lines(summary: Mapping[str, Any]) -> list[str]:
-    """The report's first lines: each of the paper's claims, reproduced or not, measured."""
-    rows = summary["rows"]
-    out = ["## What reproduces and what does not", ""]
-    if summary.get("t_final") is not None:
-        out += [
-            f"(Shortened to {summary['t_final']:g} s and a few draws: a smoke run of the "
-            "machinery; the verdicts below say nothing about the method.)",
-            "",
-        ]
-    for h in HEADLINES:
+def _headline_rows(rows: Sequence[Mapping[str, Any]], headlines: Sequence[Headline]) -> list[str]:
+    """One line per headline whose comparison is in ``rows``: its status and its intervals."""
+    out = []
+    for h in headlines:
         found = [r for m in h.metrics if (r := find(rows, h.spec, h.a, h.b, m)) is not None]
         if not found:
             continue
@@ -185,6 +243,31 @@ def headline_lines(summary: Mapping[str, Any]) -> list[str]:
             f"- **{status}.** {h.claim} Over {first['n']} held-out draws "
             f"({first['population']}; window {first['window']} s): " + "; ".join(parts) + "."
         )
+    return out
+
+
+def headline_lines(summary: Mapping[str, Any]) -> list[str]:
+    """The report's first lines: each of the paper's claims, reproduced or not, measured."""
+    rows = summary["rows"]
+    out = ["## What reproduces and what does not", ""]
+    if summary.get("t_final") is not None:
+        out += [
+            f"(Shortened to {summary['t_final']:g} s and a few draws: a smoke run of the "
+            "machinery; the verdicts below say nothing about the method.)",
+            "",
+        ]
+    recommended = _headline_rows(rows, RECOMMENDED)
+    if recommended:
+        out += [
+            "What fracsync's recommended configuration (the shipped examples 1 and 2) changes "
+            "against what a user would pick instead, measured like for like:",
+            "",
+            *recommended,
+            "",
+            "The paper's claims:",
+            "",
+        ]
+    out += _headline_rows(rows, HEADLINES)
     out += _why_lines(rows)
     out += [
         "",
@@ -219,12 +302,13 @@ class Why:
 WHYS: tuple[Why, ...] = (
     Why(
         "ex1_baselines",
-        "ideal",
+        "net_ideal",
         "smc_tuned",
         "win_rms_e1",
-        "Why the sliding mode wins in Example 1: given the exact f, ours against the sliding "
-        "mode (which learns f) is {d} on the steady RMS of e1 ({verdict}).",
-        " So the gap above is ours' estimate of f, not the law, the compensator or u_p.",
+        "Why the sliding mode wins against the paper's method in Example 1: given the exact f, "
+        "the paper's loop against the sliding mode (which learns f) is {d} on the steady RMS "
+        "of e1 ({verdict}).",
+        " So the gap above is the network's estimate of f, not the law, the compensator or u_p.",
         " The exact f closes only part of the gap above.",
     ),
     Why(

@@ -93,7 +93,8 @@ def example1_section(s: Mapping[str, Any]) -> list[str]:
         "error included, a metric dominated by the transient (single runs at the paper's initial "
         "state). `rnt2fnn` and `rnt1fnn` are the paper's method as printed (its u_p and sign "
         "compensator; `rnt1fnn` has u_p = 0 since a symmetric type-1 psi has no step "
-        "response); `working` is fracsync's recommended configuration as shipped (the working "
+        "response); `working` is fracsync's recommended configuration as shipped (the "
+        "time-delay estimate of f + d in place of the network, H = diag(1e6, 1), the working "
         "u_p, a smooth compensator by rule); `oracle_up` the recommended loop with u_p from the "
         "exact residual, clipped to the same bound (a reference, not a controller):",
         "",
@@ -107,8 +108,9 @@ def example1_section(s: Mapping[str, Any]) -> list[str]:
         "time, `steady_rms` the RMS after it — the steady-state error of each variant). "
         "`rnt2fnn` and `rnt1fnn` are the paper's method as printed; `working` is fracsync's "
         "recommended configuration as shipped, and every row below it changes one part of "
-        "`working`. Single runs at the paper's initial state: the population verdicts are in "
-        "'Comparisons over held-out populations'.",
+        "`working` (`network`: the paper's estimator in its place; `singleton` and "
+        "`no_recurrence` change that network). Single runs at the paper's initial state: the "
+        "population verdicts are in 'Comparisons over held-out populations'.",
         "",
     ]
     out += [

@@ -26,7 +26,7 @@ from ...viz import save_figure
 from ...viz.studies import plot_noise
 from .._files import write_csv as _write_csv
 from ..closedloop import build_closed_loop, example_config, run_closed_loop
-from ..config import PRINTED, every_network
+from ..config import every_network, printed_preset
 from ..progress import Progress
 from ..registry import RunOutput, merge_config, register_experiment
 from ._sweeps import mean_ci, run_sweeps
@@ -47,7 +47,7 @@ NOISE_LEVELS: tuple[float, ...] = (0.0, 0.01, 0.03, 0.1, 0.3)
 
 
 #: The variants compared, as controller overrides of Example 1 with the printed preset
-#: (:data:`~fracsync.experiments.config.PRINTED`; the first is the paper's).
+#: (:func:`~fracsync.experiments.config.printed_preset`; the first is the paper's).
 NOISE_VARIANTS: dict[str, dict[str, Any]] = {
     "t2_nonsingleton": {},
     "t2_singleton": every_network(fuzzifier="singleton"),
@@ -90,7 +90,7 @@ _NOISE_DEFAULTS: dict[str, Any] = {
 
 def _noise_configs(config: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
     """The closed-loop config of each variant of a noise run (``config`` as the experiment's)."""
-    base = merge_config(example_config("example1"), PRINTED)  # the paper's method
+    base = merge_config(example_config("example1"), printed_preset("example1"))  # the paper's
     run = {
         "t_final": float(config["t_final"]),
         "settle_time": float(config["settle_time"]),
@@ -290,6 +290,6 @@ def specs(t_final: float | None = None) -> list[dict[str, Any]]:
 
 def check(t_final: float | None = None) -> None:
     """Build every variant's closed loop without running it (a bad config fails now)."""
-    base = merge_config(example_config("example1"), PRINTED)
+    base = merge_config(example_config("example1"), printed_preset("example1"))
     for variant, over in NOISE_VARIANTS.items():
         build_closed_loop(merge_config(base, {"controller": over}), source=f"noise ({variant})")

@@ -29,7 +29,7 @@ from ...viz import save_figure
 from ...viz.studies import plot_table2
 from .._files import write_csv as _write_csv
 from ..closedloop import build_closed_loop, example_config, run_closed_loop
-from ..config import PRINTED
+from ..config import printed_preset
 from ..progress import Progress
 from ..registry import RunOutput, merge_config, register_experiment
 from ..warmup import register_loop_config
@@ -132,8 +132,8 @@ def table2_config(params: Mapping[str, Any]) -> dict[str, Any]:
         tau = kappa * dt
         over["master"] = {"params": {"tau": tau}}
         over["plant"] = {"params": {"tau": tau}}
-    # Table 2 reproduces the paper's method: its psi, NMPC and compensator as printed
-    return merge_config(merge_config(cfg, PRINTED), over)
+    # Table 2 reproduces the paper's method: its estimator, psi, NMPC and compensator as printed
+    return merge_config(merge_config(cfg, printed_preset(name)), over)
 
 
 # the parent fills the kernel cache with these loops before a pool starts (compile once)
