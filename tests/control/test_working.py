@@ -19,6 +19,7 @@ from fracsync.control import (
     ControllerConfig,
     SynchronizingController,
     WorkingPredictiveController,
+    _kernels,
 )
 from fracsync.control.config import (
     CompensatorConfig,
@@ -127,6 +128,25 @@ def test_gate_keeps_u_p_zero_while_psi_does_not_beat_persistence() -> None:
         e += 1e-3 * rng.normal()
     assert np.all(np.asarray(ups) == 0.0)
     assert pred.skill <= 0.0
+
+
+@pytest.mark.parametrize("use_jit", [False, True])
+def test_gate_stays_closed_on_measurement_noise_psi_only_predicts_reversing(use_jit: bool) -> None:
+    # a constant true error measured with white noise: persistence errs by 2 sigma^2 and psi,
+    # from the last increments, can beat it by predicting the noise's reversal (no control
+    # authority); the smoothed mean errs by about sigma^2 and keeps the gate closed
+    pred = _predictor(use_jit=use_jit, skill_window=50)
+    rng = np.random.default_rng(3)
+    ups = [pred.step([0.3 + 0.01 * rng.normal()], 0.0, 1.0) for _ in range(3000)]
+    assert np.all(np.asarray(ups) == 0.0) and not pred.last.active
+    if use_jit:
+        kf = pred._kf
+        m = [kf[_kernels.WK_MSE], kf[_kernels.WK_MSE + 1], kf[_kernels.WK_MSES]]
+    else:
+        m = list(pred._mse)
+    assert m[0] < m[1]  # psi beats persistence: the gate of persistence alone would open
+    assert m[2] < m[0]  # but not the noise floor
+    assert m[2] == pytest.approx(1e-4, rel=0.3)  # the smoothed mean errs by about sigma^2
 
 
 def test_gate_opens_on_a_predictable_plant_and_u_p_decays_when_skill_is_lost() -> None:

@@ -267,7 +267,9 @@ WK_MSE = 5  # mse of psi, mse of persistence (2 entries)
 WK_NSCORED = 7  # predictions scored
 WK_EHAT = 8  # the last a-priori prediction of e_n
 WK_ACTIVE = 9  # the gate at the last sample
-WK_NF = 10
+WK_MSES = 10  # mse of the smoothed predictor (the noise floor's reference)
+WK_EBAR = 11  # the exponentially smoothed e_n
+WK_NF = 12
 
 # Layout of ``ipar``: n, na, nb, Np, Nc, M, skill_window, compensator code; of ``par``: c, s_y,
 # s_u, s_e, max_up, du, decay, 1 / skill_window, forgetting, u_c gain, u_c width.
@@ -622,23 +624,32 @@ def working_sample(ev: Array, u_c: float, u_rest: float, fb: Array, ib: IntArray
             kf[WK_EHAT] = e_hat
             err = ev[n - 1] - e_hat
             a = par[7]
+            errs = ev[n - 1] - kf[WK_EBAR]
             kf[WK_MSE] += a * (err * err - kf[WK_MSE])
             kf[WK_MSE + 1] += a * (dy * dy - kf[WK_MSE + 1])
+            kf[WK_MSES] += a * (errs * errs - kf[WK_MSES])
             kf[WK_NSCORED] += 1.0
             r = rls_update(P, theta, Phi, dy / sy, par[8], -1.0, Pphi, kvec)
             if not math.isfinite(r):
                 return 1
+        kf[WK_EBAR] += par[7] * (ev[n - 1] - kf[WK_EBAR])
         for i in range(na - 1, 0, -1):
             dyl[i] = dyl[i - 1]
         dyl[0] = dy
     else:
         for i in range(n):
             newE[i] = 0.0
+        kf[WK_EBAR] = ev[n - 1]
     for i in range(n):
         dE[i] = newE[i]
         e[i] = ev[i]
     ready = k >= max(na, nb)
-    active = ready and kf[WK_NSCORED] >= win and kf[WK_MSE] < kf[WK_MSE + 1]
+    active = (
+        ready
+        and kf[WK_NSCORED] >= win
+        and kf[WK_MSE] < kf[WK_MSE + 1]
+        and kf[WK_MSE] < kf[WK_MSES]
+    )
     # 2.-4. the NMPC while the gate is open
     u_p_prev = kf[WK_UP]
     du_held = (u_rest + u_p_prev - kf[WK_UPREV]) if k > 0 else 0.0

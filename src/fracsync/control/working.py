@@ -72,10 +72,15 @@ The NMPC (eqs. 21-33 with the model above)
     time constant the user gives, e.g. of a plant slower than (7) says): :func:`horizon`.
 
 Act only on a model that predicts (the skill gate)
-    ``psi``'s one-step prediction error of ``e_n`` and that of the persistence predictor
-    ``e_n(t+1) = e_n(t)`` are averaged with the same exponential window (``skill_window``
-    samples). While ``psi``'s mean square error is not smaller, or before ``skill_window``
-    predictions have been scored, ``u_p`` is not computed: it decays to 0 by the factor
+    ``psi``'s one-step prediction error of ``e_n`` and those of two reference predictors are
+    averaged with the same exponential window (``skill_window`` samples): persistence,
+    ``e_n(t+1) = e_n(t)``, and the noise floor's, ``e_n(t+1) = ebar(t)`` with ``ebar`` the
+    exponential mean of ``e_n`` over that window. Under white measurement noise of variance
+    ``sigma^2`` persistence errs by ``2 sigma^2`` and a model of the increments can beat it by
+    predicting the noise's own reversal, which is no control authority; the smoothed mean errs
+    by about ``sigma^2``, so ``psi`` must predict better than the noise floor. While ``psi``'s
+    mean square error is not smaller than both, or before ``skill_window`` predictions have
+    been scored, ``u_p`` is not computed: it decays to 0 by the factor
     ``1 - 1/Np`` per sample, and RLS keeps learning. With ``theta(0) = 0`` the model predicts
     ``Delta e_n = 0``, i.e. persistence, so the start is decided by data: there is no
     start-up kick from the curvature of an untrained network.
@@ -270,7 +275,8 @@ class WorkingInfo(NamedTuple):
     dU: Array
     """The optimal increments (empty while the gate is closed)."""
     skill: float
-    """``1 - mse(psi) / mse(persistence)`` over the window (0 before any prediction)."""
+    """``1 - mse(psi) / min(mse(persistence), mse(smoothed))`` over the window (0 before any
+    prediction)."""
     active: bool
     """Whether the gate was open (``u_p`` computed by the NMPC) at this sample."""
     u_p: float
@@ -415,7 +421,8 @@ class WorkingPredictiveController:
         self._u_p = 0.0
         self._uc_prev = 0.0
         self._k = 0
-        self._mse = np.zeros(2)  # psi, persistence
+        self._mse = np.zeros(3)  # psi, persistence, the smoothed e_n
+        self._ebar = 0.0  # e_n smoothed over the skill window
         self._n_scored = 0
         self._e_hat = math.nan
         self._last: WorkingInfo | None = None
@@ -452,9 +459,15 @@ class WorkingPredictiveController:
 
     @property
     def skill(self) -> float:
-        """``1 - mse(psi) / mse(persistence)`` over the window (0 before any prediction)."""
-        m = self._mse if not self.use_jit else self._kf[_kernels.WK_MSE : _kernels.WK_MSE + 2]
-        return 0.0 if not m[1] > 0.0 else 1.0 - float(m[0] / m[1])
+        """``1 - mse(psi) / min(mse(persistence), mse(smoothed))`` over the window (0 before
+        any prediction): positive while the gate may open."""
+        if self.use_jit:
+            kf = self._kf
+            m = (kf[_kernels.WK_MSE], kf[_kernels.WK_MSE + 1], kf[_kernels.WK_MSES])
+        else:
+            m = (self._mse[0], self._mse[1], self._mse[2])
+        ref = min(m[1], m[2])
+        return 0.0 if not ref > 0.0 else 1.0 - float(m[0] / ref)
 
     def input_gain(self, e_n: float = 0.0) -> float:
         """The learnt one-sample effect of ``u`` on ``e_n`` at the operating point ``e_n``.
@@ -557,17 +570,25 @@ class WorkingPredictiveController:
                 self._e_hat = float(self._e[n - 1]) + self.sy * float(self._Phi.dot(theta))
                 err = float(ev[n - 1]) - self._e_hat
                 a = 1.0 / self.skill_window
-                self._mse += a * (np.array([err * err, dy * dy]) - self._mse)
+                errs = float(ev[n - 1]) - self._ebar
+                self._mse += a * (np.array([err * err, dy * dy, errs * errs]) - self._mse)
                 self._n_scored += 1
                 self.learner.update(self._Phi, dy / self.sy)
+            self._ebar += (1.0 / self.skill_window) * (float(ev[n - 1]) - self._ebar)
             self._dyl[1:] = self._dyl[:-1].copy()
             self._dyl[0] = dy
         else:
             dE = np.zeros(n)
+            self._ebar = float(ev[n - 1])
         self._e = ev.copy()
         self._dE = dE
         ready = self._k >= max(self.na, self.nb)
-        active = ready and self._n_scored >= self.skill_window and bool(self._mse[0] < self._mse[1])
+        active = (
+            ready
+            and self._n_scored >= self.skill_window
+            and bool(self._mse[0] < self._mse[1])
+            and bool(self._mse[0] < self._mse[2])
+        )
         # 2.-4. the NMPC while the gate is open
         du_held = (u_rest + self._u_p - self._u_prev) if self._k > 0 else 0.0
         E_free = g = dU = np.zeros(0)
