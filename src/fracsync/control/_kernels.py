@@ -645,10 +645,7 @@ def working_sample(ev: Array, u_c: float, u_rest: float, fb: Array, ib: IntArray
         e[i] = ev[i]
     ready = k >= max(na, nb)
     active = (
-        ready
-        and kf[WK_NSCORED] >= win
-        and kf[WK_MSE] < kf[WK_MSE + 1]
-        and kf[WK_MSE] < kf[WK_MSES]
+        ready and kf[WK_NSCORED] >= win and kf[WK_MSE] < kf[WK_MSE + 1] and kf[WK_MSE] < kf[WK_MSES]
     )
     # 2.-4. the NMPC while the gate is open
     u_p_prev = kf[WK_UP]
