@@ -140,6 +140,40 @@ def test_the_command_refuses_a_space_that_does_not_fit_the_config(
     assert not (out / "study.db").exists()
 
 
+@pytest.mark.parametrize(
+    ("config", "params", "expected"),
+    [
+        ("", '"controller.estimator.gamma" = { loguniform = [1e5, 3e6] }', "kind is 'tde'"),
+        ("", '"controller.estimator.network.sigma" = { loguniform = [0.5, 2.0], scale = true }',
+         "no adaptation rate or network"),
+        ('[controller.estimator]\nkind = "network"\n',
+         '"controller.estimator.tde.time_constant" = { uniform = [0.0, 0.01] }',
+         "reads no time-delay estimate"),
+        ("[controller.estimator]\nenabled = false\n",
+         '"controller.estimator.gamma" = { loguniform = [1e5, 3e6] }', "enabled is false"),
+    ],
+)  # fmt: skip
+def test_a_parameter_the_estimator_never_reads_is_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], config: str, params: str, expected: str
+) -> None:
+    # Example 1 ships the time-delay estimate: a search over the network's rate would run the
+    # same loop in every trial
+    cfg, space = _files(tmp_path, params)
+    cfg.write_text('experiment = "example1"\n' + config)
+    out = tmp_path / "out"
+    assert main(["tune", str(cfg), "--space", str(space), "--out", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "space.toml" in err and "has no effect" in err and expected in err, err
+    assert not out.exists() or not (out / "study.db").exists()
+    # searching the kind too makes the rate meaningful again
+    both = params + '\n"controller.estimator.kind" = { choice = ["tde", "network"] }'
+    _, space2 = _files(tmp_path, both)
+    from fracsync.experiments.config import resolve_config
+    from fracsync.experiments.tune import _check_params, load_space
+
+    _check_params(load_space(space2), resolve_config({"experiment": "example1"}))
+
+
 def test_a_missing_file_and_a_missing_optuna_are_clear(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:

@@ -347,7 +347,42 @@ def _nest(flat: Mapping[str, Any]) -> dict[str, Any]:
     return out
 
 
+#: Keys of ``controller.estimator`` each estimator kind does not read (a search over them
+#: would run the same loop in every trial).
+_UNREAD_BY_KIND: dict[str, tuple[str, ...]] = {
+    "tde": ("gamma", "network.", "adaptive_order", "theta_radius", "composite."),
+    "network": ("tde.", "composite."),
+    "composite": (),
+}
+
+
+def _unread_reason(key: str, resolved: Mapping[str, Any], searched: set[str]) -> str | None:
+    """Why the estimator of ``resolved`` never reads ``key`` (``None``: it does, or the space
+    also searches the estimator's kind or switch)."""
+    prefix = "controller.estimator."
+    if not key.startswith(prefix) or searched & {prefix + "kind", prefix + "enabled"}:
+        return None
+    est = resolved.get("controller", {}).get("estimator", {})
+    rest = key[len(prefix) :]
+    if not est.get("enabled", True) and rest not in ("enabled", "kind"):
+        return "has no effect: the config's controller.estimator.enabled is false"
+    kind = str(est.get("kind", "network"))
+    if any(
+        rest == u or (u.endswith(".") and rest.startswith(u)) for u in _UNREAD_BY_KIND.get(kind, ())
+    ):
+        what = {
+            "tde": "the time-delay estimate has no adaptation rate or network",
+            "network": "the network's law (40) reads no time-delay estimate",
+        }.get(kind, "")
+        return (
+            f"has no effect: the config's controller.estimator.kind is {kind!r} ({what}); "
+            "set the kind in the config, or search it too (choice)"
+        )
+    return None
+
+
 def _check_params(space: TuneSpace, resolved: Mapping[str, Any]) -> None:
+    searched = {p.key for p in space.params}
     for p in space.params:
         where = f"params.{p.key}"
         try:
@@ -359,6 +394,9 @@ def _check_params(space: TuneSpace, resolved: Mapping[str, Any]) -> None:
             if p.key.startswith("controller.") and old in MOVED:
                 raise _fail(space.source, where, moved_to(old, "controller.")) from None
             raise _fail(space.source, where, "not a key of the config") from None
+        reason = _unread_reason(p.key, resolved, searched)
+        if reason is not None:
+            raise _fail(space.source, where, reason)
         if p.scale and not (isinstance(value, list) and value):
             raise _fail(
                 space.source, f"{where}.scale", f"scales a list; the config's value is {value!r}"
