@@ -23,6 +23,7 @@ from fracsync.experiments.setup import (
     partition_rule,
     plant_time_scale,
     setup_text,
+    surface_weight_rule,
     write_setup,
 )
 
@@ -453,8 +454,20 @@ def test_a_base_value_that_does_not_fit_the_plant_is_named_as_the_bases(
     assert "comes from the base experiment example1: the file does not set" in err
     res = derive_setup(cfg, probe_time=0.1, max_probes=2)
     (h,) = [d for d in res.derived if d.key == "controller.feedback.H"]
-    assert h.value == 1.0 and "example1's H is (2, 2)" in h.rule
-    assert res.user["controller"]["feedback"]["H"] == 1.0
+    assert h.value == surface_weight_rule([1000.0, 300.0, 30.0])[0]
+    assert h.value[0][0] == 1e7 and "example1's H is (2, 2)" in h.rule
+    assert res.user["controller"]["feedback"]["H"] == h.value
+
+
+def test_the_surface_weight_rule_nears_the_nominal_surface() -> None:
+    from fracsync.control import companion_matrix, input_vector, lyapunov_P
+
+    H, h = surface_weight_rule([900.0, 30.0])
+    assert h == 1e6 and H == [[1e6, 0.0], [0.0, 1.0]]  # what example1.toml ships
+    pb = lyapunov_P(companion_matrix([900.0, 30.0]), np.asarray(H)) @ input_vector(2)
+    # s = Pb_1 e1 + Pb_2 e2: the ratio approaches its bound 1 / k2 from above (SPR)
+    assert 1 / 30 < pb[1] / pb[0] < 1.001 / 30
+    assert surface_weight_rule([1000.0, 300.0, 30.0])[1] == 1e7
 
 
 def test_a_files_own_h_of_the_wrong_shape_is_the_files_fault(tmp_path: Path) -> None:
@@ -474,7 +487,9 @@ def test_setup_judges_its_controller_and_exits_5_when_it_is_not_worth_using(
     status = main(["setup", str(cfg), "--out", str(out), "--probe-time", "1.0"])
     err = capsys.readouterr().err
     assert status == 5 and out.is_file()
-    assert "the estimator does not help: with f_hat off" in err
+    # the rate probes go down to where the network does nothing: a tie is said, not failed
+    assert "the estimator neither helps nor hurts here" in err
+    assert "does not synchronise from start 0" in err  # the 1 s probe's steady window
     assert "is written for inspection" in err
     # the probes went below the first rate (its best was the lowest), and stopped there
     assert "(below the first)" in err

@@ -80,6 +80,7 @@ __all__ = [
     "partition_rule",
     "plant_time_scale",
     "setup_text",
+    "surface_weight_rule",
     "toml_with_notes",
     "write_setup",
 ]
@@ -151,6 +152,41 @@ def check_gains(K: Sequence[float], order: float, H: Any = 1.0) -> tuple[float, 
     P = lyapunov_P(A, float(Hm) if Hm.ndim == 0 else Hm)
     Pb = P @ input_vector(len(K))
     return margin, float(Pb[-1])
+
+
+def surface_weight_rule(K: Sequence[float], tol: float = 1e-4) -> tuple[list[list[float]], float]:
+    """``(H, h)``: the Lyapunov weight ``H = diag(h, 1, ..., 1)`` of a chain's gains ``K``.
+
+    With the error's memory (a Caputo ``e_{i+1} = D^q e_i`` keeps the initial error's slow
+    tail) the compensator, which holds ``s = e^T P b`` at 0, sets the steady ratio of the
+    errors through the direction of ``P b``; no positive definite ``P`` gives a steeper surface
+    than the nominal dynamics' own, and ``H = diag(h, 1, ..., 1)`` approaches its limit as
+    ``h`` grows (docs/method.md, "The weight H"). ``h`` is the smallest power of 10 (from 1) at
+    which ten times more turns ``P b`` by less than ``tol`` (relative): 1e6 for Example 1's
+    ``K = [900, 30]`` (what example1.toml ships), 1e7 for ``K = [1000, 300, 30]``.
+    """
+    from ..control import companion_matrix, input_vector, lyapunov_P
+
+    n = len(K)
+    A = companion_matrix(list(K))
+    b = input_vector(n)
+
+    def direction(h: float) -> np.ndarray:
+        H = np.eye(n)
+        H[0, 0] = h
+        v = lyapunov_P(A, H) @ b
+        return v / np.linalg.norm(v)
+
+    h = 1.0
+    d = direction(h)
+    for _ in range(15):  # up to 1e15
+        d_next = direction(10.0 * h)
+        if float(np.linalg.norm(d_next - d)) < tol:
+            break
+        h, d = 10.0 * h, d_next
+    H = np.eye(n)
+    H[0, 0] = h
+    return H.tolist(), h
 
 
 #: The stabilised probe runs this many times as long as the adaptation-rate probes. One: a
@@ -447,12 +483,16 @@ def derive_setup(
                 key="controller.feedback.H",
             )
         base = user.get("experiment", "example1")
+        shape = np.shape(H)
+        H, h = surface_weight_rule(K)
+        fb["H"] = H  # the probes below run with it
         h_note = (
-            f"the identity (H = 1; eq. 37 asks only for a positive definite H): the base "
-            f"experiment {base}'s H is {np.shape(H)}, made for {np.shape(H)[0]} states, and "
-            f"this plant has {n}"
+            f"diag({h:.0e}, 1, ...): the smallest power of 10 at which ten times more turns "
+            f"P b by less than 1e-4, so that s = e^T P b nears the surface of the nominal error "
+            f"dynamics (eq. 37 asks only for a positive definite H; docs/method.md, 'The "
+            f"weight H'); the base experiment {base}'s H is {shape}, made for {shape[0]} "
+            f"states, and this plant has {n}"
         )
-        H = fb["H"] = 1.0  # the probes below run with it
     try:
         margin, Pb_n = check_gains(K, q, H)
     except ValueError as exc:  # Lyapunov's H, or Matignon's K
@@ -482,7 +522,7 @@ def derive_setup(
         derived.append(Derived(key, value, rule))
 
     if h_note is not None:
-        derived.append(Derived("controller.feedback.H", 1.0, h_note))
+        derived.append(Derived("controller.feedback.H", H, h_note))
     derived.append(
         Derived(
             "controller.feedback.K",
@@ -710,6 +750,8 @@ def derive_setup(
     judged, problems = judge_setup(
         [cfg for _, cfg in starts], chosen, t_probe, settle, n_err, [r[2] for r in runs], src
     )
+    for line in judged["notes"]:
+        say(f"setup: note: {line}")
     for line in problems:
         say(f"setup: {line}")
     signals = {
@@ -776,6 +818,8 @@ def _finish_tde(
     judged, problems = judge_setup(
         [cfg for _, cfg in starts], derived_ctrl, t_probe, settle, n_err, [r[2] for r in runs], src
     )
+    for line in judged["notes"]:
+        say(f"setup: note: {line}")
     for line in problems:
         say(f"setup: {line}")
     signals = {
@@ -862,16 +906,31 @@ def judge_setup(
     off_scores = [r["estimator_off"]["score"] for r in rows]
     mean_on = float(np.mean(on)) if all(map(math.isfinite, on)) else math.inf
     mean_off = float(np.mean(off_scores)) if all(map(math.isfinite, off_scores)) else math.inf
-    if not mean_on < mean_off - SCORE_TOL:
-        wins = sum(b <= a for a, b in zip(on, off_scores, strict=True))
+    notes: list[str] = []
+    wins = sum(b <= a for a, b in zip(on, off_scores, strict=True))
+    if not mean_on <= mean_off + SCORE_TOL:  # the estimator makes it worse
         problems.append(
-            "the estimator does not help: with f_hat off the steady errors are as small or "
-            f"smaller (score {mean_off:.3f} vs {mean_on:.3f} with it, sum of log10 steady RMS "
+            "the estimator does not help: with f_hat off the steady errors are smaller "
+            f"(score {mean_off:.3f} vs {mean_on:.3f} with it, sum of log10 steady RMS "
             f"e_i; not larger on {wins} of {len(rows)} starts); set "
             "controller.estimator.enabled = false, or probe from more initial states "
             "(--population)"
         )
-    return {"starts": rows, "mean_score": mean_on, "mean_score_estimator_off": mean_off}, problems
+    elif not mean_on < mean_off - SCORE_TOL:  # a tie: kept, and said
+        notes.append(
+            "the estimator neither helps nor hurts here (score "
+            f"{mean_on:.3f} with it, {mean_off:.3f} with f_hat off, within {SCORE_TOL:g}): the "
+            "plant's unknown part is small against K e over the probe, or the steady error is "
+            "set by something no estimator removes (the fractional memory of the initial "
+            "error); it is kept for the disturbances the probe did not meet"
+        )
+    judged = {
+        "starts": rows,
+        "mean_score": mean_on,
+        "mean_score_estimator_off": mean_off,
+        "notes": notes,
+    }
+    return judged, problems
 
 
 # --------------------------------------------------------------------------------------------
