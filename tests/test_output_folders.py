@@ -69,7 +69,7 @@ n = 2
 [population]
 "plant.params.x0" = { uniform = [[-0.5, 0.5], [-1.0, 1.0]] }
 [params]
-"controller.estimator.gamma" = { loguniform = [1e5, 3e6] }
+"controller.compensator.max_eps" = { uniform = [0.5, 2.0] }
 """
 
 

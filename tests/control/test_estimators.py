@@ -17,8 +17,8 @@ from fracsync.control import (
     TimeDelayEstimator,
 )
 from fracsync.control.config import FeedbackConfig, PredictorConfig
+from fracsync.control.ideal import TrueUnknown
 from fracsync.control.saturation import Saturated
-from fracsync.control.synchronizing import TrueUnknown
 from fracsync.experiments.closedloop import (
     ConfigError,
     build_controller,

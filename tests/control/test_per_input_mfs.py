@@ -7,7 +7,7 @@ import pytest
 
 from fracsync.control import ControllerConfig
 from fracsync.control.config import ConfigFieldError
-from fracsync.control.synchronizing import build_f_network
+from fracsync.control.parts import build_f_network
 from fracsync.fuzzy import RNT2FNN
 
 SHARED = {"centers": [-10.0, 0.0, 10.0], "sigma": [5.0, 10.0], "input_sigma": [0.01, 0.1]}

@@ -22,8 +22,8 @@ from fracsync.control.config import (
     PredictorConfig,
     PrintedPredictorConfig,
 )
+from fracsync.control.parts import build_psi_network
 from fracsync.control.predictive import PsiInputs
-from fracsync.control.synchronizing import build_psi_network
 
 from ._models import LinearModel
 

@@ -28,7 +28,7 @@ from fracsync.control.config import (
     PredictorConfig,
     WorkingPredictorConfig,
 )
-from fracsync.control.synchronizing import build_working_psi
+from fracsync.control.parts import build_working_psi
 from fracsync.control.working import (
     bryson_weights,
     horizon,
@@ -353,7 +353,7 @@ def test_control_horizon_must_fit_the_horizon() -> None:
 
 
 def test_psi_network_is_refused_with_the_working_predictor() -> None:
-    from fracsync.control.synchronizing import build_psi_network
+    from fracsync.control.parts import build_psi_network
 
     cfg = ControllerConfig()
     with pytest.raises(ValueError, match="predictor='printed'"):

@@ -175,7 +175,7 @@ def test_parts_without_a_compiled_form_take_the_parts_path(monkeypatch: Any) -> 
 
 def test_a_network_with_its_own_regressor_is_called_as_written() -> None:
     """A subclass that evaluates otherwise has no sample view: the controller calls it."""
-    from fracsync.control.synchronizing import build_f_network
+    from fracsync.control.parts import build_f_network
 
     config = _build("example1", None)[3].config
     net = build_f_network(config)

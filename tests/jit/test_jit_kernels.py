@@ -21,8 +21,8 @@ pytest.importorskip("numba")
 from _examples import network_example
 from fracsync._jit import jit_available
 from fracsync.control import PredictiveController
+from fracsync.control.parts import build_f_network, build_psi_network
 from fracsync.control.predictive import dynamic_matrix, predictive_increments
-from fracsync.control.synchronizing import build_f_network, build_psi_network
 from fracsync.experiments.closedloop import (
     build_controller,
     build_system,

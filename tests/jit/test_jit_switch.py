@@ -17,7 +17,7 @@ from fracsync._jit import jit_available, jit_default
 from fracsync.fuzzy import RLS, RNT2FNN
 from fracsync.fuzzy import _kernels
 from fracsync.control import ControllerConfig
-from fracsync.control.synchronizing import build_psi_network
+from fracsync.control.parts import build_psi_network
 from fracsync.control.predictive import PredictiveController
 import os
 

@@ -7,9 +7,14 @@
   skill gate);
 - :mod:`~fracsync.control.config`: :class:`ControllerConfig`, the law's configuration as a
   tree of one part per term of eq. (6) (feedback, estimator, compensator, predictor);
+- :mod:`~fracsync.control.estimators`: the time-delay estimate of ``f + d``;
+- :mod:`~fracsync.control.parts`: the builders of the law's networks and working NMPC;
 - :mod:`~fracsync.control.synchronizing`: the law (6) with (40), (44) and ``u_p``;
-  :class:`ChannelBank` (one law per channel, called as one controller) and
-  :func:`make_channel_bank` (builds one for a ``"channels"`` pair, Example 2 of the paper);
+- :mod:`~fracsync.control.compat`: whether a master, a slave and a config fit together;
+- :mod:`~fracsync.control.channels`: :class:`ChannelBank` (one law per channel, called as one
+  controller) and :func:`make_channel_bank` (builds one for a ``"channels"`` pair, Example 2);
+- :mod:`~fracsync.control.ideal`: the reference controllers (the exact ``f``, the oracle
+  ``u_p``);
 - :mod:`~fracsync.control.baselines`: the baselines the paper compares against, and a PID.
 
 ``__all__`` lists what a user of the controller needs. The predictive controller's pieces
@@ -18,6 +23,10 @@ pair check ``check_compatible`` stay importable from here and from their modules
 internals.
 """
 
+from .channels import ChannelBank
+from .channels import channel_bank as channel_bank  # the factory's former name
+from .channels import channel_bank as make_channel_bank
+from .compat import check_compatible as check_compatible
 from .compensators import SignCompensator, SmoothCompensator, boundary_layer
 from .config import (
     CompensatorConfig,
@@ -34,23 +43,14 @@ from .config import (
 )
 from .design import check_matignon, companion_matrix, input_vector, lyapunov_P, matignon_margin
 from .estimators import TimeDelayEstimator
+from .ideal import IdealEstimator, OracleResidual
+from .parts import build_f_network, build_psi_network
 from .predictive import Learner, PredictiveController, RegressorModel
 from .predictive import PredictionInfo as PredictionInfo
 from .predictive import PsiInputs as PsiInputs
 from .predictive import dynamic_matrix as dynamic_matrix
 from .predictive import predictive_increments as predictive_increments
-from .synchronizing import (
-    ChannelBank,
-    ControlOutput,
-    IdealEstimator,
-    OracleResidual,
-    SynchronizingController,
-    build_f_network,
-    build_psi_network,
-)
-from .synchronizing import channel_bank as channel_bank  # the factory's former name
-from .synchronizing import channel_bank as make_channel_bank
-from .synchronizing import check_compatible as check_compatible
+from .synchronizing import ControlOutput, SynchronizingController
 from .working import CompensatorModel, WorkingInfo, WorkingPredictiveController
 
 __all__ = [

@@ -1,56 +1,40 @@
-r"""The synchronizing controller of eq. (6) and its configuration.
+r"""The synchronizing controller of eq. (6).
 
 .. math::  u = -\hat f - K^T e + D^q y_n + u_c + u_p                     \qquad (6)
 
 with ``e = x - y`` (eq. 5; note the paper's Table 1 reports ``e_1 = y_1 - x_1``, the opposite
-sign, which does not change an MSE), ``f_hat = theta^T zeta(x)`` from a fuzzy network adapted
-by ``D^q theta = gamma e^T P b zeta`` (40), the compensator ``u_c`` of eq. (44) and the
+sign, which does not change an MSE), ``f_hat`` the estimate of the slave's unknown part (the
+network of eqs. 10-17 adapted by ``D^q theta = gamma e^T P b zeta``, eq. 40, or the time-delay
+estimate of :mod:`fracsync.control.estimators`), the compensator ``u_c`` of eq. (44) and the
 predictive term ``u_p`` of Section 4. Every part can be switched off for ablations.
 
-Per-channel systems (Example 2) are controlled with one :class:`SynchronizingController` per
-state (``channel=i``, ``K`` of length 1, the network fed the whole slave state); see
-:class:`ChannelBank` and :func:`channel_bank`.
-
-The configuration, :class:`~fracsync.control.config.ControllerConfig` (a tree of one part per
-term of eq. 6), and its checks live in :mod:`fracsync.control.config`.
-
-(Over 500 lines: the controller is about 240 of them, the two reference controllers
-(:class:`IdealEstimator`, :class:`OracleResidual`) and the network builders the rest; kept
-whole because they share the controller's internals.)
+Elsewhere: the configuration tree and its checks (:mod:`fracsync.control.config`), the parts'
+builders (:mod:`fracsync.control.parts`), the compatibility check
+(:mod:`fracsync.control.compat`), per-channel plants (:mod:`fracsync.control.channels`) and
+the reference controllers (:mod:`fracsync.control.ideal`). (Over 500 lines: the controller
+alone, its numpy sample and the packing of its compiled twin, which share its state.)
 """
 
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
 from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
 from .._jit import resolve_use_jit
-from ..fde.delay import DelayBuffer
 from . import _kernels
+from .compat import check_compatible
 from .compensators import SignCompensator, SmoothCompensator
-from .config import ConfigFieldError, ControllerConfig, NetworkSpec
+from .config import ConfigFieldError, ControllerConfig
 from .design import check_matignon, companion_matrix, input_vector, lyapunov_P
 from .estimators import TimeDelayEstimator, newest_weight
+from .parts import build_f_network, build_psi_network, build_working_predictor
 from .predictive import PredictiveController, RegressorModel
-from .working import CompensatorModel, WorkingPredictiveController
+from .working import WorkingPredictiveController
 
-__all__ = [
-    "ChannelBank",
-    "ControlOutput",
-    "ControllerConfig",
-    "IdealEstimator",
-    "OracleResidual",
-    "SynchronizingController",
-    "build_f_network",
-    "build_psi_network",
-    "build_working_psi",
-    "channel_bank",
-    "check_compatible",
-]
+__all__ = ["ControlOutput", "ControllerConfig", "SynchronizingController"]
 
 Array = NDArray[np.float64]
 
@@ -75,106 +59,6 @@ class ControlOutput(NamedTuple):
     u_p: float
     dqy_n: float
     """The master's ``D^q y_n`` that was fed forward."""
-
-
-def _network(
-    spec: NetworkSpec, centers: Any, sigma: Any, scale: Any = 1.0, input_sigma: Any = None
-) -> Any:
-    """An RNT2FNN (or, for ``spec.kind = "type1"``, an RNT1FNN on the interval midpoints).
-
-    ``sigma`` is the MF width interval; the input widths are ``input_sigma`` (default
-    ``spec.input_sigma``) times ``scale`` (a number or one per input).
-    """
-    from ..fuzzy import RNT1FNN, RNT2FNN
-
-    w = spec.recurrent_weight
-    opts = spec.options()
-    xlo, xup = spec.mfs()[2] if input_sigma is None else input_sigma
-    if spec.kind == "type2":
-        xs = None if spec.singleton else (xlo * scale, xup * scale)
-        return RNT2FNN(centers, sigma, input_sigma=xs, recurrent_weight=w, **opts)
-    lo, up = sigma
-    xm = None if spec.singleton else 0.5 * (xlo + xup) * scale
-    return RNT1FNN(centers, 0.5 * (lo + up), input_sigma=xm, recurrent_weight=w, **opts)
-
-
-def build_f_network(config: ControllerConfig) -> Any:
-    """The network ``f_hat`` of ``config`` (``estimator.network`` on the slave state)."""
-    spec = config.estimator.network
-    assert config.state_dim is not None
-    if spec.per_input:  # one partition per input (rows): arrays of shape (n, N) and (n,)
-        try:
-            c_rows, lo, up, xlo, xup = spec.mf_arrays(config.state_dim)
-        except ConfigFieldError as exc:
-            raise exc.under("estimator") from None
-        return _network(spec, c_rows, (lo, up), input_sigma=(xlo, xup))
-    c, sigma, _ = spec.mfs()
-    centers = np.tile(np.asarray(c), (config.state_dim, 1))
-    return _network(spec, centers, sigma)
-
-
-def build_psi_network(config: ControllerConfig) -> Any:
-    """The printed error model ``psi`` of ``config``: MFs at ``centers`` times each input's scale.
-
-    The scales are ``e_scale`` for the errors, the compensator's gain for ``u_c`` and
-    ``max_up`` for ``u_p``; widths and input widths are ``predictor.printed.network``'s times
-    the scale.
-    """
-    pc = config.predictor.printed
-    spec = pc.network
-    scales = [pc.e_scale] * len(pc.e_lags)
-    if pc.input_uc:
-        scales.append(config.compensator_gain)
-    if pc.input_up:
-        scales.append(config.predictor.max_up)
-    s = np.asarray(scales)
-    mf, (lo, up), _ = spec.mfs()
-    k = len(mf)
-    centers = np.stack([c * s for c in mf], axis=1)
-    slo = np.stack([lo * s] * k, axis=1)
-    sup = np.stack([up * s] * k, axis=1)
-    return _network(spec, centers, (slo, sup), s)
-
-
-def build_working_psi(config: ControllerConfig) -> Any:
-    """The antecedent network of the working ``psi``: one input ``e_n / s_e``.
-
-    ``predictor.working.network`` (default: 2 MFs at ``+-1``, in units of the scale); no
-    recurrence (the model is stateless, so its rollouts need no rewinding).
-    """
-    spec = config.predictor.working.network
-    c, sigma, _ = spec.mfs()
-    return _network(spec, [list(c)], sigma)
-
-
-def build_working_predictor(
-    config: ControllerConfig, Pb: Any, *, use_jit: bool | None = None
-) -> WorkingPredictiveController:
-    """The working NMPC of ``config`` (``P b`` of the controller's Lyapunov matrix)."""
-    fb, wp = config.feedback, config.predictor.working
-    kind = config.compensator.kind if config.compensator.enabled else None
-    uc = CompensatorModel.of(
-        kind, config.compensator_gain, config.compensator_width, Pb, fb.order, config.dt
-    )
-    return WorkingPredictiveController(
-        build_working_psi(config),
-        K=fb.K,
-        order=fb.order,
-        dt=config.dt,
-        max_up=config.predictor.max_up,
-        compensator=uc,
-        lags_e=wp.lags_e,
-        lags_u=wp.lags_u,
-        Np=wp.Np,
-        time_constant=wp.time_constant,
-        input_gain=wp.input_gain,
-        Nc=wp.Nc,
-        effort=wp.effort,
-        skill_window=wp.skill_window,
-        p0=wp.p0,
-        forgetting=wp.forgetting,
-        use_jit=use_jit,
-    )
 
 
 class SynchronizingController:
@@ -720,247 +604,3 @@ class SynchronizingController:
     def __call__(self, t: float, x: Any, y: Any, dqy: Any) -> tuple[float, dict[str, float]]:
         u, u_fhat, u_fb, u_c, u_p, _ = self.step(t, x, y, dqy)
         return u, {"u_fhat": u_fhat, "u_fb": u_fb, "u_c": u_c, "u_p": u_p}
-
-
-class ChannelBank:
-    """One :class:`SynchronizingController` per channel, called as one controller.
-
-    ``u`` and every logged part are arrays with one entry per channel.
-    """
-
-    def __init__(self, controllers: Sequence[SynchronizingController]) -> None:
-        if not controllers:
-            raise ValueError("controllers must not be empty")
-        dims = {c.config.state_dim for c in controllers}
-        if len(dims) != 1:
-            raise ValueError(f"controllers disagree on state_dim: {sorted(dims)}")  # type: ignore[type-var]
-        self.controllers = list(controllers)
-
-    @property
-    def timings(self) -> dict[str, float]:
-        out: dict[str, float] = {}
-        for c in self.controllers:
-            for k, v in c.timings.items():
-                out[k] = out.get(k, 0.0) + v
-        return out
-
-    def check_plant(self, plant: Any, *, master: Any = None) -> None:
-        """Each channel's :meth:`SynchronizingController.check_plant`."""
-        for ctrl in self.controllers:
-            ctrl.check_plant(plant, master=master)
-
-    def reset(self) -> None:
-        for c in self.controllers:
-            c.reset()
-
-    def applied(self, u: Any) -> None:
-        """The inputs the plant was given, one per channel (:meth:`SynchronizingController.
-        applied`)."""
-        ua = np.asarray(u, dtype=np.float64).reshape(-1)
-        for c, ui in zip(self.controllers, ua, strict=True):
-            c.applied(float(ui))
-
-    def step(self, t: float, x: Any, y: Any, dqy: Any) -> list[ControlOutput]:
-        return [c.step(t, x, y, dqy) for c in self.controllers]
-
-    def __call__(self, t: float, x: Any, y: Any, dqy: Any) -> tuple[Array, dict[str, Array]]:
-        outs = self.step(t, x, y, dqy)
-        u = np.array([o.u for o in outs])
-        parts = {
-            name: np.array([getattr(o, name) for o in outs])
-            for name in ("u_fhat", "u_fb", "u_c", "u_p")
-        }
-        return u, parts
-
-
-def check_compatible(master: Any, slave: Any, config: ControllerConfig) -> None:
-    """Raise ``ValueError`` if master, slave and controller configuration do not fit together.
-
-    Checks the state dimensions, the structures (``"chain"``/``"channels"``), the number of
-    inputs, ``len(K)``, ``state_dim``, ``channel`` and the orders.
-    """
-    if master.dim != slave.dim:
-        raise ValueError(f"master has {master.dim} states but slave has {slave.dim}")
-    ms, ss = getattr(master, "structure", None), getattr(slave, "structure", None)
-    if ms != ss:
-        raise ValueError(f"master structure {ms!r} differs from slave structure {ss!r}")
-    if ss == "chain":
-        if config.channel is not None:
-            raise ConfigFieldError(
-                "channel", "must be None for a chain-of-integrators slave (unset it)"
-            )
-        if config.n != slave.dim:
-            raise ConfigFieldError(
-                "feedback.K", f"has {config.n} gains but the slave has {slave.dim} states"
-            )
-    elif config.channel is None:
-        raise ConfigFieldError("channel", "is needed for a per-channel slave (see channel_bank)")
-    if config.state_dim != slave.dim:
-        raise ConfigFieldError(
-            "state_dim", f"({config.state_dim}) must equal the slave's dimension ({slave.dim})"
-        )
-    qs = {float(np.atleast_1d(master.order)[0]), float(np.atleast_1d(slave.order)[0])}
-    q = config.feedback.order
-    if len(qs) != 1 or abs(next(iter(qs)) - q) > 1e-12:
-        raise ConfigFieldError(
-            "feedback.order",
-            f"({q}) must equal the orders of master ({master.order}) and slave ({slave.order})",
-        )
-
-
-def channel_bank(master: Any, slave: Any, config: ControllerConfig) -> ChannelBank:
-    """One controller per channel of a ``"channels"`` pair (Example 2), from one config.
-
-    ``config.feedback.K`` must have length 1; ``channel`` and ``state_dim`` are filled in.
-    """
-    ctrls = []
-    for i in range(slave.dim):
-        cfg = config.replace(channel=i, state_dim=slave.dim)
-        check_compatible(master, slave, cfg)
-        ctrls.append(SynchronizingController(cfg))
-    return ChannelBank(ctrls)
-
-
-class TrueUnknown:
-    """A plant's exact unknown part ``F(t, x, x_delayed)`` at the measured samples, in order.
-
-    What the ideal estimators (:class:`IdealEstimator`, ``IdealChannelBank``) read instead of
-    a learned ``f_hat``: the delayed states are the measured samples ``round(tau / dt)`` back
-    (interpolated for off-grid delays) in a :class:`~fracsync.fde.delay.DelayBuffer` with the
-    constant history ``plant.x0``. Call it once per sample, in order.
-    """
-
-    def __init__(self, plant: Any, dt: float) -> None:
-        for attr in ("unknown", "delays", "x0"):
-            if not hasattr(plant, attr):
-                raise ValueError(f"plant must provide {attr!r} for the ideal estimator")
-        self._plant = plant
-        self._dt = dt
-        self._x0 = np.asarray(plant.x0, dtype=np.float64).reshape(-1)
-        self._delays = list(plant.delays)
-        self.reset()
-
-    def reset(self) -> None:
-        """Back to the first sample (the buffer holds the constant history)."""
-        self._buf = DelayBuffer(self._delays, self._dt, self._x0.copy())
-        self._n = 0
-
-    def __call__(self, t: float, x: Array) -> Array:
-        """``F`` at the measured sample ``x`` (advances the buffer of delayed states)."""
-        # sample n's delayed states come from samples <= n - 1 (sample 0 is x0)
-        xd = self._buf.lookup(self._n)
-        if self._n:
-            self._buf.push(x)
-        self._n += 1
-        return np.asarray(self._plant.unknown(t, x, xd), dtype=np.float64).reshape(-1)
-
-
-class IdealEstimator:
-    r"""The law (6) with the slave's exact unknown ``f`` in place of ``f_hat``: a reference.
-
-    Not a controller one can build (it reads the plant's model), but the floor the
-    estimator is measured against: ``u = -f(t, x, x(t - tau)) - K^T e + D^q y_n + u_c + u_p``
-    with ``f`` from ``plant.unknown`` evaluated on the measured states (and their delayed
-    values, kept in a :class:`~fracsync.fde.delay.DelayBuffer` with the plant's delays and
-    constant history ``plant.x0``). Every other part is the :class:`SynchronizingController`
-    of ``config`` (``estimator.enabled`` is switched off). For Example 1 it shows that the 10 s MSEs
-    sit at the transient of the linear error dynamics: the ideal estimator's MSE(e2) is
-    *higher* than the learned ones (docs/method.md, "What Table 1's MSEs measure").
-
-    Parameters
-    ----------
-    config
-        The law's configuration (chain form: ``channel`` unset).
-    plant
-        A chain-form slave with one input providing ``unknown(t, x, x_delayed)``,
-        ``delays`` and ``x0`` (e.g. :class:`fracsync.systems.DuffingSlave`).
-
-    Notes
-    -----
-    Calls must come once per sample, in order, as :func:`fracsync.sim.simulate` makes them
-    (the delayed states are the measured samples ``round(tau / dt)`` back, interpolated for
-    off-grid delays).
-    """
-
-    def __init__(self, config: ControllerConfig, plant: Any) -> None:
-        if config.channel is not None:
-            raise ValueError("IdealEstimator supports chain-form plants only (channel unset)")
-        self._unknown = TrueUnknown(plant, config.dt)
-        if int(getattr(plant, "n_inputs", 1)) != 1:
-            raise ValueError("IdealEstimator needs a plant with one input (chain form)")
-        self.config = self._inner_config(config)
-        self.inner = SynchronizingController(self.config)
-        self.reset()
-
-    @staticmethod
-    def _inner_config(config: ControllerConfig) -> ControllerConfig:
-        return config.replace(estimator={"enabled": False})
-
-    def reset(self) -> None:
-        """Back to the initial state (the law and the buffer of delayed states)."""
-        self.inner.reset()
-        self._unknown.reset()
-
-    @property
-    def timings(self) -> dict[str, float]:
-        return self.inner.timings
-
-    def applied(self, u: Any) -> None:
-        """The input the plant was given (:meth:`SynchronizingController.applied`)."""
-        self.inner.applied(u)
-
-    def _true_f(self, t: float, xa: Array) -> float:
-        """The plant's ``f`` at the measured sample (advances the buffer of delayed states)."""
-        return float(self._unknown(t, xa)[0])
-
-    def step(self, t: float, x: Any, y: Any, dqy: Any) -> ControlOutput:
-        """The input ``u(t)`` with ``f`` cancelled exactly; ``u_fhat`` is ``-f``."""
-        xa = np.asarray(x, dtype=np.float64).reshape(-1)
-        f = self._true_f(t, xa)
-        out = self.inner.step(t, xa, y, dqy, f_known=f)
-        return out._replace(u_fhat=-f)
-
-    def __call__(self, t: float, x: Any, y: Any, dqy: Any) -> tuple[float, dict[str, float]]:
-        out = self.step(t, x, y, dqy)
-        return out.u, {"u_fhat": out.u_fhat, "u_fb": out.u_fb, "u_c": out.u_c, "u_p": out.u_p}
-
-
-class OracleResidual(IdealEstimator):
-    r"""The law (6) with ``u_p = -clip(f + d - f_hat, Max_up)``: a reference for ``u_p``.
-
-    Not a controller one can build: it reads the slave's exact unknown ``f`` and disturbance
-    ``d`` (as :class:`IdealEstimator` does) and sets the predictive term to minus the true
-    residual of eq. (7), ``r = f + d - f_hat``, clipped to the same bound ``|u_p| <= Max_up``
-    as any predictive term. Every other part is the :class:`SynchronizingController` of
-    ``config`` (with ``f_hat``; its own ``u_p`` switched off). It is the reference row of the
-    predictive-term ablation (``benchmarks/predictive_population.py``; docs/method.md).
-
-    Parameters
-    ----------
-    config
-        The law's configuration (chain form: ``channel`` unset).
-    plant
-        A chain-form slave with one input providing ``unknown(t, x, x_delayed)``, ``delays``
-        and ``x0`` and, optionally, ``disturbance(t)`` (e.g.
-        :class:`fracsync.systems.DuffingSlave`).
-    """
-
-    def __init__(self, config: ControllerConfig, plant: Any) -> None:
-        super().__init__(config, plant)
-        self.max_up = config.predictor.max_up
-        self._dist = getattr(plant, "disturbance", None)
-
-    @staticmethod
-    def _inner_config(config: ControllerConfig) -> ControllerConfig:
-        return config.replace(predictor={"enabled": False})
-
-    def step(self, t: float, x: Any, y: Any, dqy: Any) -> ControlOutput:
-        """The input ``u(t)`` with the oracle ``u_p``."""
-        xa = np.asarray(x, dtype=np.float64).reshape(-1)
-        f = self._true_f(t, xa)
-        d = 0.0 if self._dist is None else float(np.asarray(self._dist(t)).reshape(-1)[0])
-        out = self.inner.step(t, xa, y, dqy)  # u_fhat = -f_hat
-        u_p = -min(self.max_up, max(-self.max_up, f + d + out.u_fhat))
-        u = out.u + u_p
-        self.inner.applied(u)  # a time-delay estimate must subtract the whole input
-        return out._replace(u=u, u_p=u_p)

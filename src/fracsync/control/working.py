@@ -290,7 +290,7 @@ class WorkingPredictiveController:
     ----------
     network
         The antecedent part of ``psi``: a stateless :class:`~fracsync.fuzzy.FuzzyNetwork` with one
-        input (``e_n / s_e``), e.g. :func:`fracsync.control.synchronizing.build_working_psi`.
+        input (``e_n / s_e``), e.g. :func:`fracsync.control.parts.build_working_psi`.
     K, order, dt
         The feedback gains of eq. (6), the order ``q`` and the sample time.
     max_up

@@ -340,7 +340,7 @@ def build_controller(
         SynchronizingController,
         channel_bank,
     )
-    from ..control.synchronizing import check_compatible
+    from ..control.compat import check_compatible
 
     fields = dict(section)
     kind = fields.pop("kind", "synchronizing")

@@ -181,7 +181,8 @@ class _State:
 def _kind(controller: Any) -> int:
     """How :meth:`DeployedController.step` calls the controller: 1 the law (6) (``step(...).u``),
     2 a bank of them (one ``step`` per channel), 0 anything else (``__call__``)."""
-    from ..control.synchronizing import ChannelBank, SynchronizingController
+    from ..control.channels import ChannelBank
+    from ..control.synchronizing import SynchronizingController
 
     if type(controller) is SynchronizingController:
         return 1
