@@ -16,6 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .._validation import check_choice, check_nonnegative, check_positive_finite
+from .design import compensator_gain, fractional_step
 
 __all__ = ["SignCompensator", "SmoothCompensator", "boundary_layer"]
 
@@ -36,7 +37,7 @@ def boundary_layer(
     at 1): the rule of ``ControllerConfig.compensator.width`` unset. With ``1`` it is the layer
     over which one sample of the sign law averages out (the working predictor's model of it).
     """
-    c = float(dt**order / math.gamma(order + 1.0))
+    c = fractional_step(order, dt)
     return abs(float(pb_n)) * c * float(gain) / float(loop_gain)
 
 
@@ -100,9 +101,8 @@ class SignCompensator(_SurfaceCompensator):
     @classmethod
     def from_bounds(cls, P: Any, b: Any, max_up: float, max_eps: float) -> SignCompensator:
         """The compensator of eq. (44): ``gain = Max_up + Max_eps``."""
-        return cls(
-            P, b, check_positive_finite("max_up", max_up) + check_nonnegative("max_eps", max_eps)
-        )
+        up, eps = check_positive_finite("max_up", max_up), check_nonnegative("max_eps", max_eps)
+        return cls(P, b, compensator_gain(up, eps))
 
     def __call__(self, e: Any) -> float:
         s = float(np.dot(self._c, e))  # type: ignore[attr-defined]

@@ -53,7 +53,7 @@ from .._validation import (
     finite_tuple,
 )
 from .compensators import boundary_layer
-from .design import companion_matrix, input_vector, lyapunov_P
+from .design import companion_matrix, compensator_gain, input_vector, lyapunov_P
 from .predictive import PsiInputs, _weight
 
 __all__ = [
@@ -940,7 +940,7 @@ class ControllerConfig:
     def compensator_gain(self) -> float:
         """``G = Max_up + Max_eps`` (eq. 44) unless ``compensator.gain`` is given."""
         c = self.compensator
-        return c.gain if c.gain is not None else self.predictor.max_up + c.max_eps
+        return c.gain if c.gain is not None else compensator_gain(self.predictor.max_up, c.max_eps)
 
     @property
     def compensator_width(self) -> float:

@@ -19,12 +19,31 @@ from numpy.typing import NDArray
 __all__ = [
     "check_matignon",
     "companion_matrix",
+    "compensator_gain",
+    "fractional_step",
     "input_vector",
     "lyapunov_P",
     "matignon_margin",
 ]
 
 Array = NDArray[np.float64]
+
+
+def fractional_step(order: float, dt: float) -> float:
+    """``c = dt^q / Gamma(1 + q)``: the weight of one sample's held input in the order-``q``
+    integral over that sample (the newest weight ``B[1]`` of the held-input ABM rule).
+
+    One sample of an input ``v`` moves the controlled state by ``c v`` (eq. 7): the rule behind
+    the compensator's boundary layer, the working predictor's nominal model, the time-delay
+    estimate's inversion and ``fracsync setup``'s adaptation grid.
+    """
+    return float(dt**order / math.gamma(1.0 + order))
+
+
+def compensator_gain(max_up: float, max_eps: float) -> float:
+    """``G = Max_up + Max_eps`` (eq. 44): the compensator outweighs the predictive term's bound
+    and the residual's."""
+    return float(max_up) + float(max_eps)
 
 
 def _gain_vector(K: Any, name: str = "K") -> Array:

@@ -32,6 +32,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .._validation import check_nonnegative, check_positive_finite, check_scalar_order
+from .design import fractional_step
 
 __all__ = ["TimeDelayEstimator", "newest_weight"]
 
@@ -39,8 +40,9 @@ Array = NDArray[np.float64]
 
 
 def newest_weight(order: float, dt: float) -> float:
-    """``B[1] = dt^q / Gamma(1 + q)``: the weight of the newest held input in its integral."""
-    return float(dt**order / math.gamma(1.0 + order))
+    """``B[1] = dt^q / Gamma(1 + q)``: the weight of the newest held input in its integral
+    (:func:`fracsync.control.design.fractional_step`)."""
+    return fractional_step(order, dt)
 
 
 class TimeDelayEstimator:

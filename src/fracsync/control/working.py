@@ -116,7 +116,7 @@ from .._jit import resolve_use_jit
 from .._validation import check_positive_finite as _pos
 from . import _kernels
 from .compensators import boundary_layer
-from .design import companion_matrix
+from .design import companion_matrix, fractional_step
 
 __all__ = [
     "CompensatorModel",
@@ -138,11 +138,6 @@ def _int(name: str, value: Any, lo: int) -> int:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < lo:
         raise ValueError(f"{name} must be an integer >= {lo}, got {value!r}")
     return int(value)
-
-
-def fractional_step(order: float, dt: float) -> float:
-    """``c = dt^q / Gamma(q + 1)``: the first weight of the fractional integral over one sample."""
-    return float(dt**order / math.gamma(order + 1.0))
 
 
 def nominal_time_constant(K: Any) -> float:

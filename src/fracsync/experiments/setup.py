@@ -67,6 +67,7 @@ import numpy as np
 from .._errors import ConfigError, SimulationDiverged, SimulationError
 from .._validation import is_int
 from ..control.config import MOVED, moved_to
+from ..control.design import compensator_gain, fractional_step
 
 __all__ = [
     "COVER_FACTOR",
@@ -638,14 +639,14 @@ def derive_setup(
     put("controller.predictor.working.Np", Np, f"max(1, round(T / dt)), dt = {dt:g} s")
     max_up = float(ctrl["predictor"]["max_up"])
     max_eps = float(ctrl["compensator"]["max_eps"])
-    G = max_up + max_eps
+    G = compensator_gain(max_up, max_eps)
     put(
         "controller.compensator.gain",
         G,
         f"eq. (44): Max_up + Max_eps = predictor.max_up + compensator.max_eps = {max_up:g} + "
         f"{max_eps:g}",
     )
-    c = dt**q / math.gamma(1.0 + q)
+    c = fractional_step(q, dt)
     if ctrl["compensator"].get("kind", "sign") != "sign":
         from ..control import boundary_layer
 
