@@ -237,13 +237,22 @@ def _headline_rows(rows: Sequence[Mapping[str, Any]], headlines: Sequence[Headli
             what = f"lower for {_label(r['winner'])}" if r.get("winner") else "no difference shown"
             parts.append(
                 f"{_metric_name(r['metric'])} {what} ({_label(h.b)} against {_label(h.a)}: "
-                f"{_pct(r)}; lower in {r['wins_b']} of {r['n']} draws)"
+                f"{_pct(r)}{_ratio(r)}; lower in {r['wins_b']} of {r['n']} draws)"
             )
         out.append(
             f"- **{status}.** {h.claim} Over {first['n']} held-out draws "
             f"({first['population']}; window {first['window']} s): " + "; ".join(parts) + "."
         )
     return out
+
+
+def _ratio(row: Mapping[str, Any]) -> str:
+    """``, geometric-mean ratio X`` (B over A, per draw), or nothing where there is none."""
+    try:
+        x = float(row.get("ratio", ""))
+    except (TypeError, ValueError):
+        return ""
+    return f", geometric-mean ratio {x:.3g}" if x == x and x > 0 else ""
 
 
 def headline_lines(summary: Mapping[str, Any]) -> list[str]:
