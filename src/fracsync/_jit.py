@@ -42,10 +42,7 @@ has compiled what its pool needs (:func:`report_compile`; N is the wall time spe
 workers, two commands at once) would each compile the same kernels. Every kernel's compile
 step (which first looks in the cache) therefore holds a lock file next to the cache,
 ``fracsync-compile.lock``: a process that waits for it then finds the kernel compiled by the
-other and loads it. A process that has compiled keeps the lock :data:`LOCK_HOLD_S` past its
-last compile, so that the other loads every kernel rather than compiling the next one itself;
-a driver that has filled the cache for its pool releases it at once. Without ``fcntl``
-(Windows) or a writable cache folder there is no lock.
+other and loads it. Without ``fcntl`` (Windows) or a writable cache folder there is no lock.
 """
 
 from __future__ import annotations
@@ -87,13 +84,6 @@ _BURST_START = 0.0
 _SPENT = 0.0  # wall seconds spent compiling fracsync's kernels in this process
 _LOCK_DEPTH = 0
 _LOCK_FILE: Any = None
-_LOCK_TOKEN = 0  # bumped whenever the lock is taken again: a pending release then lapses
-_COMPILED_UNDER_LOCK = False  # a compile (not only a cache load) ran while the lock was held
-#: After a process has compiled under the compile lock it keeps the lock this long after its
-#: last compile (seconds), so that a process started at the same time loads every kernel the
-#: first compiles instead of compiling the next one itself and announcing a second compile.
-#: A driver that has compiled what its pool needs releases it at once (:func:`report_compile`).
-LOCK_HOLD_S = 1.5
 
 
 def _flag(name: str) -> bool:
@@ -207,47 +197,22 @@ def compile_lock() -> Any:
     Taken after numba's own compiler lock, so that two threads of one process cannot wait for
     each other; a process that dies releases it (``flock``).
     """
-    global _LOCK_DEPTH, _LOCK_FILE, _LOCK_TOKEN
+    global _LOCK_DEPTH, _LOCK_FILE
     gcl: Any = contextlib.nullcontext()
     if _numba() is not None:
         from numba.core.compiler_lock import global_compiler_lock as gcl
     with gcl:
         if _LOCK_DEPTH == 0:
-            with _STATE:
-                _LOCK_TOKEN += 1  # a release still pending lapses: the file is ours again
-                held = _LOCK_FILE is not None
-            if not held:
-                f = _open_locked(_lock_path())  # waits for another process
-                with _STATE:
-                    _LOCK_FILE = f
+            _LOCK_FILE = _open_locked(_lock_path())
         _LOCK_DEPTH += 1
         try:
             yield
         finally:
             _LOCK_DEPTH -= 1
             if _LOCK_DEPTH == 0 and _LOCK_FILE is not None:
-                if _COMPILED_UNDER_LOCK and LOCK_HOLD_S > 0:
-                    with _STATE:
-                        token = _LOCK_TOKEN
-                    timer = threading.Timer(LOCK_HOLD_S, release_compile_lock, (token,))
-                    timer.daemon = True
-                    timer.start()
-                else:
-                    release_compile_lock()
-
-
-def release_compile_lock(token: int | None = None) -> None:
-    """Release the compile lock held past a compile (``token``: only if not taken since)."""
-    global _LOCK_FILE, _COMPILED_UNDER_LOCK
-    with _STATE:
-        if _LOCK_FILE is None or _LOCK_DEPTH > 0:
-            return
-        if token is not None and token != _LOCK_TOKEN:
-            return
-        f, _LOCK_FILE = _LOCK_FILE, None
-        _COMPILED_UNDER_LOCK = False
-    with contextlib.suppress(OSError):
-        f.close()  # closing releases the flock
+                with contextlib.suppress(OSError):
+                    _LOCK_FILE.close()  # closing releases the flock
+                _LOCK_FILE = None
 
 
 def _open_locked(path: str) -> Any:
@@ -351,13 +316,11 @@ def announce_compile() -> None:
 
 def compile_started() -> None:
     """A compile of one of fracsync's kernels starts (numba's event, or a C kernel's build)."""
-    global _DEPTH, _BURST_START, _COMPILED_UNDER_LOCK
+    global _DEPTH, _BURST_START
     with _STATE:
         if _DEPTH == 0:
             _BURST_START = time.perf_counter()
         _DEPTH += 1
-        if _LOCK_DEPTH > 0:
-            _COMPILED_UNDER_LOCK = True
     announce_compile()
 
 
@@ -383,7 +346,6 @@ def report_compile() -> None:
     not reported again.
     """
     global _REPORTED
-    release_compile_lock()  # a driver is done compiling: its workers need not wait
     with _STATE:
         if _REPORTED or not _ANNOUNCED or _DEPTH > 0:
             return
