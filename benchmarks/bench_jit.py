@@ -40,7 +40,7 @@ PARTS = ("plant", "f_hat", "law", "psi+RLS", "NMPC", "other")
 def _worker(name: str, t_final: float) -> None:
     """Warm up, then one timed closed-loop run in this interpreter; prints a JSON line."""
     w0 = time.perf_counter()
-    import fracsync.control.predictive as pred
+    import fracsync.control.predictor.printed as pred
     import fracsync.control.synchronizing as sync
     import fracsync.sim.loop as loop
     from fracsync._jit import jit_default

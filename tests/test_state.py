@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from fracsync._state import StateMismatch, decode_scalar, encode_scalar, read_state, write_state
-from fracsync.control.predictive import PredictionInfo as Info  # a named tuple of fracsync's
+from fracsync.control.predictor.printed import PredictionInfo as Info  # a named tuple of fracsync's
 
 
 class Part:

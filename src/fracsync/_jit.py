@@ -42,7 +42,11 @@ has compiled what its pool needs (:func:`report_compile`; N is the wall time spe
 workers, two commands at once) would each compile the same kernels. Every kernel's compile
 step (which first looks in the cache) therefore holds a lock file next to the cache,
 ``fracsync-compile.lock``: a process that waits for it then finds the kernel compiled by the
-other and loads it. Without ``fcntl`` (Windows) or a writable cache folder there is no lock.
+other and loads it, so no kernel is compiled twice. Two processes started together may still
+share the compiling (one compiles a kernel while the other loads the one before, then takes the
+next), and each then announces what it compiled; a pool's workers do not, because their
+driver fills the cache first (:func:`fracsync.experiments.warmup.warm_kernels`). Without
+``fcntl`` (Windows) or a writable cache folder there is no lock.
 """
 
 from __future__ import annotations
@@ -82,6 +86,7 @@ _STATE = threading.RLock()
 _DEPTH = 0  # nesting of the compiles under way (a kernel compiles the kernels it calls)
 _BURST_START = 0.0
 _SPENT = 0.0  # wall seconds spent compiling fracsync's kernels in this process
+_COMPILES = 0  # compiles of fracsync's kernels begun in this process (nested ones included)
 _LOCK_DEPTH = 0
 _LOCK_FILE: Any = None
 
@@ -316,12 +321,18 @@ def announce_compile() -> None:
 
 def compile_started() -> None:
     """A compile of one of fracsync's kernels starts (numba's event, or a C kernel's build)."""
-    global _DEPTH, _BURST_START
+    global _DEPTH, _BURST_START, _COMPILES
     with _STATE:
         if _DEPTH == 0:
             _BURST_START = time.perf_counter()
         _DEPTH += 1
+        _COMPILES += 1
     announce_compile()
+
+
+def compiles() -> int:
+    """How many compiles of fracsync's kernels this process has begun (0 on a warm cache)."""
+    return _COMPILES
 
 
 def compile_ended() -> None:

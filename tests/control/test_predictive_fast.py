@@ -23,7 +23,7 @@ from fracsync import FractionalStepper
 from fracsync.control import ControllerConfig, PredictiveController, SynchronizingController
 from fracsync.control.config import NetworkSpec, PredictorConfig, PrintedPredictorConfig
 from fracsync.control.parts import build_psi_network
-from fracsync.control.predictive import PsiInputs
+from fracsync.control.predictor.printed import PsiInputs
 from fracsync.experiments.closedloop import build_controller, build_system
 from fracsync.fuzzy import RNT2FNN
 from fracsync.fuzzy.rollout import HeldInputRollout, is_stateless

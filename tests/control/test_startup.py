@@ -23,7 +23,7 @@ from fracsync.control.config import (
     PrintedPredictorConfig,
 )
 from fracsync.control.parts import build_psi_network
-from fracsync.control.predictive import PsiInputs
+from fracsync.control.predictor.printed import PsiInputs
 
 from ._models import LinearModel
 

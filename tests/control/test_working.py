@@ -29,7 +29,7 @@ from fracsync.control.config import (
     WorkingPredictorConfig,
 )
 from fracsync.control.parts import build_working_psi
-from fracsync.control.working import (
+from fracsync.control.predictor.working import (
     bryson_weights,
     horizon,
     nominal_step_response,

@@ -22,7 +22,7 @@ from _examples import network_example
 from fracsync._jit import jit_available
 from fracsync.control import PredictiveController
 from fracsync.control.parts import build_f_network, build_psi_network
-from fracsync.control.predictive import dynamic_matrix, predictive_increments
+from fracsync.control.predictor.printed import dynamic_matrix, predictive_increments
 from fracsync.experiments.closedloop import (
     build_controller,
     build_system,

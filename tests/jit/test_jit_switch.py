@@ -18,7 +18,7 @@ from fracsync.fuzzy import RLS, RNT2FNN
 from fracsync.fuzzy import _kernels
 from fracsync.control import ControllerConfig
 from fracsync.control.parts import build_psi_network
-from fracsync.control.predictive import PredictiveController
+from fracsync.control.predictor.printed import PredictiveController
 import os
 
 
@@ -100,12 +100,13 @@ def test_without_numba_one_warning_and_the_numpy_path() -> None:
 
 _COMPILE = """
 import numpy as np
+from fracsync import _jit
 from fracsync.fde.integrator import HeldInputIntegrator
 from fracsync.systems import DuffingSlave
 integ = HeldInputIntegrator(0.9, np.zeros(2), dt=1e-3, memory="fast", use_jit=True)
 integ.step_scaled(np.ones(2), 1.0)
 DuffingSlave().compiled_rhs().blocks[0].kernel.address  # a C kernel too
-print("done")
+print("done", _jit.compiles())
 """
 
 
@@ -117,7 +118,7 @@ def test_a_cold_cache_is_announced_once_and_a_warm_one_not_at_all(tmp_path) -> N
     def run(**extra: str) -> str:
         out = subprocess.run([sys.executable, "-c", _COMPILE], env={**env, **extra},
                              capture_output=True, text=True, check=True)  # fmt: skip
-        assert out.stdout.strip() == "done"
+        assert out.stdout.startswith("done")
         return out.stderr
 
     cold = run()
@@ -161,7 +162,7 @@ def test_a_kernel_recompiles_when_another_kernel_file_changes(tmp_path) -> None:
     def run(prefix: str = "") -> str:
         out = subprocess.run([sys.executable, "-c", prefix + _COMPILE], env=env,
                              capture_output=True, text=True, check=True)  # fmt: skip
-        assert out.stdout.strip() == "done"
+        assert out.stdout.startswith("done")
         return out.stderr
 
     assert "compiling kernels" in run()
@@ -170,19 +171,28 @@ def test_a_kernel_recompiles_when_another_kernel_file_changes(tmp_path) -> None:
     assert "compiling kernels" not in run(edited)
 
 
-def test_processes_starting_together_on_a_cold_cache_compile_once(tmp_path) -> None:  # type: ignore[no-untyped-def]
-    # Two processes at once (as a pool's workers): the compile lock makes the second wait and
-    # load what the first compiled, so the kernels are compiled, and announced, once.
+def test_processes_starting_together_on_a_cold_cache_compile_each_kernel_once(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    # Two processes at once on a cold cache: the compile lock makes one wait for a kernel the
+    # other compiles and load it, so between them they compile what one process alone does
+    # (they may share the work, each announcing its part; a pool's driver fills the cache
+    # before its workers start, so they announce nothing: tests/experiments/test_warmup.py).
     pytest.importorskip("numba")
     env = {k: v for k, v in os.environ.items() if not k.startswith(("FRACSYNC_", "NUMBA_"))}
-    env["NUMBA_CACHE_DIR"] = str(tmp_path)
     cmd = [sys.executable, "-c", _COMPILE]
     pipes = {"stdout": subprocess.PIPE, "stderr": subprocess.PIPE, "text": True}
+    alone = subprocess.run(
+        cmd, env={**env, "NUMBA_CACHE_DIR": str(tmp_path / "alone")}, timeout=300, **pipes
+    )
+    assert alone.returncode == 0, alone.stderr
+    n_alone = int(alone.stdout.split()[1])
+    assert n_alone > 0 and alone.stderr.count("compiling kernels") == 1
+    env["NUMBA_CACHE_DIR"] = str(tmp_path / "together")
     procs = [subprocess.Popen(cmd, env=env, **pipes) for _ in range(2)]  # type: ignore[call-overload]
     outs = [p.communicate(timeout=300) for p in procs]
     assert [p.returncode for p in procs] == [0, 0], outs
-    assert all(out.strip() == "done" for out, _ in outs)
+    counts = [int(out.split()[1]) for out, _ in outs]
+    assert sum(counts) == n_alone, (counts, n_alone)  # no kernel compiled twice
     stderr = "".join(err for _, err in outs)
-    assert stderr.count("compiling kernels") == 1, stderr
-    assert stderr.count("kernels compiled in") == 1, stderr
-    assert (tmp_path / "fracsync-compile.lock").exists()
+    assert 1 <= stderr.count("compiling kernels") <= 2, stderr
+    assert stderr.count("compiling kernels") == sum(c > 0 for c in counts), stderr
+    assert (tmp_path / "together" / "fracsync-compile.lock").exists()

@@ -2,9 +2,9 @@
 
 - :mod:`~fracsync.control.design`: companion matrix (8), Matignon's check, Lyapunov ``P`` (37);
 - :mod:`~fracsync.control.compensators`: ``u_c`` of eq. (44) and smooth variants;
-- :mod:`~fracsync.control.predictive`: the NMPC ``u_p`` of Section 4 (eqs. 18-35) as printed;
-- :mod:`~fracsync.control.working`: the working ``u_p`` (an identifiable error model, a
-  skill gate);
+- :mod:`~fracsync.control.predictor`: the predictive term ``u_p``, one module per kind:
+  :mod:`~fracsync.control.predictor.printed` (the NMPC of Section 4, eqs. 18-35, as printed)
+  and :mod:`~fracsync.control.predictor.working` (an identifiable error model, a skill gate);
 - :mod:`~fracsync.control.config`: :class:`ControllerConfig`, the law's configuration as a
   tree of one part per term of eq. (6) (feedback, estimator, compensator, predictor);
 - :mod:`~fracsync.control.estimators`: the time-delay estimate of ``f + d``;
@@ -45,13 +45,13 @@ from .design import check_matignon, companion_matrix, input_vector, lyapunov_P, 
 from .estimators import TimeDelayEstimator
 from .ideal import IdealEstimator, OracleResidual
 from .parts import build_f_network, build_psi_network
-from .predictive import Learner, PredictiveController, RegressorModel
-from .predictive import PredictionInfo as PredictionInfo
-from .predictive import PsiInputs as PsiInputs
-from .predictive import dynamic_matrix as dynamic_matrix
-from .predictive import predictive_increments as predictive_increments
+from .predictor.printed import Learner, PredictiveController, RegressorModel
+from .predictor.printed import PredictionInfo as PredictionInfo
+from .predictor.printed import PsiInputs as PsiInputs
+from .predictor.printed import dynamic_matrix as dynamic_matrix
+from .predictor.printed import predictive_increments as predictive_increments
+from .predictor.working import CompensatorModel, WorkingInfo, WorkingPredictiveController
 from .synchronizing import ControlOutput, SynchronizingController
-from .working import CompensatorModel, WorkingInfo, WorkingPredictiveController
 
 __all__ = [
     "ChannelBank",

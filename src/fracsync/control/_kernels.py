@@ -256,7 +256,7 @@ def psi_rls_step(
     return e_hat, 0
 
 
-# -- the working predictor (fracsync.control.working) ----------------------------------------
+# -- the working predictor (fracsync.control.predictor.working) ------------------------------
 # Layout of the float state ``kf`` of :func:`working_sample`.
 WK_K = 0  # samples seen
 WK_HAS_PHI = 1  # a regressor for the next prediction exists

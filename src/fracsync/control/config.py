@@ -54,7 +54,7 @@ from .._validation import (
 )
 from .compensators import boundary_layer
 from .design import companion_matrix, compensator_gain, input_vector, lyapunov_P
-from .predictive import PsiInputs, _weight
+from .predictor.printed import PsiInputs, _weight
 
 __all__ = [
     "MOVED",
@@ -543,7 +543,7 @@ class CompensatorConfig:
 
 @dataclass(frozen=True)
 class WorkingPredictorConfig:
-    """The working predictive term (:class:`~fracsync.control.working.WorkingPredictiveController`).
+    """The working predictive term (:class:`~fracsync.control.WorkingPredictiveController`).
 
     ``psi`` is a first-order fuzzy model of the increments of ``e_n`` (the error component
     ``u`` acts on), learnt by RLS from the whole input; the NMPC weights follow Bryson's rule on

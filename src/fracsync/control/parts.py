@@ -1,8 +1,8 @@
 """The parts of the law (6) built from a :class:`~fracsync.control.config.ControllerConfig`.
 
 The estimator's network ``f_hat`` (eqs. 10-17), the printed error model ``psi`` of eq. (51),
-the working ``psi`` and the working NMPC (:mod:`fracsync.control.working`): one builder per
-part, each reading only its part of the config tree. :class:`~fracsync.control.
+the working ``psi`` and the working NMPC (:mod:`fracsync.control.predictor.working`): one
+builder per part, each reading only its part of the config tree. :class:`~fracsync.control.
 SynchronizingController` builds its parts with them, and a caller may build one to hand it in.
 """
 
@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 
 from .config import ConfigFieldError, ControllerConfig, NetworkSpec
-from .working import CompensatorModel, WorkingPredictiveController
+from .predictor.working import CompensatorModel, WorkingPredictiveController
 
 __all__ = ["build_f_network", "build_psi_network", "build_working_predictor", "build_working_psi"]
 

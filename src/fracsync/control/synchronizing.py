@@ -31,8 +31,8 @@ from .config import ConfigFieldError, ControllerConfig
 from .design import check_matignon, companion_matrix, input_vector, lyapunov_P
 from .estimators import TimeDelayEstimator, newest_weight
 from .parts import build_f_network, build_psi_network, build_working_predictor
-from .predictive import PredictiveController, RegressorModel
-from .working import WorkingPredictiveController
+from .predictor.printed import PredictiveController, RegressorModel
+from .predictor.working import WorkingPredictiveController
 
 __all__ = ["ControlOutput", "ControllerConfig", "SynchronizingController"]
 

@@ -61,8 +61,8 @@ import numpy as np
 import scipy.linalg
 from numpy.typing import NDArray
 
-from .._jit import resolve_use_jit
-from . import _kernels
+from ..._jit import resolve_use_jit
+from .. import _kernels
 
 __all__ = [
     "Learner",
@@ -372,7 +372,7 @@ class PredictiveController:
         self.step_response_every = _check_int("step_response_every", step_response_every)
         self.use_jit = resolve_use_jit(use_jit)
         if learner is None and self.learn:
-            from ..fuzzy import RLS
+            from ...fuzzy import RLS
 
             learner = RLS(
                 theta0.shape[0],
@@ -397,7 +397,7 @@ class PredictiveController:
         self._rollout: Any = None
         self._kb: Array | None = None  # the compiled path's blocks (_kernel_blocks)
         self._ki: NDArray[np.intp] | None = None
-        from ..fuzzy.rollout import HeldInputRollout, is_stateless
+        from ...fuzzy.rollout import HeldInputRollout, is_stateless
 
         # (The fast path's gather plans take about 32 Np n M bytes: keep it to modest M.)
         if is_stateless(model) and int(getattr(model, "n_rules", 0)) <= _FAST_MAX_RULES:
@@ -415,7 +415,7 @@ class PredictiveController:
         # compiled RLS, or not learnt. It reads psi's structure, not its regressor method.
         self._step1_compiled = False
         if self._rollout is not None and self.use_jit:
-            from ..fuzzy import RLS
+            from ...fuzzy import RLS
 
             jit_rls = type(self.learner) is RLS and bool(getattr(self.learner, "use_jit", False))
             if jit_rls or not self.learn:

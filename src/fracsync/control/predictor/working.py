@@ -112,11 +112,11 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from .._jit import resolve_use_jit
-from .._validation import check_positive_finite as _pos
-from . import _kernels
-from .compensators import boundary_layer
-from .design import companion_matrix, fractional_step
+from ..._jit import resolve_use_jit
+from ..._validation import check_positive_finite as _pos
+from .. import _kernels
+from ..compensators import boundary_layer
+from ..design import companion_matrix, fractional_step
 
 __all__ = [
     "CompensatorModel",
@@ -341,8 +341,8 @@ class WorkingPredictiveController:
         scales: tuple[float, float, float] | None = None,
         use_jit: bool | None = None,
     ) -> None:
-        from ..fuzzy import RLS
-        from ..fuzzy.rollout import is_stateless
+        from ...fuzzy import RLS
+        from ...fuzzy.rollout import is_stateless
 
         if not is_stateless(network) or network.n_inputs != 1:
             raise ValueError("network must be a stateless FuzzyNetwork with one input")
