@@ -88,3 +88,18 @@ def test_the_reasons_behind_a_baseline_win_are_read_from_their_rows() -> None:
     row.update(winner=w.b, ci_high=-0.1)
     (line,) = [ln for ln in headline_lines({"rows": [row]}) if ln.startswith("- ")]
     assert line.endswith(w.open) and w.closed not in line
+
+
+def test_the_printed_bound_is_judged_from_the_residuals_of_both_estimators() -> None:
+    from fracsync.experiments.report.claims import BOUND_ROW
+
+    spec, a, b, metric = BOUND_ROW
+    row = {**_row(HEADLINES[0], metric, b, d=-0.98), "spec": spec, "a": a, "b": b}
+    assert not [ln for ln in headline_lines({"rows": [row]}) if "Max_eps" in ln]  # no means
+    row.update(mean_a=17.5, mean_b=0.26)
+    (line,) = [ln for ln in headline_lines({"rows": [row]}) if "Max_eps" in ln]
+    assert "does not hold for Example 1" in line and "RMS of 17.5" in line
+    assert "it is 0.26, within it in RMS" in line
+    row.update(mean_a=0.5)
+    (line,) = [ln for ln in headline_lines({"rows": [row]}) if "Max_eps" in ln]
+    assert "holds in RMS for Example 1" in line

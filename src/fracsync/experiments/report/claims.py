@@ -278,6 +278,7 @@ def headline_lines(summary: Mapping[str, Any]) -> list[str]:
         ]
     out += _headline_rows(rows, HEADLINES)
     out += _why_lines(rows)
+    out += _bound_line(rows)
     out += [
         "",
         "Relative differences are `(m_B - m_A) / m_A` per draw, paired (the same initial states, "
@@ -329,6 +330,27 @@ WHYS: tuple[Why, ...] = (
         "of e1 ({verdict}).",
     ),
 )
+
+
+#: The comparison whose residual metric says whether eq. (44)'s printed bound holds.
+BOUND_ROW = ("ex1_baselines", "net", "ours", "win_rms_resid1")
+
+
+def _bound_line(rows: Sequence[Mapping[str, Any]]) -> list[str]:
+    """Whether the printed ``Max_eps = 1`` bounds Example 1's residual, for either estimator."""
+    r = find(rows, *BOUND_ROW)
+    if r is None or "mean_a" not in r or "mean_b" not in r:
+        return []
+    net, tde = float(r["mean_a"]), float(r["mean_b"])
+    verdict = "does not hold" if net > 1.0 else "holds in RMS"
+    tail = "within it in RMS" if tde <= 1.0 else "above it too"
+    return [
+        f"- The printed Max_eps = 1 (eq. 44: u_c = -(Max_up + Max_eps) sign(s) assumes "
+        f"|f + d - f_hat| <= Max_eps) {verdict} for Example 1 with the paper's estimator: its "
+        f"residual keeps a steady RMS of {net:.3g} over the draws (mean of the per-draw RMS). "
+        f"With the time-delay estimate it is {tde:.3g}, {tail} ({_pct(r)} against the "
+        f"network)."
+    ]
 
 
 def _why_lines(rows: Sequence[Mapping[str, Any]]) -> list[str]:
