@@ -59,6 +59,7 @@ __all__ = [
     "build_controller",
     "build_reference",
     "build_system",
+    "controller_config",
     "example_config",
     "load_toml",
     "random_delay",
@@ -390,6 +391,16 @@ def build_controller(
         source=source,
         key="controller.kind",
     )
+
+
+def controller_config(section: Mapping[str, Any]) -> Any:
+    """The :class:`~fracsync.control.ControllerConfig` of a resolved ``[controller]`` table of
+    the law (6) (its ``kind`` aside): the values as the controller reads them, rules included.
+    """
+    from ..control import ControllerConfig
+
+    fields = {k: v for k, v in section.items() if k != "kind"}
+    return ControllerConfig.from_dict(_controller_fields(fields))
 
 
 def _controller_fields(tree: Mapping[str, Any]) -> dict[str, Any]:

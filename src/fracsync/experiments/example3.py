@@ -21,7 +21,7 @@ import numpy as np
 from .._json import dumps
 from ..sim import Result
 from ._files import write_text_atomic
-from .closedloop import example_config
+from .closedloop import controller_config, example_config
 
 __all__ = [
     "EXAMPLE3_CONTROLLERS",
@@ -144,7 +144,8 @@ def write_example3(
             target / f"{fig}.png",
         )
     _write_csv(target / "tracking.csv", rows, EXAMPLE3_TABLE_COLUMNS)
-    save_figure(plot_eha_loop(base), target / "fig13.png")
+    scale = base["plant"]["params"].get("scale")
+    save_figure(plot_eha_loop(controller_config(base["controller"]), scale), target / "fig13.png")
     save_figure(plot_eha_plant(), target / "fig14.png")
     write_text_atomic(target / "metrics.json", dumps(metrics, indent=2, sort_keys=True))
     write_config(

@@ -6,7 +6,6 @@ fracsync implements instead (the loop of eq. 55 around the simulated actuator).
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from typing import Any
 
 from .figures import _plt
@@ -58,30 +57,33 @@ def _arrow(ax: Any, a: tuple[float, float], b: tuple[float, float], label: str =
         ax.text((a[0] + b[0]) / 2, (a[1] + b[1]) / 2 + 0.12, label, ha="center", fontsize=7)
 
 
-def plot_eha_loop(config: Mapping[str, Any]) -> Any:
-    """Fig. 13 (the paper's is a photograph): the control loop as implemented."""
+def plot_eha_loop(ctrl: Any, scale: float | None = None) -> Any:
+    """Fig. 13 (the paper's is a photograph): the control loop as implemented.
+
+    ``ctrl`` is the loop's :class:`~fracsync.control.ControllerConfig` (its values as the
+    controller reads them, the rules' included); ``scale`` the position unit the controller
+    sees (``1/scale`` m), if any.
+    """
     plt = _plt()
-    c = config["controller"]
-    scale = config["plant"]["params"].get("scale")
     fig, ax = plt.subplots(figsize=(11, 5.6))
     ax.set_xlim(0, 11)
     ax.set_ylim(-0.8, 4.8)
     ax.axis("off")
-    pred = c["predictor"]
-    kind = pred["kind"]
-    Np = pred[kind]["Np"]
+    pred = ctrl.predictor
+    kind = pred.kind
+    Np = getattr(pred, kind).Np
     horizon = f"Np = {Np}" if Np is not None else "Np = T / dt"
     up = (
-        f"u_p: {kind} NMPC on the error model psi\n({horizon}, |u_p| <= {pred['max_up']:g})"
-        if pred.get("enabled")
+        f"u_p: {kind} NMPC on the error model psi\n({horizon}, |u_p| <= {pred.max_up:g})"
+        if pred.enabled
         else "u_p = 0 (switched off)"
     )
     rows = [
         (4.0, "D^q r (L1 scheme, q = 0.98)", "#eef"),
-        (3.1, f"-K e,  K = {c['feedback']['K'][0]:g}", "#efe"),
+        (3.1, f"-K e,  K = {ctrl.feedback.K[0]:g}", "#efe"),
         (
             2.2,
-            f"u_c = -{c['compensator']['gain']:g} tanh(s / {c['compensator']['width']:g})\n"
+            f"u_c = -{ctrl.compensator_gain:g} tanh(s / {ctrl.compensator_width:g})\n"
             "s = e P b = e H / (2K)",
             "#efe",
         ),
@@ -89,7 +91,7 @@ def plot_eha_loop(config: Mapping[str, Any]) -> Any:
         (
             0.4,
             f"-f_hat,  f_hat = RNT2FNN([x, v])\nD^q theta = gamma s zeta, "
-            f"gamma = {c['estimator']['gamma']:g}",
+            f"gamma = {ctrl.estimator.gamma:g}",
             "#fee",
         ),
     ]
