@@ -664,90 +664,98 @@ def derive_setup(
     n_err = len(K) if kind == "synchronizing" else (1 if kind == "channel" else len(lows))
     est = ctrl.get("estimator", {})
     if est.get("enabled", True) and est.get("kind", "network") == "tde":
-        return _finish_tde(
-            user, resolved, derived, derived_ctrl, put, say, starts, runs, t_probe, settle,
-            n_err, src, (lows, highs, lo, hi, t_plant, t_err, t_cover, n_starts, partition),
-        )  # fmt: skip
-    # start where the one-sample loop gain gamma (P b)_n c^2 of the law (40) is 1e-3 (the
-    # shipped examples' rates lie at 0.05 to 4 of it)
-    g0 = 1e-3 / (Pb_n * c * c)
-    g0 = 10.0 ** (math.floor(2.0 * math.log10(g0)) / 2.0)  # on the grid 10^(j/2)
-    probes: list[tuple[float, float]] = []
-    best_rms: dict[float, list[float]] = {}
+        # the time-delay estimate has no adaptation rate: one probe of the derived loop
+        score, best_rms = _probe_derived(resolved, derived_ctrl, t_probe, settle, n_err, src)
+        say(f"setup: probe of the derived loop (time-delay estimate): score {score:.3f}")
+        chosen: dict[str, Any] = derived_ctrl
+        found: dict[str, Any] = {"probes": [], "probe_score": score}
+        scale_of = "the derived loop's probe (the time-delay estimate)"
+    else:
+        # start where the one-sample loop gain gamma (P b)_n c^2 of the law (40) is 1e-3 (the
+        # shipped examples' rates lie at 0.05 to 4 of it)
+        g0 = 1e-3 / (Pb_n * c * c)
+        g0 = 10.0 ** (math.floor(2.0 * math.log10(g0)) / 2.0)  # on the grid 10^(j/2)
+        probes: list[tuple[float, float]] = []
+        rms_of: dict[float, list[float]] = {}
 
-    def probe_rate(g: float) -> tuple[float, list[float]]:
-        try:
-            rate = {"estimator": {"gamma": g}}
-            res = _probe(resolved, merge_config(derived_ctrl, rate), t_probe, src)
-            return _score(res, settle, n_err)
-        except SimulationDiverged:
-            return math.inf, []
+        def probe_rate(g: float) -> tuple[float, list[float]]:
+            try:
+                rate = {"estimator": {"gamma": g}}
+                res = _probe(resolved, merge_config(derived_ctrl, rate), t_probe, src)
+                return _score(res, settle, n_err)
+            except SimulationDiverged:
+                return math.inf, []
 
-    worse = 0
-    for j in range(max_probes):
-        g = float(f"{g0 * 10.0 ** (j / 2.0):.3g}")
-        score, rms = probe_rate(g)
-        probes.append((g, score))
-        best_rms[g] = rms
-        say(f"setup: adaptation probe gamma = {g:.3g}: score {score:.3f}")
-        if not math.isfinite(score):
-            break
-        if len(probes) > 1 and score >= min(s for _, s in probes[:-1]):
-            worse += 1
-            if worse >= 2:
-                break
-        else:
-            worse = 0
-    # the best at the lowest rate tried: a smaller one may be better still, so go on down
-    edge = ""
-    if math.isfinite(probes[0][1]) and probes[0][1] <= min(sc for _, sc in probes):
-        worse, stopped = 0, False
-        for j in range(1, max_probes + 1):
-            g = float(f"{g0 * 10.0 ** (-j / 2.0):.3g}")
+        worse = 0
+        for j in range(max_probes):
+            g = float(f"{g0 * 10.0 ** (j / 2.0):.3g}")
             score, rms = probe_rate(g)
-            say(f"setup: adaptation probe gamma = {g:.3g} (below the first): score {score:.3f}")
-            best_before = min(sc for _, sc in probes)
-            probes.insert(0, (g, score))
-            best_rms[g] = rms
-            if not (score < best_before - SCORE_TOL):  # no better by more than round-off
+            probes.append((g, score))
+            rms_of[g] = rms
+            say(f"setup: adaptation probe gamma = {g:.3g}: score {score:.3f}")
+            if not math.isfinite(score):
+                break
+            if len(probes) > 1 and score >= min(s for _, s in probes[:-1]):
                 worse += 1
                 if worse >= 2:
-                    stopped = True
                     break
             else:
                 worse = 0
-        if not stopped:
-            edge = f" (the lowest rate probed: smaller ones were not tried, {max_probes} probes)"
-            say(f"setup: note: the best adaptation rate is the lowest probed{edge}")
-    try:
-        gamma, best = gamma_rule(probes)
-    except ValueError:
-        raise ConfigError(
-            f"every adaptation-rate probe diverged (gamma from {probes[0][0]:.3g})",
-            source=src,
-            key="controller.estimator.gamma",
-        ) from None
-    grid = ", ".join(
-        f"{g:.3g}: {s:.2f}" if math.isfinite(s) else f"{g:.3g}: diverged" for g, s in probes
-    )
-    put(
-        "controller.estimator.gamma",
-        float(f"{gamma:.3g}"),
-        f"half of the best rate {best:.3g}{edge} of the probes (gamma: sum_i log10 steady "
-        f"RMS e_i over [{settle:g}, {t_probe:g}] s) {grid}",
-    )
-    e_scale = max(3.0 * max(best_rms[best]), 1e-6)
+        # the best at the lowest rate tried: a smaller one may be better still, so go on down
+        edge = ""
+        if math.isfinite(probes[0][1]) and probes[0][1] <= min(sc for _, sc in probes):
+            worse, stopped = 0, False
+            for j in range(1, max_probes + 1):
+                g = float(f"{g0 * 10.0 ** (-j / 2.0):.3g}")
+                score, rms = probe_rate(g)
+                say(f"setup: adaptation probe gamma = {g:.3g} (below the first): score {score:.3f}")
+                best_before = min(sc for _, sc in probes)
+                probes.insert(0, (g, score))
+                rms_of[g] = rms
+                if not (score < best_before - SCORE_TOL):  # no better by more than round-off
+                    worse += 1
+                    if worse >= 2:
+                        stopped = True
+                        break
+                else:
+                    worse = 0
+            if not stopped:
+                edge = (
+                    f" (the lowest rate probed: smaller ones were not tried, {max_probes} probes)"
+                )
+                say(f"setup: note: the best adaptation rate is the lowest probed{edge}")
+        try:
+            gamma, best = gamma_rule(probes)
+        except ValueError:
+            raise ConfigError(
+                f"every adaptation-rate probe diverged (gamma from {probes[0][0]:.3g})",
+                source=src,
+                key="controller.estimator.gamma",
+            ) from None
+        grid = ", ".join(
+            f"{g:.3g}: {s:.2f}" if math.isfinite(s) else f"{g:.3g}: diverged" for g, s in probes
+        )
+        put(
+            "controller.estimator.gamma",
+            float(f"{gamma:.3g}"),
+            f"half of the best rate {best:.3g}{edge} of the probes (gamma: sum_i log10 steady "
+            f"RMS e_i over [{settle:g}, {t_probe:g}] s) {grid}",
+        )
+        best_rms = rms_of[best]
+        chosen = merge_config(derived_ctrl, {"estimator": {"gamma": float(f"{gamma:.3g}")}})
+        found = {"probes": probes}
+        scale_of = f"the best probe (gamma = {best:.3g})"
+    e_scale = max(3.0 * max(best_rms), 1e-6)
     put(
         "controller.predictor.printed.e_scale",
         float(f"{e_scale:.3g}"),
-        f"3 x the largest steady RMS e_i of the best probe (gamma = {best:.3g}); used by the "
-        "printed psi only (the working psi scales itself from the compensator's gain and K)",
+        f"3 x the largest steady RMS e_i of {scale_of}; used by the printed psi only (the "
+        "working psi scales itself from the compensator's gain and K)",
     )
     out_user = copy.deepcopy(dict(user))
     table = out_user.setdefault("controller", {})
     for d in derived:
         set_path(table, d.key.split(".", 1)[1], d.value)
-    chosen = merge_config(derived_ctrl, {"estimator": {"gamma": float(f"{gamma:.3g}")}})
     judged, problems = judge_setup(
         [cfg for _, cfg in starts], chosen, t_probe, settle, n_err, [r[2] for r in runs], src
     )
@@ -761,39 +769,27 @@ def derive_setup(
         "envelope": (lo, hi),
         "t_plant": t_plant,
         "t_err": t_err,
-        "probes": probes,
         "probe_time": t_probe,
         "cover_time": t_cover,
         "starts": n_starts,
         "partition": partition,
+        **found,
     }
     return SetupResult(out_user, tuple(derived), signals, src, tuple(problems))
 
 
-def _finish_tde(
-    user: Mapping[str, Any],
+def _probe_derived(
     resolved: Mapping[str, Any],
-    derived: list[Derived],
-    derived_ctrl: dict[str, Any],
-    put: Any,
-    say: Any,
-    starts: Sequence[tuple[Any, Mapping[str, Any]]],
-    runs: Sequence[Any],
+    controller: Mapping[str, Any],
     t_probe: float,
     settle: float,
     n_err: int,
     src: str,
-    found: tuple[Any, ...],
-) -> SetupResult:
-    """The rest of :func:`derive_setup` for ``estimator.kind = "tde"``: one probe of the
-    derived loop (the time-delay estimate has no adaptation rate to search), the printed psi's
-    scale from it, and the judgement of the derived controller."""
-    from .registry import set_path
-
-    lows, highs, lo, hi, t_plant, t_err, t_cover, n_starts, partition = found
+) -> tuple[float, list[float]]:
+    """``(score, steady RMS e_i)`` of one probe of the derived loop; a diverged probe is a
+    :class:`ConfigError` on ``controller.estimator.kind`` (nothing to tune it by)."""
     try:
-        res = _probe(resolved, derived_ctrl, t_probe, src)
-        score, rms = _score(res, settle, n_err)
+        score, rms = _score(_probe(resolved, controller, t_probe, src), settle, n_err)
     except SimulationDiverged:
         score, rms = math.inf, []
     if not math.isfinite(score):
@@ -802,41 +798,7 @@ def _finish_tde(
             source=src,
             key="controller.estimator.kind",
         )
-    say(f"setup: probe of the derived loop (time-delay estimate): score {score:.3f}")
-    e_scale = max(3.0 * max(rms), 1e-6)
-    put(
-        "controller.predictor.printed.e_scale",
-        float(f"{e_scale:.3g}"),
-        "3 x the largest steady RMS e_i of the derived loop's probe (the time-delay estimate); "
-        "used by the printed psi only (the working psi scales itself from the compensator's "
-        "gain and K)",
-    )
-    out_user = copy.deepcopy(dict(user))
-    table = out_user.setdefault("controller", {})
-    for d in derived:
-        set_path(table, d.key.split(".", 1)[1], d.value)
-    set_path(derived_ctrl, "predictor.printed.e_scale", float(f"{e_scale:.3g}"))
-    judged, problems = judge_setup(
-        [cfg for _, cfg in starts], derived_ctrl, t_probe, settle, n_err, [r[2] for r in runs], src
-    )
-    for line in judged["notes"]:
-        say(f"setup: note: {line}")
-    for line in problems:
-        say(f"setup: {line}")
-    signals = {
-        "judged": judged,
-        "input_ranges": list(zip(lows, highs, strict=True)),
-        "envelope": (lo, hi),
-        "t_plant": t_plant,
-        "t_err": t_err,
-        "probes": [],
-        "probe_score": score,
-        "probe_time": t_probe,
-        "cover_time": t_cover,
-        "starts": n_starts,
-        "partition": partition,
-    }
-    return SetupResult(out_user, tuple(derived), signals, src, tuple(problems))
+    return score, rms
 
 
 #: Scores (sums of log10 RMS errors) closer than this are no improvement (about 2 %).
