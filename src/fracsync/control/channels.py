@@ -18,7 +18,7 @@ from .compat import check_compatible
 from .config import ControllerConfig
 from .synchronizing import ControlOutput, SynchronizingController
 
-__all__ = ["ChannelBank", "channel_bank"]
+__all__ = ["ChannelBank", "channel_bank", "stack_outputs"]
 
 Array = NDArray[np.float64]
 
@@ -65,13 +65,16 @@ class ChannelBank:
         return [c.step(t, x, y, dqy) for c in self.controllers]
 
     def __call__(self, t: float, x: Any, y: Any, dqy: Any) -> tuple[Array, dict[str, Array]]:
-        outs = self.step(t, x, y, dqy)
-        u = np.array([o.u for o in outs])
-        parts = {
-            name: np.array([getattr(o, name) for o in outs])
-            for name in ("u_fhat", "u_fb", "u_c", "u_p")
-        }
-        return u, parts
+        return stack_outputs(self.step(t, x, y, dqy))
+
+
+def stack_outputs(outs: Sequence[ControlOutput]) -> tuple[Array, dict[str, Array]]:
+    """The channels' outputs as one controller's: ``u`` and each logged part, one entry per
+    channel."""
+    u = np.array([o.u for o in outs])
+    names = ("u_fhat", "u_fb", "u_c", "u_p")
+    parts = {name: np.array([getattr(o, name) for o in outs]) for name in names}
+    return u, parts
 
 
 def channel_bank(master: Any, slave: Any, config: ControllerConfig) -> ChannelBank:

@@ -20,7 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..fde.delay import DelayBuffer
-from .channels import channel_bank
+from .channels import channel_bank, stack_outputs
 from .config import ControllerConfig
 from .synchronizing import ControlOutput, SynchronizingController
 
@@ -224,10 +224,4 @@ class IdealChannelBank:
         return outs
 
     def __call__(self, t: float, x: Any, y: Any, dqy: Any) -> tuple[Array, dict[str, Array]]:
-        outs = self.step(t, x, y, dqy)
-        u = np.array([o.u for o in outs])
-        parts = {
-            name: np.array([getattr(o, name) for o in outs])
-            for name in ("u_fhat", "u_fb", "u_c", "u_p")
-        }
-        return u, parts
+        return stack_outputs(self.step(t, x, y, dqy))
