@@ -13,6 +13,7 @@ import pytest
 
 from fracsync._errors import ConfigError
 from fracsync.cli import main
+from fracsync.experiments.config import network_preset
 from fracsync.experiments.registry import merge_config
 from fracsync.experiments.setup import (
     check_gains,
@@ -111,13 +112,7 @@ def test_check_gains_refuses_what_matignon_refuses() -> None:
 
 
 #: Example 1 on the paper's estimator (eq. 40), whose adaptation rate setup searches.
-EX1_NETWORK = {
-    "experiment": "example1",
-    "controller": {
-        "estimator": {"kind": "network"},
-        "feedback": {"H": [[1000.0, 0.0], [0.0, 1.0]]},
-    },
-}
+EX1_NETWORK = {"experiment": "example1", **network_preset("example1")}
 
 
 @pytest.fixture(scope="module")
@@ -188,6 +183,14 @@ def test_the_written_file_is_valid_toml_with_a_comment_per_derived_value(
         for part in table:
             node = node[part]
         assert node[name] == d.value
+
+
+def test_a_diverging_time_delay_loop_is_a_config_error_naming_the_kind() -> None:
+    # b0 = 0.3 for the Duffing slave's b = 1: |1 - b / b0| > 1, the loop blows up
+    cfg = {"experiment": "example1", "controller": {"estimator": {"tde": {"input_gain": 0.3}}}}
+    with pytest.raises(ConfigError, match=r"key 'controller\.estimator\.kind': .*diverged") as e:
+        derive_setup(cfg, probe_time=0.2)
+    assert "input_gain" in str(e.value)
 
 
 def test_keep_keeps_the_files_value() -> None:

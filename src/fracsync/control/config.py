@@ -504,6 +504,15 @@ class EstimatorConfig:
             raise ConfigFieldError("memory", f"must be 'exact' or 'fast', got {self.memory!r}")
 
 
+#: Per ``estimator.kind``, the keys of :class:`EstimatorConfig` (dotted below it; a trailing
+#: ``.`` a whole table) that kind never reads: a change of them leaves the loop as it was.
+ESTIMATOR_UNREAD: Mapping[str, tuple[str, ...]] = {
+    "tde": ("gamma", "network.", "adaptive_order", "theta_radius", "composite."),
+    "network": ("tde.", "composite."),
+    "composite": (),
+}
+
+
 @dataclass(frozen=True)
 class CompensatorConfig:
     r"""The robust compensator ``u_c`` of eq. (44), acting on ``s = e^T P b``.

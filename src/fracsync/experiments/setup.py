@@ -11,7 +11,9 @@ The probes
        probe time by default), from the file's initial state and, given ``initial_states``,
        from drawn ones too. Its slave states are the inputs ``f_hat`` will see (synchronised,
        the slave follows the master), its master trajectory gives the plant's time scale.
-    2. *Adaptation-rate probes*: the full loop with the derived partitions on a geometric grid
+    2. *Adaptation-rate probes* (the network's law; with ``estimator.kind = "tde"``, which has
+       no rate, one probe of the derived loop instead): the full loop with the derived
+       partitions on a geometric grid
        of ``gamma`` (ratio ``sqrt(10)``), from a rate whose one-sample loop gain is small
        upwards, until a probe diverges or its score stops improving; if the best is the first
        (lowest) rate, the grid goes on downwards until the score stops improving (by more
@@ -794,7 +796,9 @@ def _probe_derived(
         score, rms = math.inf, []
     if not math.isfinite(score):
         raise ConfigError(
-            f"the derived loop with the time-delay estimate diverged in a {t_probe:g} s probe",
+            f"the derived loop with the time-delay estimate diverged in a {t_probe:g} s probe "
+            "(it needs |1 - b / b0| < 1 for the plant's input gain b and "
+            "controller.estimator.tde.input_gain b0; kind = 'network' learns f instead)",
             source=src,
             key="controller.estimator.kind",
         )

@@ -347,18 +347,11 @@ def _nest(flat: Mapping[str, Any]) -> dict[str, Any]:
     return out
 
 
-#: Keys of ``controller.estimator`` each estimator kind does not read (a search over them
-#: would run the same loop in every trial).
-_UNREAD_BY_KIND: dict[str, tuple[str, ...]] = {
-    "tde": ("gamma", "network.", "adaptive_order", "theta_radius", "composite."),
-    "network": ("tde.", "composite."),
-    "composite": (),
-}
-
-
 def _unread_reason(key: str, resolved: Mapping[str, Any], searched: set[str]) -> str | None:
     """Why the estimator of ``resolved`` never reads ``key`` (``None``: it does, or the space
     also searches the estimator's kind or switch)."""
+    from ..control.config import ESTIMATOR_UNREAD
+
     prefix = "controller.estimator."
     if not key.startswith(prefix) or searched & {prefix + "kind", prefix + "enabled"}:
         return None
@@ -367,9 +360,8 @@ def _unread_reason(key: str, resolved: Mapping[str, Any], searched: set[str]) ->
     if not est.get("enabled", True) and rest not in ("enabled", "kind"):
         return "has no effect: the config's controller.estimator.enabled is false"
     kind = str(est.get("kind", "network"))
-    if any(
-        rest == u or (u.endswith(".") and rest.startswith(u)) for u in _UNREAD_BY_KIND.get(kind, ())
-    ):
+    unread = ESTIMATOR_UNREAD.get(kind, ())
+    if any(rest == u or (u.endswith(".") and rest.startswith(u)) for u in unread):
         what = {
             "tde": "the time-delay estimate has no adaptation rate or network",
             "network": "the network's law (40) reads no time-delay estimate",
